@@ -1,0 +1,249 @@
+"""Command line of ``imu-tui``: parses options and hands over to one mode.
+
+Every mode lives in its own module and is imported only when chosen, so the
+headless modes never load textual. Each mode is a function ``run(args) -> int``
+(the exit code). Errors a user can fix arrive here as ``DataError`` /
+``UsageError`` / ``OSError`` and leave as one line on stderr, with no traceback
+unless ``--debug``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from imu_tui import __version__
+from imu_tui.errors import DataError, UsageError
+
+# mode -> "module:function"; the function takes the parsed args, returns an exit code.
+MODES: dict[str, str] = {
+    "tui": "imu_tui.tui.app:run",
+    "batch": "imu_tui.batch:run",
+    "record": "imu_tui.io.record:run",
+    "calibrate": "imu_tui.calibration.command:run_calibrate",
+    "allan": "imu_tui.calibration.command:run_allan",
+    "emulate": "imu_tui.io.emulator:run",
+    "simulate": "imu_tui.simulation:run",
+    "list_ports": "imu_tui.io.serial_source:run_list_ports",
+}
+
+DEFAULT_FILTERS = "kf,afkf1,afkf2"
+
+EPILOG = """\
+modes (at most one; without one the TUI starts):
+  imu-tui                          TUI; lists serial ports, connects on request
+  imu-tui --port URL               TUI connected at start (/dev/ttyACM0, socket://host:port, loop://)
+  imu-tui --demo                   TUI on the built-in simulated IMU (no hardware needed)
+  imu-tui --replay FILE            TUI replaying a recording (--speed X)
+  imu-tui --batch FILE             headless: filter a recording, print a summary (--out, --json, --plot)
+  imu-tui --record FILE --port URL headless capture to a recording CSV (+ FILE.meta.json)
+  imu-tui --calibrate FILE... --out CAL.json   calibration from static captures
+  imu-tui --allan FILE             Allan deviation and noise identification
+  imu-tui --emulate --listen HOST:PORT | --pty   serve the simulated IMU as a device
+  imu-tui --simulate SCENARIO --out FILE       write a simulated recording with truth columns
+  imu-tui --list-ports             print the serial ports found
+
+units: acceleration m/s^2, velocity m/s, time s, q in (m/s^2)^2, r and p0 in (m/s)^2.
+exit codes: 0 success, 1 data or runtime error, 2 usage error.
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The one parser for every mode (options are shared where they make sense)."""
+    p = argparse.ArgumentParser(
+        prog="imu-tui",
+        description=(
+            "Read an IMU over serial, calibrate it, characterise its noise, and estimate "
+            "velocity with a Kalman filter and an adaptive fading Kalman filter."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--version", action="version", version=f"imu-tui {__version__}")
+
+    modes = p.add_argument_group("modes").add_mutually_exclusive_group()
+    modes.add_argument("--demo", action="store_true", help="TUI on the simulated IMU")
+    modes.add_argument("--replay", metavar="FILE", help="TUI replaying a recording CSV")
+    modes.add_argument("--batch", metavar="FILE", help="headless: filter a recording")
+    modes.add_argument("--record", metavar="FILE", help="headless: capture from --port to FILE")
+    modes.add_argument(
+        "--calibrate", metavar="FILE", nargs="+", help="calibrate from static captures"
+    )
+    modes.add_argument("--allan", metavar="FILE", help="Allan deviation of a static capture")
+    modes.add_argument("--emulate", action="store_true", help="serve the simulated IMU")
+    modes.add_argument(
+        "--simulate", metavar="SCENARIO", help="write a simulated recording (see --scenario)"
+    )
+    modes.add_argument("--list-ports", action="store_true", help="print the serial ports found")
+
+    dev = p.add_argument_group("device")
+    dev.add_argument(
+        "--port", metavar="URL", help="serial port or pyserial URL (socket://, rfc2217://, loop://)"
+    )
+    dev.add_argument(
+        "--baud", type=int, default=115200, help="baud rate (default 115200; Pololu examples: 9600)"
+    )
+    dev.add_argument(
+        "--sensor",
+        metavar="PROFILE",
+        help="counts -> SI profile: minimu9v2, minimu9v5, minimu9-ahrs, analog, si; "
+        "ranges as minimu9v5:accel=8g,gyro=500dps (default: from the line format)",
+    )
+    dev.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+
+    est = p.add_argument_group("estimation")
+    est.add_argument(
+        "--filter",
+        default=DEFAULT_FILTERS,
+        help=f"comma-separated filters from kf, ffkf, afkf1, afkf2 (default {DEFAULT_FILTERS})",
+    )
+    est.add_argument(
+        "--model",
+        default="velocity",
+        choices=["velocity", "joint", "zupt"],
+        help="state-space model (default velocity: x=[v] per axis, the thesis's model; "
+        "joint: the axes together with one lambda; zupt: [v, bias] with zero-velocity "
+        "updates while still, sensor frame, holds while the board translates without turning)",
+    )
+    est.add_argument("--axes", default="x,y", help="axes to filter (default x,y, as in the thesis)")
+    est.add_argument(
+        "--q",
+        type=float,
+        default=1.0,
+        help="process noise: white-acceleration variance per step, (m/s^2)^2 (default 1.0)",
+    )
+    est.add_argument(
+        "--r",
+        type=float,
+        default=1e-4,
+        help="measurement noise of the measured velocity, (m/s)^2 (default 1e-4)",
+    )
+    est.add_argument(
+        "--p0", type=float, default=1.0, help="initial variance of v, (m/s)^2 (default 1.0)"
+    )
+    est.add_argument(
+        "--lambda-max", type=float, default=1e6, help="cap on the fading factor (default 1e6)"
+    )
+    est.add_argument(
+        "--c0",
+        default="thesis",
+        help="innovation covariance estimate: thesis | forget:B | hybrid:B | window:N "
+        "(default thesis)",
+    )
+    est.add_argument(
+        "--fading",
+        type=float,
+        default=1.02,
+        help="constant fading factor c >= 1 for ffkf (default 1.02; FilterPy alpha = sqrt(c))",
+    )
+    est.add_argument(
+        "--warmup", type=int, default=0, help="steps with lambda = 1 at the start (default 0)"
+    )
+    est.add_argument(
+        "--beta", type=float, default=1.0, help="softening: N = C0 - HGQG'H' - beta R (default 1)"
+    )
+    est.add_argument(
+        "--model-error",
+        metavar="SPEC",
+        help="deliberately wrong model, e.g. phi=0.9,q=1e-4,r=10,bias=0.05 "
+        "(bias in m/s^2 added to the data) to reproduce the thesis",
+    )
+    est.add_argument("--calibration", metavar="CAL.json", help="apply a calibration file")
+    est.add_argument(
+        "--gravity",
+        type=float,
+        default=9.80665,
+        help="gravity magnitude, m/s^2 (default 9.80665, standard)",
+    )
+
+    out = p.add_argument_group("input and output")
+    out.add_argument("--out", metavar="FILE", help="output file (estimates CSV, CAL.json, ...)")
+    out.add_argument("--json", action="store_true", help="print the summary as JSON")
+    out.add_argument("--plot", action="store_true", help="terminal plots of the result")
+    out.add_argument(
+        "--rate",
+        type=float,
+        metavar="HZ",
+        help="sample rate when a file has no time column; "
+        "with --emulate/--simulate the output rate",
+    )
+    out.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
+    out.add_argument("-q", "--quiet", action="store_true", help="no progress or status on stderr")
+    out.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+
+    sim = p.add_argument_group("simulated IMU")
+    sim.add_argument(
+        "--scenario",
+        default="bench",
+        help="bench | thesis-ramp | white-accel | static | six-position (default bench)",
+    )
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    sim.add_argument(
+        "--format",
+        default="lsm6",
+        choices=["lsm6", "lsm303", "l3g", "ahrs", "csv"],
+        help="line format the emulator prints (default lsm6)",
+    )
+    sim.add_argument("--listen", metavar="HOST:PORT", help="emulator: serve on a TCP socket")
+    sim.add_argument("--pty", action="store_true", help="emulator: serve on a pseudo-terminal")
+    sim.add_argument(
+        "--garbage", type=float, default=0.0, help="emulator: fraction of corrupted lines"
+    )
+    sim.add_argument(
+        "--drop-after", type=float, metavar="S", help="emulator: drop the link after S seconds"
+    )
+    return p
+
+
+def _mode(args: argparse.Namespace) -> str:
+    for name in ("batch", "record", "calibrate", "allan", "simulate"):
+        if getattr(args, name) is not None:
+            return name
+    if args.emulate:
+        return "emulate"
+    if args.list_ports:
+        return "list_ports"
+    return "tui"
+
+
+def _check_usage(args: argparse.Namespace, mode: str) -> None:
+    if mode == "record" and not args.port:
+        raise UsageError("--record needs --port URL")
+    if mode == "emulate" and bool(args.listen) == bool(args.pty):
+        raise UsageError("--emulate needs exactly one of --listen HOST:PORT or --pty")
+    if mode in ("calibrate", "simulate") and not args.out:
+        raise UsageError(f"--{mode} needs --out FILE")
+    if args.rate is not None and not args.rate > 0:
+        raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
+    if args.duration is not None and not args.duration > 0:
+        raise UsageError(f"--duration must be > 0 s, got {args.duration}")
+    if not args.speed > 0:
+        raise UsageError(f"--speed must be > 0, got {args.speed}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``imu-tui`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    mode = _mode(args)
+    try:
+        _check_usage(args, mode)
+        module_name, func_name = MODES[mode].split(":")
+        func = getattr(importlib.import_module(module_name), func_name)
+        return int(func(args) or 0)
+    except UsageError as exc:
+        if args.debug:
+            raise
+        parser.print_usage(sys.stderr)
+        print(f"imu-tui: error: {exc}", file=sys.stderr)
+        return 2
+    except (DataError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"imu-tui: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("imu-tui: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,60 @@
+"""The command line contract: --version, --help, usage errors (exit 2)."""
+
+import subprocess
+import sys
+
+from imu_tui import __version__
+from imu_tui.cli import build_parser, main
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "imu_tui", *args], capture_output=True, text=True, timeout=60
+    )
+
+
+def test_version_via_python_m():
+    proc = run("--version")
+    assert proc.returncode == 0
+    assert proc.stdout.strip() == f"imu-tui {__version__}"
+
+
+def test_help_lists_every_mode_and_units():
+    text = build_parser().format_help()
+    for flag in (
+        "--demo",
+        "--replay",
+        "--batch",
+        "--record",
+        "--calibrate",
+        "--allan",
+        "--emulate",
+        "--simulate",
+        "--list-ports",
+        "--model-error",
+        "--c0",
+    ):
+        assert flag in text
+    assert "m/s^2" in text
+
+
+def test_two_modes_is_a_usage_error():
+    proc = run("--batch", "a.csv", "--allan", "b.csv")
+    assert proc.returncode == 2
+    assert "not allowed with" in proc.stderr
+
+
+def test_record_without_port_is_a_usage_error(capsys):
+    assert main(["--record", "out.csv"]) == 2
+    err = capsys.readouterr().err
+    assert "--record needs --port" in err
+
+
+def test_emulate_needs_one_transport(capsys):
+    assert main(["--emulate"]) == 2
+    assert "--listen" in capsys.readouterr().err
+
+
+def test_bad_rate_is_a_usage_error(capsys):
+    assert main(["--simulate", "bench", "--out", "x.csv", "--rate", "-5"]) == 2
+    assert "--rate must be > 0" in capsys.readouterr().err
