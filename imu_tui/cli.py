@@ -37,7 +37,7 @@ modes (at most one; without one the TUI starts):
   imu-tui --port URL               TUI connected at start (/dev/ttyACM0, socket://host:port, loop://)
   imu-tui --demo                   TUI on the built-in simulated IMU (no hardware needed)
   imu-tui --replay FILE            TUI replaying a recording (--speed X)
-  imu-tui --batch FILE             headless: filter a recording, print a summary (--out, --json, --plot)
+  imu-tui --batch FILE             headless: filter a recording, print a summary
   imu-tui --record FILE --port URL headless capture to a recording CSV (+ FILE.meta.json)
   imu-tui --calibrate FILE... --out CAL.json   calibration from static captures
   imu-tui --allan FILE             Allan deviation and noise identification
