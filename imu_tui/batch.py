@@ -1,0 +1,277 @@
+"""``imu-tui --batch FILE``: filter a recording headless, print a summary, write estimates.
+
+Streaming: reader chunks -> ``Pipeline.process`` -> estimates writer and running
+metrics, so memory does not depend on the file's length. ``--out`` is written to
+a temporary name in the same folder and renamed only when the whole file went
+through, so an interrupted or failed run never leaves a complete-looking file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from imu_tui.errors import DataError, UsageError
+from imu_tui.pipeline import AXES, EstimateChunk, Pipeline, PipelineConfig
+from imu_tui.report import Metrics, PlotData, build_summary, print_summary
+
+
+def estimate_columns(
+    axes: tuple[str, ...], labels: tuple[str, ...], model: str
+) -> list[tuple[str, str]]:
+    """``(column name, printf format)`` of the estimates CSV (interfaces.md "Estimates").
+
+    ``t_s``; then per axis ``a``: ``v_meas_<a>_mps`` and per filter ``f``:
+    ``v_<f>_<a>_mps``, ``lambda_<f>_<a>``, ``gain_<f>_<a>``, ``nis_<f>_<a>``
+    (``--model zupt`` adds ``bias_<f>_<a>_mps2``). With ``--model joint`` λ and NIS
+    are one per filter: ``lambda_<f>``, ``nis_<f>`` follow the per-axis columns.
+    ``--model zupt`` ends with ``still`` (0/1).
+    """
+    cols = [("t_s", "%.12g")]
+    joint = model == "joint"
+    for a in axes:
+        cols.append((f"v_meas_{a}_mps", "%.10g"))
+        for f in labels:
+            cols.append((f"v_{f}_{a}_mps", "%.10g"))
+            if not joint:
+                cols.append((f"lambda_{f}_{a}", "%.10g"))
+            cols.append((f"gain_{f}_{a}", "%.10g"))
+            if not joint:
+                cols.append((f"nis_{f}_{a}", "%.10g"))
+            if model == "zupt":
+                cols.append((f"bias_{f}_{a}_mps2", "%.10g"))
+    if joint:
+        for f in labels:
+            cols += [(f"lambda_{f}", "%.10g"), (f"nis_{f}", "%.10g")]
+    if model == "zupt":
+        cols.append(("still", "%d"))
+    return cols
+
+
+def estimate_table(
+    est: EstimateChunk, axes: tuple[str, ...], labels: tuple[str, ...], model: str
+) -> np.ndarray:
+    """(n, columns) float array in the order of ``estimate_columns``."""
+    cols: list[np.ndarray] = [est.t_s]
+    joint = model == "joint"
+    for i, _ in enumerate(axes):
+        cols.append(est.v_meas[:, i])
+        for f in labels:
+            out = est.filters[f]
+            cols.append(out.x[:, i])
+            if not joint:
+                cols.append(out.lam[:, i])
+            cols.append(out.gain[:, i])
+            if not joint:
+                cols.append(out.nis[:, i])
+            if model == "zupt":
+                cols.append(out.bias[:, i])
+    if joint:
+        for f in labels:
+            cols += [est.filters[f].lam[:, 0], est.filters[f].nis[:, 0]]
+    if model == "zupt":
+        assert est.still is not None
+        cols.append(est.still.astype(float))
+    return np.column_stack(cols)
+
+
+class EstimatesWriter:
+    """Writes the estimates CSV to ``.NAME.partial-PID`` and renames it on ``commit``."""
+
+    def __init__(self, path: str, axes: tuple[str, ...], labels: tuple[str, ...], model: str):
+        self.path = Path(path)
+        self.axes, self.labels, self.model = axes, labels, model
+        cols = estimate_columns(axes, labels, model)
+        self._row_fmt = ",".join(fmt for _, fmt in cols) + "\n"
+        self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
+        self._fh: IO[str] | None = open(self._tmp, "w", encoding="ascii", newline="")  # noqa: SIM115
+        self._fh.write(",".join(name for name, _ in cols) + "\n")
+
+    def write(self, est: EstimateChunk) -> None:
+        """Append one chunk of estimates (one bulk printf per chunk, no per-row Python)."""
+        n = len(est)
+        if n == 0 or self._fh is None:
+            return
+        table = estimate_table(est, self.axes, self.labels, self.model)
+        self._fh.write((self._row_fmt * n) % tuple(table.ravel().tolist()))
+
+    def commit(self) -> None:
+        """Flush, close and rename to the final name."""
+        if self._fh is None:
+            return
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        self._fh = None
+        os.replace(self._tmp, self.path)
+
+    def abort(self) -> None:
+        """Close and delete the temporary file (the final name is never created)."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        try:
+            self._tmp.unlink()
+        except FileNotFoundError:
+            pass
+
+
+class _Progress:
+    """A progress bar on stderr (rows done out of an estimate from the file size)."""
+
+    def __init__(self, path: str) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self._progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed:,.0f} rows"),
+            TimeRemainingColumn(),
+            console=Console(file=sys.stderr),
+            transient=True,
+        )
+        self._task = self._progress.add_task(Path(path).name, total=_estimate_rows(path))
+        self._progress.start()
+
+    def advance(self, rows: int) -> None:
+        self._progress.advance(self._task, rows)
+
+    def close(self) -> None:
+        self._progress.stop()
+
+
+def _estimate_rows(path: str) -> float | None:
+    """Rows in a plain-text file, estimated from its size and its first 64 KiB."""
+    if path.endswith(".gz"):
+        return None
+    try:
+        size = os.path.getsize(path)
+        with open(path, "rb") as fh:
+            head = fh.read(65536)
+    except OSError:
+        return None
+    lines = head.count(b"\n")
+    return size / (len(head) / lines) if lines else None
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no NaN/inf: map them to null, recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _check_out(args: argparse.Namespace) -> None:
+    if args.out and Path(args.out).resolve() == Path(args.batch).resolve():
+        raise UsageError("--out must not be the input file")
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``--batch`` mode; returns the exit code (errors are raised for cli.py)."""
+    config = PipelineConfig.from_args(args)
+    _check_out(args)
+    from imu_tui.io.table import open_table
+
+    path = args.batch
+    reader = open_table(path, rate_hz=args.rate, sensor=args.sensor)
+    pipe = Pipeline(config)
+    metrics = Metrics(config.axes, config.labels)
+    plot = PlotData(config.axes, config.labels) if args.plot else None
+    show_progress = not args.quiet and sys.stderr.isatty()
+    writer = (
+        EstimatesWriter(args.out, config.axes, config.labels, config.model.name)
+        if args.out
+        else None
+    )
+    progress = _Progress(path) if show_progress else None
+
+    def consume(est: EstimateChunk) -> None:
+        metrics.update(est)
+        if writer is not None:
+            writer.write(est)
+        if plot is not None:
+            plot.update(est)
+
+    try:
+        for chunk in reader:
+            try:
+                est = pipe.process(chunk)
+            except DataError as exc:
+                raise DataError.at(path, None, str(exc)) from None
+            consume(est)
+            if progress is not None:
+                progress.advance(len(chunk.t_s))
+        consume(pipe.flush())
+        if metrics.samples == 0:
+            raise DataError.at(path, None, "no samples")
+        if writer is not None:
+            writer.commit()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    finally:
+        if progress is not None:
+            progress.close()
+
+    warnings = _warnings(args, reader, pipe, metrics, config)
+    summary = _finite(build_summary(path, metrics, config.model, warnings))
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print_summary(summary, notes=_notes(pipe, config))
+    if plot is not None:
+        stream = sys.stderr if args.json else sys.stdout
+        stream.write(plot.render())
+    return 0
+
+
+def _notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:
+    if pipe.vertical is None:
+        return ["gravity: not removed (no axis read ±g over the first second)"]
+    axis, sign = pipe.vertical
+    where = AXES[axis]
+    used = "filtered" if where in config.axes else "not filtered"
+    return [
+        f"gravity: {sign * config.gravity_mps2:+g} m/s^2 removed from {where} "
+        f"(vertical axis, {used})"
+    ]
+
+
+def _warnings(
+    args: argparse.Namespace,
+    reader: Any,
+    pipe: Pipeline,
+    metrics: Metrics,
+    config: PipelineConfig,
+) -> list[str]:
+    out = [str(w) for w in getattr(reader, "warnings", [])]
+    out += pipe.warnings
+    skipped = int(getattr(pipe.bank, "skipped", 0) or 0)
+    if skipped:
+        out.append(f"{skipped} samples with NaN skipped by the filters (state held)")
+    meta = getattr(reader, "meta", {}) or {}
+    if args.calibration and meta.get("calibration"):
+        out.append(
+            "the recording's sidecar says a calibration was applied when it was recorded; "
+            "--calibration applies another on top"
+        )
+    caps = {f.label: f.lambda_max for f in config.filters}
+    for axis, per_filter in metrics.results().items():
+        for label, r in per_filter.items():
+            top = r["lambda_max"]
+            if top is not None and label in caps and top >= caps[label]:
+                out.append(f"λ of {label} on {axis} reached --lambda-max {caps[label]:g}")
+    return out

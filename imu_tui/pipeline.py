@@ -1,0 +1,432 @@
+"""One pipeline from samples to velocity estimates, shared by the TUI and ``--batch``.
+
+Steps, per chunk of samples (a ``TableChunk`` from a file or a ``SampleBatch``
+from a serial source; both carry ``t_s`` (n,) and ``accel_mps2`` (n, 3))::
+
+    a_si          = the chunk's accel_mps2 (the reader / source applied the sensor profile)
+    a_cal         = calibration.apply(a_si)                    (when --calibration is given)
+    a             = a_cal - s g e_up                           (gravity off the vertical axis)
+    a_err         = a + bias                                   (--model-error bias=..., m/s^2)
+    Δt[k]         = t[k] - t[k-1],   Δt[0] = 0 for the first sample of the stream
+    v_meas[k]     = v_meas[k-1] + ½ (a_err[k-1] + a_err[k]) Δt[k],   v_meas[0] = 0
+    estimates     = FilterBank.process(Δt, v_meas)             (the chosen filters)
+
+Measured velocity is the trapezoidal running integral of acceleration per
+axis, starting at 0 m/s at the first sample (the recording starts from rest
+or from the reference the user cares about). The first sample's Δt is 0, so
+the filters' first step is a pure measurement update of the prior (x0 = 0,
+P0 = --p0).
+
+The vertical axis: over the first ``gravity_window_s`` seconds (1 s) of the
+stream, the mean of each acceleration axis present is taken; the axis with
+the largest |mean| is vertical when that |mean| is within 20 % of the gravity
+magnitude (``--gravity``, default 9.80665 m/s^2); ``sign(mean) * gravity`` is
+then subtracted from it (only the magnitude, never the measured mean, so an
+accelerometer bias stays in the data as it would on a real run). When no axis
+qualifies (a board already gravity-compensated, or one moving hard at the
+start) nothing is subtracted and a warning says so. To make the choice
+independent of how the stream is cut into chunks, the pipeline holds back
+its output until it has seen one second of data (``flush()`` releases a
+shorter stream at its end).
+
+Every step carries its state across chunks, so ``process(c1); process(c2)``
+gives exactly the numbers of ``process(concat(c1, c2))``; memory does not grow
+with the length of the stream.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from imu_tui.errors import DataError, UsageError
+from imu_tui.io.profiles import STANDARD_GRAVITY
+
+if TYPE_CHECKING:  # the estimation core is imported when a pipeline is built
+    from imu_tui.estimation import FilterConfig, ModelSpec
+
+AXES = ("x", "y", "z")
+GRAVITY_WINDOW_S = 1.0  # s of data used to find the vertical axis
+GRAVITY_TOLERANCE = 0.2  # |mean| must be within 20 % of g to call an axis vertical
+
+
+def parse_axes(text: str) -> tuple[str, ...]:
+    """``"x,y"`` -> ``("x", "y")``; UsageError naming ``--axes`` on anything else."""
+    axes = tuple(a.strip().lower() for a in text.split(",") if a.strip())
+    bad = [a for a in axes if a not in AXES]
+    if not axes or bad:
+        raise UsageError(f"--axes: expected a comma-separated subset of x,y,z, got {text!r}")
+    if len(set(axes)) != len(axes):
+        raise UsageError(f"--axes: an axis is repeated in {text!r}")
+    return axes
+
+
+def _positive(name: str, value: float) -> float:
+    if not (np.isfinite(value) and value > 0):
+        raise UsageError(f"{name} must be a finite number > 0, got {value}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Everything the pipeline needs, fixed for a run.
+
+    Attributes:
+        axes: the axes to filter, e.g. ``("x", "y")``.
+        model: the estimation model (``ModelSpec``; ``n_axes == len(axes)``).
+        filters: the filters to run side by side (``FilterConfig`` each).
+        calibration: a ``Calibration`` applied to the SI acceleration, or None.
+        gravity_mps2: gravity magnitude subtracted on the vertical axis, m/s^2.
+        gravity_window_s: seconds at the start used to find the vertical axis.
+    """
+
+    axes: tuple[str, ...]
+    model: ModelSpec
+    filters: tuple[FilterConfig, ...]
+    calibration: Any = None
+    gravity_mps2: float = STANDARD_GRAVITY
+    gravity_window_s: float = GRAVITY_WINDOW_S
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The filters' labels (``"kf"``, ``"afkf1"``, ...), in order."""
+        return tuple(f.label for f in self.filters)
+
+    @property
+    def bias_mps2(self) -> float:
+        """Unmodelled acceleration bias added to the data (the model error), m/s^2."""
+        return float(getattr(self.model.error, "bias_mps2", 0.0))
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> PipelineConfig:
+        """Build from the parsed command line; a bad option raises UsageError naming it,
+        an unusable calibration file raises DataError naming the file."""
+        from imu_tui.estimation import FilterConfig, ModelError, ModelSpec
+
+        axes = parse_axes(args.axes)
+        filters = _parse_filters(args, FilterConfig)
+        try:
+            error = ModelError.parse(args.model_error) if args.model_error else ModelError()
+        except ValueError as exc:
+            raise UsageError(f"--model-error: {exc}") from None
+        q = _positive("--q", args.q)
+        r = _positive("--r", args.r)
+        p0 = _positive("--p0", args.p0)
+        gravity = _positive("--gravity", args.gravity)
+        try:
+            model = ModelSpec(name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error)
+        except ValueError as exc:
+            raise UsageError(f"--model {args.model}: {exc}") from None
+        calibration = None
+        if getattr(args, "calibration", None):
+            calibration = load_calibration(args.calibration)
+        return cls(
+            axes=axes, model=model, filters=filters, calibration=calibration, gravity_mps2=gravity
+        )
+
+
+def _parse_filters(args: argparse.Namespace, FilterConfig: Any) -> tuple[Any, ...]:
+    """Check each estimation option alone (so the error names it), then build the list."""
+    try:
+        FilterConfig.parse_list(args.filter)
+    except ValueError as exc:
+        raise UsageError(f"--filter: {exc}") from None
+    checks = (
+        ("--fading", {"policy": "ffkf", "fading": args.fading}),
+        ("--lambda-max", {"policy": "afkf1", "lambda_max": args.lambda_max}),
+        ("--c0", {"policy": "afkf1", "c0": args.c0}),
+        ("--warmup", {"policy": "afkf1", "warmup": args.warmup}),
+        ("--beta", {"policy": "afkf1", "beta": args.beta}),
+    )
+    for option, kwargs in checks:
+        try:
+            FilterConfig(**kwargs)
+        except (ValueError, TypeError) as exc:
+            raise UsageError(f"{option}: {exc}") from None
+    try:
+        return tuple(
+            FilterConfig.parse_list(
+                args.filter,
+                fading=args.fading,
+                lambda_max=args.lambda_max,
+                c0=args.c0,
+                warmup=args.warmup,
+                beta=args.beta,
+            )
+        )
+    except ValueError as exc:
+        raise UsageError(f"--filter: {exc}") from None
+
+
+def load_calibration(path: str) -> Any:
+    """``Calibration.load(path)``; anything wrong with the file becomes a DataError
+    naming it (exit 1)."""
+    from imu_tui.calibration import Calibration
+
+    try:
+        return Calibration.load(path)
+    except DataError:
+        raise
+    except FileNotFoundError:
+        raise DataError.at(path, None, "calibration file not found") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DataError.at(path, None, f"not a usable calibration: {exc}") from None
+
+
+@dataclass
+class EstimateChunk:
+    """The pipeline's output for one chunk (n rows; n may be 0 while it holds back).
+
+    Attributes:
+        t_s: (n,) sample times, s.
+        dt_s: (n,) the Δt the filters used, s (0 for the first sample of the stream).
+        a_mps2: (n, n_axes) acceleration after calibration, gravity and model-error bias.
+        v_meas: (n, n_axes) measured velocity (running integral of a_mps2), m/s.
+        filters: ``FilterOutput`` per filter label (x, lam, gain, nis, bias).
+        v_true: (n, n_axes) true velocity from truth columns, m/s, or None.
+        still: (n,) bool stillness mask (zupt model), or None.
+    """
+
+    t_s: np.ndarray
+    dt_s: np.ndarray
+    a_mps2: np.ndarray
+    v_meas: np.ndarray
+    filters: dict[str, Any]
+    v_true: np.ndarray | None = None
+    still: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+@dataclass
+class _Held:
+    """Samples held back until the vertical axis is decided."""
+
+    t_s: list[np.ndarray] = field(default_factory=list)
+    accel: list[np.ndarray] = field(default_factory=list)
+    v_true: list[np.ndarray | None] = field(default_factory=list)
+    gyro: list[np.ndarray | None] = field(default_factory=list)
+
+    def span_s(self) -> float:
+        if not self.t_s:
+            return 0.0
+        return float(self.t_s[-1][-1] - self.t_s[0][0]) if len(self.t_s[-1]) else 0.0
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        t = np.concatenate(self.t_s)
+        a = np.concatenate(self.accel)
+        vt = None if any(v is None for v in self.v_true) else np.concatenate(self.v_true)
+        g = None if any(w is None for w in self.gyro) else np.concatenate(self.gyro)
+        self.t_s, self.accel, self.v_true, self.gyro = [], [], [], []
+        return t, a, vt, g
+
+
+def find_vertical_axis(
+    accel_mps2: np.ndarray, gravity_mps2: float, tolerance: float = GRAVITY_TOLERANCE
+) -> tuple[int, float] | None:
+    """The vertical axis of a stretch of acceleration samples.
+
+    Args:
+        accel_mps2: (n, 3) specific force, m/s^2; a missing axis is all NaN.
+        gravity_mps2: gravity magnitude, m/s^2.
+        tolerance: relative band around g that the axis's |mean| must fall in.
+
+    Returns:
+        ``(axis index, sign)`` with sign = +1.0 when the axis points up (reads +g),
+        or None when no axis reads about ±g.
+    """
+    if accel_mps2.shape[0] == 0:
+        return None
+    present = ~np.all(np.isnan(accel_mps2), axis=0)
+    if not present.any():
+        return None
+    mean = np.full(3, 0.0)
+    mean[present] = np.nanmean(accel_mps2[:, present], axis=0)
+    best = int(np.argmax(np.abs(mean)))
+    if abs(abs(mean[best]) - gravity_mps2) <= tolerance * gravity_mps2:
+        return best, float(np.sign(mean[best]))
+    return None
+
+
+class VelocityIntegrator:
+    """Measured velocity: the trapezoidal running integral of acceleration, per axis.
+
+    ``Δt[k] = t[k] − t[k−1]`` (``Δt[0] = 0`` for the stream's first sample) and
+    ``v[k] = v[k−1] + ½ (a[k−1] + a[k]) Δt[k]`` with ``v[0] = 0``. State (the last
+    time, acceleration and velocity) carries over between calls, and the sum runs in
+    the same order however the stream is cut, so chunked and whole give equal bits.
+    """
+
+    def __init__(self, n_axes: int) -> None:
+        self.n_axes = n_axes
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the start: the next sample is the first (v = 0 there)."""
+        self._t_prev: float | None = None  # time of the last sample, s
+        self._a_prev = np.zeros(self.n_axes)  # its acceleration, m/s^2
+        self._v = np.zeros(self.n_axes)  # measured velocity there, m/s
+
+    def step(self, t_s: np.ndarray, a_mps2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Integrate one chunk.
+
+        Args:
+            t_s: (n,) strictly increasing sample times, s.
+            a_mps2: (n, n_axes) acceleration, m/s^2.
+
+        Returns:
+            ``(dt_s (n,), v_mps (n, n_axes))``.
+        """
+        n = t_s.shape[0]
+        dt = np.empty(n)
+        v = np.empty((n, self.n_axes))
+        if n == 0:
+            return dt, v
+        dt[0] = 0.0 if self._t_prev is None else t_s[0] - self._t_prev
+        dt[1:] = np.diff(t_s)
+        a_prev = np.vstack([self._a_prev[None, :], a_mps2[:-1]])
+        if self._t_prev is None:
+            a_prev[0] = a_mps2[0]
+        incr = 0.5 * (a_prev + a_mps2) * dt[:, None]  # ½ (a[k−1] + a[k]) Δt[k], m/s
+        # the carried velocity goes first, so the sum runs in stream order
+        v = np.cumsum(np.vstack([self._v[None, :], incr]), axis=0)[1:]
+        self._t_prev = float(t_s[-1])
+        self._a_prev = a_mps2[-1].copy()
+        self._v = v[-1].copy()
+        return dt, v
+
+
+class Pipeline:
+    """Samples -> measured velocity -> the filter bank; streaming (see the module doc)."""
+
+    def __init__(self, config: PipelineConfig) -> None:
+        from imu_tui.estimation import FilterBank
+
+        self.config = config
+        self.bank = FilterBank(config.model, config.filters)
+        self._cols = np.array([AXES.index(a) for a in config.axes])
+        self.warnings: list[str] = []
+        self.reset()
+
+    # -- state -----------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget everything: filters, integrator, vertical axis (TUI "reset")."""
+        self.bank.reset()
+        self.integrator = VelocityIntegrator(len(self.config.axes))
+        self._held = _Held()
+        self._decided = False
+        self.vertical: tuple[int, float] | None = None  # (axis index, sign) once decided
+        self._gravity = np.zeros(3)  # subtracted from every sample, m/s^2
+
+    @property
+    def vertical_axis(self) -> str | None:
+        """``"+z"``, ``"-x"``, ... once decided; None when no axis read ±g."""
+        if self.vertical is None:
+            return None
+        axis, sign = self.vertical
+        return ("+" if sign > 0 else "-") + AXES[axis]
+
+    # -- processing --------------------------------------------------------------
+    def process(self, chunk: Any) -> EstimateChunk:
+        """Run one chunk through the pipeline (see the module doc for the steps).
+
+        Args:
+            chunk: has ``t_s`` (n,) s and ``accel_mps2`` (n, 3) m/s^2 (NaN for a
+                missing axis); optional ``vel_true_mps`` (n, 3) and ``gyro_radps`` (n, 3).
+
+        Returns:
+            The estimates for the samples released by this call (fewer than n rows
+            while the first second is held back, more when it is released).
+        """
+        t = np.asarray(chunk.t_s, dtype=float)
+        a = np.asarray(chunk.accel_mps2, dtype=float)
+        if self.config.calibration is not None and len(t):
+            a = self._calibrate(a)
+        v_true = getattr(chunk, "vel_true_mps", None)
+        gyro = getattr(chunk, "gyro_radps", None)
+        if self._decided:
+            return self._run(t, a, v_true, gyro)
+        self._held.t_s.append(t)
+        self._held.accel.append(a)
+        self._held.v_true.append(None if v_true is None else np.asarray(v_true, dtype=float))
+        self._held.gyro.append(None if gyro is None else np.asarray(gyro, dtype=float))
+        if self._held.span_s() < self.config.gravity_window_s:
+            return self._empty()
+        return self._release()
+
+    def flush(self) -> EstimateChunk:
+        """Release what is held back (a stream shorter than the gravity window)."""
+        if self._decided or not self._held.t_s:
+            return self._empty()
+        return self._release()
+
+    def _calibrate(self, a: np.ndarray) -> np.ndarray:
+        if np.isnan(a).any():
+            missing = ",".join(AXES[i] for i in np.flatnonzero(np.isnan(a).any(axis=0)))
+            raise DataError(f"--calibration needs x, y and z acceleration; missing: {missing}")
+        return np.asarray(self.config.calibration.apply(a), dtype=float)
+
+    def _release(self) -> EstimateChunk:
+        t, a, v_true, gyro = self._held.take()
+        window = t < t[0] + self.config.gravity_window_s
+        self.vertical = find_vertical_axis(a[window], self.config.gravity_mps2)
+        if self.vertical is None:
+            self.warnings.append(
+                f"no axis reads about ±{self.config.gravity_mps2:g} m/s^2 over the first "
+                f"{self.config.gravity_window_s:g} s: gravity not removed"
+            )
+        else:
+            axis, sign = self.vertical
+            self._gravity[axis] = sign * self.config.gravity_mps2
+        self._decided = True
+        return self._run(t, a, v_true, gyro)
+
+    def _run(
+        self,
+        t: np.ndarray,
+        a_full: np.ndarray,
+        v_true: np.ndarray | None,
+        gyro: np.ndarray | None,
+    ) -> EstimateChunk:
+        n = t.shape[0]
+        if n == 0:
+            return self._empty()
+        a = a_full[:, self._cols] - self._gravity[self._cols] + self.config.bias_mps2
+        if np.isnan(a).all(axis=0).any():
+            missing = [
+                ax for ax, bad in zip(self.config.axes, np.isnan(a).all(axis=0), strict=True) if bad
+            ]
+            raise DataError(f"no acceleration for axis {','.join(missing)} (see --axes)")
+        dt, v = self.integrator.step(t, a)
+        still = self._stillness(t, a, gyro)
+        u = a if self.config.model.name == "zupt" else None
+        outputs = self.bank.process(dt, v, u=u, has_meas=still)
+        vt = None if v_true is None else np.asarray(v_true, dtype=float)[:, self._cols]
+        return EstimateChunk(
+            t_s=t, dt_s=dt, a_mps2=a, v_meas=v, filters=outputs, v_true=vt, still=still
+        )
+
+    def _stillness(
+        self, t: np.ndarray, a: np.ndarray, gyro: np.ndarray | None
+    ) -> np.ndarray | None:
+        """Stillness mask (n,) for the zero-velocity model; None for the other models.
+
+        The zero-velocity engineer plugs the detector in here (``--model zupt``).
+        """
+        return None
+
+    def _empty(self) -> EstimateChunk:
+        k = len(self.config.axes)
+        return EstimateChunk(
+            t_s=np.empty(0),
+            dt_s=np.empty(0),
+            a_mps2=np.empty((0, k)),
+            v_meas=np.empty((0, k)),
+            filters={},
+            v_true=None,
+            still=None,
+        )
