@@ -1,0 +1,18 @@
+"""Calibration and noise characterisation (numpy only).
+
+``Calibration`` is the frozen, versioned value (``a = matrix · (a_raw_si − bias)``);
+``fit_bias_only`` / ``fit_six_position`` / ``fit_full`` build one from static pose
+means; ``detect_static_segments`` finds the poses in a capture; ``allan_deviation``
+and ``identify_noise`` characterise a static capture's noise.
+"""
+
+from imu_tui.calibration.fit import fit_bias_only, fit_full, fit_six_position
+from imu_tui.calibration.model import FORMAT_VERSION, Calibration
+
+__all__ = [
+    "FORMAT_VERSION",
+    "Calibration",
+    "fit_bias_only",
+    "fit_full",
+    "fit_six_position",
+]

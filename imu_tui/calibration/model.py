@@ -1,0 +1,223 @@
+"""The accelerometer calibration as a value: bias, matrix, units, format version.
+
+A calibration maps a reading in SI units (after the sensor profile) to the
+calibrated specific force::
+
+    a = M · (a_raw_si − b)          a, a_raw_si: (n, 3) m/s^2; b: (3,) m/s^2; M: (3, 3)
+
+``M`` is diagonal (1/scale per axis) for ``bias-only`` (identity) and
+``six-position`` fits, and upper triangular (misalignment × scale) for ``full``.
+The JSON form is the outside contract (interfaces.md, "Calibration file");
+a file of a newer format version or other units is refused with a DataError.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imu_tui.errors import DataError
+
+FORMAT_VERSION = 1
+UNITS = "m/s^2"
+KINDS = ("bias-only", "six-position", "full")
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
+_REQUIRED = ("format_version", "kind", "units", "bias", "matrix")
+
+
+def _now_iso() -> str:
+    return datetime.now(UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Frozen accelerometer calibration ``a = matrix · (a_raw_si − bias)``.
+
+    Attributes:
+        kind: ``bias-only`` | ``six-position`` | ``full``.
+        bias: (3,) m/s^2, subtracted from the SI reading.
+        matrix: (3, 3) dimensionless, rows as nested tuples.
+        gravity_mps2: gravity magnitude the fit assumed, m/s^2.
+        residual_rms_mps2: RMS over poses of ``|a| − g`` after calibration, m/s^2.
+        orientations: number of distinct static orientations used.
+        created: ISO 8601 UTC time of the fit.
+        source_files: the captures the fit came from.
+        units: always ``"m/s^2"`` (the only unit this version writes or accepts).
+        format_version: JSON format version (1).
+    """
+
+    kind: str
+    bias: tuple[float, float, float]
+    matrix: tuple[tuple[float, float, float], ...]
+    gravity_mps2: float = STANDARD_GRAVITY
+    residual_rms_mps2: float = 0.0
+    orientations: int = 0
+    created: str = field(default_factory=_now_iso)
+    source_files: tuple[str, ...] = ()
+    units: str = UNITS
+    format_version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
+        b = np.asarray(self.bias, dtype=float)
+        m = np.asarray(self.matrix, dtype=float)
+        if b.shape != (3,) or not np.all(np.isfinite(b)):
+            raise ValueError(f"bias must be 3 finite numbers, got {self.bias!r}")
+        if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+            raise ValueError(f"matrix must be 3x3 finite numbers, got {self.matrix!r}")
+        if abs(np.linalg.det(m)) < 1e-6:
+            raise ValueError("matrix must be invertible (|det| >= 1e-6)")
+        if not self.gravity_mps2 > 0:
+            raise ValueError(f"gravity_mps2 must be > 0, got {self.gravity_mps2}")
+        # normalise to plain floats in tuples so equality and hashing work
+        object.__setattr__(self, "bias", tuple(float(v) for v in b))
+        object.__setattr__(self, "matrix", tuple(tuple(float(v) for v in row) for row in m))
+        object.__setattr__(self, "source_files", tuple(str(s) for s in self.source_files))
+
+    # --- construction -------------------------------------------------------------
+    @classmethod
+    def identity(cls, gravity_mps2: float = STANDARD_GRAVITY) -> Calibration:
+        """No correction (bias 0, identity matrix)."""
+        return cls(
+            kind="bias-only", bias=(0.0, 0.0, 0.0), matrix=np.eye(3), gravity_mps2=gravity_mps2
+        )
+
+    @property
+    def bias_array(self) -> np.ndarray:
+        """Bias as a (3,) float array, m/s^2."""
+        return np.array(self.bias)
+
+    @property
+    def matrix_array(self) -> np.ndarray:
+        """Matrix as a (3, 3) float array."""
+        return np.array(self.matrix)
+
+    # --- use ----------------------------------------------------------------------
+    def apply(self, accel_mps2: np.ndarray) -> np.ndarray:
+        """Calibrate readings: ``a = M (a_raw − b)``.
+
+        Args:
+            accel_mps2: (n, 3) or (3,) SI readings, m/s^2 (NaN passes through as NaN).
+        Returns:
+            Calibrated specific force, same shape, m/s^2.
+        """
+        a = np.asarray(accel_mps2, dtype=float)
+        if a.shape[-1:] != (3,):
+            raise ValueError(f"accel_mps2 must have 3 columns (x, y, z), got shape {a.shape}")
+        return (a - self.bias_array) @ self.matrix_array.T
+
+    def invert(self, accel_mps2: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`apply`: calibrated m/s^2 (n, 3) -> raw SI reading (n, 3)."""
+        a = np.asarray(accel_mps2, dtype=float)
+        return a @ np.linalg.inv(self.matrix_array).T + self.bias_array
+
+    def residuals(self, pose_means_mps2: np.ndarray) -> np.ndarray:
+        """Per-pose residual ``|apply(m_k)| − g`` (k,), m/s^2, for pose means (k, 3)."""
+        m = np.atleast_2d(np.asarray(pose_means_mps2, dtype=float))
+        return np.linalg.norm(self.apply(m), axis=1) - self.gravity_mps2
+
+    # --- JSON ---------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The contract's JSON object (plain lists and numbers)."""
+        return {
+            "format_version": self.format_version,
+            "kind": self.kind,
+            "units": self.units,
+            "gravity_mps2": self.gravity_mps2,
+            "bias": list(self.bias),
+            "matrix": [list(row) for row in self.matrix],
+            "residual_rms_mps2": self.residual_rms_mps2,
+            "orientations": self.orientations,
+            "created": self.created,
+            "source_files": list(self.source_files),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str = "calibration") -> Calibration:
+        """Build from the JSON object; DataError (naming ``where``) when it does not fit.
+
+        Refuses a newer ``format_version`` than this program writes and any
+        ``units`` other than ``m/s^2``.
+        """
+        if not isinstance(d, dict):
+            raise DataError.at(where, None, "calibration must be a JSON object")
+        missing = [k for k in _REQUIRED if k not in d]
+        if missing:
+            raise DataError.at(where, None, f"calibration lacks {', '.join(missing)}")
+        version = d["format_version"]
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise DataError.at(where, None, f"format_version must be an integer >= 1: {version!r}")
+        if version > FORMAT_VERSION:
+            raise DataError.at(
+                where,
+                None,
+                f"calibration format_version {version} is newer than this imu-tui reads "
+                f"({FORMAT_VERSION}); upgrade imu-tui",
+            )
+        if d["units"] != UNITS:
+            raise DataError.at(
+                where, None, f"calibration units {d['units']!r}; this imu-tui works in {UNITS!r}"
+            )
+        try:
+            return cls(
+                kind=d["kind"],
+                bias=tuple(d["bias"]),
+                matrix=tuple(tuple(r) for r in d["matrix"]),
+                gravity_mps2=float(d.get("gravity_mps2", STANDARD_GRAVITY)),
+                residual_rms_mps2=float(d.get("residual_rms_mps2", 0.0) or 0.0),
+                orientations=int(d.get("orientations", 0) or 0),
+                created=str(d.get("created", "")),
+                source_files=tuple(d.get("source_files", ()) or ()),
+                units=d["units"],
+                format_version=version,
+            )
+        except (TypeError, ValueError) as exc:
+            raise DataError.at(where, None, f"bad calibration: {exc}") from None
+
+    def to_json(self) -> str:
+        """Indented JSON text (floats at full precision, so a round trip is exact)."""
+        return json.dumps(self.to_dict(), indent=2) + "\n"
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the JSON file atomically (temporary file + rename: never half a file)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(self.to_json(), encoding="utf-8")
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Calibration:
+        """Read a calibration file; DataError ``file: what`` when it cannot be used."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise DataError.at(str(path), None, "calibration file not found") from None
+        except UnicodeDecodeError:
+            raise DataError.at(str(path), None, "calibration file is not UTF-8 text") from None
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise DataError.at(str(path), exc.lineno, f"not valid JSON: {exc.msg}") from None
+        return cls.from_dict(d, where=str(path))
+
+    def describe(self) -> str:
+        """A few human-readable lines: kind, bias, matrix, residual."""
+        b = ", ".join(f"{v:+.5f}" for v in self.bias)
+        rows = "\n".join("    [" + ", ".join(f"{v:+.6f}" for v in r) + "]" for r in self.matrix)
+        rms = self.residual_rms_mps2
+        return (
+            f"kind: {self.kind}   orientations: {self.orientations}   "
+            f"gravity: {self.gravity_mps2:.5f} m/s^2\n"
+            f"bias (m/s^2): [{b}]\n"
+            f"matrix:\n{rows}\n"
+            f"residual rms: {rms:.5f} m/s^2 ({rms / STANDARD_GRAVITY * 1e3:.3f} mg)"
+        )
