@@ -1,0 +1,277 @@
+"""Recording CSV writer (the contract of interfaces.md "Recordings") + its sidecar.
+
+One header row, then one row per sample::
+
+    t_s,seq,ax_raw,ay_raw,az_raw,gx_raw,gy_raw,gz_raw,ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps
+    [,ax_true_mps2,ay_true_mps2,az_true_mps2,vx_true_mps,vy_true_mps,vz_true_mps]
+
+Number formats: ``t_s`` with ``%.6f`` (µs), ``seq`` and integer raw counts with
+``%d``, every other float with ``%.9g`` (nine significant digits: a value
+computed from counts reads back to the same count; a NaN gyro of a profile
+without a gyro is written as ``nan``). Rows are formatted a block at a time
+with one C-level ``%`` over the whole block, never cell by cell in Python.
+
+Crash safety: with ``flush_interval_s`` (default 0.5 s) a background thread
+flushes the buffer to the OS and fsyncs it whenever rows have waited that
+long, so a ``kill -9`` of the writing process loses at most the last
+half second of rows (the last line may be cut; the reader drops it with a
+warning). ``atomic=True`` instead writes to a temporary name and renames the
+file (and writes the sidecar) only at :meth:`close`, so an interrupted run
+leaves nothing that looks complete.
+
+The sidecar ``FILE.meta.json`` holds ``format_version``, ``tool_version``,
+``sensor``, ``port``, ``baud``, ``start_utc`` (ISO 8601 UTC), ``calibration``
+(a dict or null), anything else passed in ``meta``, and after ``close()``
+``samples`` (rows written).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imu_tui import __version__
+
+FORMAT_VERSION = 1
+
+RECORDING_COLUMNS: tuple[str, ...] = (
+    "t_s",
+    "seq",
+    "ax_raw",
+    "ay_raw",
+    "az_raw",
+    "gx_raw",
+    "gy_raw",
+    "gz_raw",
+    "ax_mps2",
+    "ay_mps2",
+    "az_mps2",
+    "gx_radps",
+    "gy_radps",
+    "gz_radps",
+)
+TRUTH_COLUMNS: tuple[str, ...] = (
+    "ax_true_mps2",
+    "ay_true_mps2",
+    "az_true_mps2",
+    "vx_true_mps",
+    "vy_true_mps",
+    "vz_true_mps",
+)
+
+_BLOCK_ROWS = 8192  # rows formatted per '%' call (bounds the temporary Python tuple)
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """``FILE`` -> ``FILE.meta.json``."""
+    p = Path(path)
+    return p.with_name(p.name + ".meta.json")
+
+
+def utc_now_iso() -> str:
+    """Current time as ISO 8601 UTC, e.g. ``2026-12-14T22:30:00.123456+00:00``."""
+    return _dt.datetime.now(_dt.UTC).isoformat()
+
+
+def _write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=2, sort_keys=False, allow_nan=False)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _col(a: Any, n: int, width: int, name: str) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.shape != ((n,) if width == 1 else (n, width)):
+        want = f"({n},)" if width == 1 else f"({n}, {width})"
+        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    return arr
+
+
+class RecordingWriter:
+    """Writes a recording CSV (+ sidecar) block by block.
+
+    Args:
+        path: the CSV to write (the sidecar is ``path + ".meta.json"``).
+        meta: sidecar entries (``sensor``, ``port``, ``baud``, ``calibration``, ...);
+            missing contract keys are filled (None, ``start_utc`` = now).
+        truth: also write the six ``TRUTH_COLUMNS``.
+        flush_interval_s: flush + fsync rows that have waited this long (s);
+            None: only at close.
+        atomic: write to a temporary name, rename (and write the sidecar) at close.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        meta: dict | None = None,
+        truth: bool = False,
+        flush_interval_s: float | None = 0.5,
+        atomic: bool = False,
+    ):
+        if flush_interval_s is not None and not flush_interval_s > 0:
+            raise ValueError(f"flush_interval_s must be > 0 s or None, got {flush_interval_s!r}")
+        self.path = Path(path)
+        self.truth = bool(truth)
+        self.atomic = bool(atomic)
+        self.columns = RECORDING_COLUMNS + (TRUTH_COLUMNS if truth else ())
+        self.meta: dict[str, Any] = {
+            "format_version": FORMAT_VERSION,
+            "tool_version": __version__,
+            "sensor": None,
+            "port": None,
+            "baud": None,
+            "start_utc": utc_now_iso(),
+            "calibration": None,
+        }
+        self.meta.update(meta or {})
+        self.meta["format_version"] = FORMAT_VERSION
+        self.meta["columns"] = list(self.columns)
+        self.samples = 0
+        self._closed = False
+        self._target = self.path
+        self._file_path = (
+            self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}") if atomic else self.path
+        )
+        self._f = open(self._file_path, "w", encoding="ascii", newline="\n")
+        self._lock = threading.Lock()
+        self._dirty_since: float | None = None
+        self._f.write(",".join(self.columns) + "\n")
+        if not atomic:
+            _write_json_atomic(sidecar_path(self.path), self.meta)
+        self._interval = flush_interval_s
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        if flush_interval_s is not None:
+            self._sync()  # header on disk at once
+            self._thread = threading.Thread(
+                target=self._flusher, name="recording-flush", daemon=True
+            )
+            self._thread.start()
+
+    # -- crash safety -------------------------------------------------------
+    def _sync(self) -> None:
+        with self._lock:
+            if self._f.closed:
+                return
+            self._f.flush()
+            self._dirty_since = None
+            fd = self._f.fileno()
+        try:
+            os.fsync(fd)
+        except OSError:  # closed meanwhile, or a file system without fsync
+            pass
+
+    def _flusher(self) -> None:
+        assert self._interval is not None
+        tick = min(0.05, self._interval / 5)
+        while not self._stop.wait(tick):
+            since = self._dirty_since
+            if since is not None and time.monotonic() - since >= self._interval - tick:
+                self._sync()
+
+    def flush(self) -> None:
+        """Flush and fsync now."""
+        self._sync()
+
+    # -- rows ---------------------------------------------------------------
+    def write(
+        self,
+        t_s: np.ndarray,
+        seq: np.ndarray,
+        accel_raw: np.ndarray,
+        gyro_raw: np.ndarray,
+        accel_mps2: np.ndarray,
+        gyro_radps: np.ndarray,
+        truth: np.ndarray | None = None,
+    ) -> None:
+        """Append n rows. Shapes: t_s (n,) s, seq (n,) int, accel_raw / gyro_raw (n, 3)
+        counts, accel_mps2 (n, 3) m/s^2, gyro_radps (n, 3) rad/s, truth (n, 6)
+        (ax..az_true_mps2, vx..vz_true_mps) when the writer has truth columns."""
+        if self._closed:
+            raise ValueError("write() on a closed RecordingWriter")
+        t = np.asarray(t_s, dtype=float)
+        if t.ndim != 1:
+            raise ValueError(f"t_s must have shape (n,), got {t.shape}")
+        n = t.shape[0]
+        if n == 0:
+            return
+        parts = [
+            t[:, None],
+            _col(seq, n, 1, "seq")[:, None],
+            _col(accel_raw, n, 3, "accel_raw"),
+            _col(gyro_raw, n, 3, "gyro_raw"),
+            _col(accel_mps2, n, 3, "accel_mps2"),
+            _col(gyro_radps, n, 3, "gyro_radps"),
+        ]
+        if self.truth:
+            if truth is None:
+                raise ValueError("truth (n, 6) is required: the writer has truth columns")
+            parts.append(_col(truth, n, 6, "truth"))
+        elif truth is not None:
+            raise ValueError("truth given but the writer was opened with truth=False")
+        raw_fmt = "%d" if parts[2].dtype.kind in "iub" and parts[3].dtype.kind in "iub" else "%.9g"
+        fmts = ["%.6f", "%d"] + [raw_fmt] * 6 + ["%.9g"] * (len(self.columns) - 8)
+        row = ",".join(fmts) + "\n"
+        block = np.hstack([p.astype(float, copy=False) for p in parts])
+        for lo in range(0, n, _BLOCK_ROWS):
+            sub = block[lo : lo + _BLOCK_ROWS]
+            text = (row * sub.shape[0]) % tuple(sub.ravel().tolist())
+            with self._lock:
+                self._f.write(text)
+                if self._dirty_since is None:
+                    self._dirty_since = time.monotonic()
+        self.samples += n
+
+    # -- end ----------------------------------------------------------------
+    def close(self) -> None:
+        """Flush, fsync, (rename,) and write the final sidecar. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        with self._lock:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+        if self.atomic:
+            os.replace(self._file_path, self._target)
+        self.meta["samples"] = self.samples
+        _write_json_atomic(sidecar_path(self._target), self.meta)
+
+    def abort(self) -> None:
+        """Stop writing; an atomic writer removes its temporary file."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        with self._lock:
+            self._f.close()
+        if self.atomic:
+            try:
+                os.unlink(self._file_path)
+            except FileNotFoundError:
+                pass
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and self.atomic:
+            self.abort()
+        else:
+            self.close()
