@@ -7,15 +7,16 @@ from a serial source; both carry ``t_s`` (n,) and ``accel_mps2`` (n, 3))::
     a_cal         = calibration.apply(a_si)                    (when --calibration is given)
     a             = a_cal - s g e_up                           (gravity off the vertical axis)
     a_err         = a + bias                                   (--model-error bias=..., m/s^2)
-    Δt[k]         = t[k] - t[k-1],   Δt[0] = 0 for the first sample of the stream
+    Δt[k]         = t[k] - t[k-1],   Δt[0] = 0 for the integral (t[1] - t[0] for the filters)
     v_meas[k]     = v_meas[k-1] + ½ (a_err[k-1] + a_err[k]) Δt[k],   v_meas[0] = 0
     estimates     = FilterBank.process(Δt, v_meas)             (the chosen filters)
 
 Measured velocity is the trapezoidal running integral of acceleration per
 axis, starting at 0 m/s at the first sample (the recording starts from rest
-or from the reference the user cares about). The first sample's Δt is 0, so
-the filters' first step is a pure measurement update of the prior (x0 = 0,
-P0 = --p0).
+or from the reference the user cares about). The integrator's first Δt is 0;
+the filters need Δt > 0, so their first step predicts over the first sample
+interval ``t[1] − t[0]`` from the prior (x0 = 0, P0 = --p0) and then updates
+with v_meas[0] = 0.
 
 The vertical axis: over the first ``gravity_window_s`` seconds (1 s) of the
 stream, the mean of each acceleration axis present is taken; the axis with
@@ -182,7 +183,7 @@ class EstimateChunk:
 
     Attributes:
         t_s: (n,) sample times, s.
-        dt_s: (n,) the Δt the filters used, s (0 for the first sample of the stream).
+        dt_s: (n,) the Δt the filters used, s (the first sample of the stream: t[1] − t[0]).
         a_mps2: (n, n_axes) acceleration after calibration, gravity and model-error bias.
         v_meas: (n, n_axes) measured velocity (running integral of a_mps2), m/s.
         filters: ``FilterOutput`` per filter label (x, lam, gain, nis, bias).
@@ -270,6 +271,11 @@ class VelocityIntegrator:
         self._t_prev: float | None = None  # time of the last sample, s
         self._a_prev = np.zeros(self.n_axes)  # its acceleration, m/s^2
         self._v = np.zeros(self.n_axes)  # measured velocity there, m/s
+
+    @property
+    def at_start(self) -> bool:
+        """True until the first sample has been integrated."""
+        return self._t_prev is None
 
     def step(self, t_s: np.ndarray, a_mps2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Integrate one chunk.
@@ -401,7 +407,14 @@ class Pipeline:
                 ax for ax, bad in zip(self.config.axes, np.isnan(a).all(axis=0), strict=True) if bad
             ]
             raise DataError(f"no acceleration for axis {','.join(missing)} (see --axes)")
+        first = self.integrator.at_start
         dt, v = self.integrator.step(t, a)
+        if first:
+            # the filters need Δt > 0: their first prediction spans the first interval
+            if n < 2:
+                raise DataError("a single sample: at least two are needed to take time steps")
+            dt = dt.copy()
+            dt[0] = dt[1]
         still = self._stillness(t, a, gyro)
         u = a if self.config.model.name == "zupt" else None
         outputs = self.bank.process(dt, v, u=u, has_meas=still)

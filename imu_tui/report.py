@@ -37,9 +37,19 @@ class _Sums:
 
 
 def _add(total: np.ndarray, count: np.ndarray, values: np.ndarray) -> None:
-    ok = ~np.isnan(values)
-    total += np.where(ok, values, 0.0).sum(axis=0)
-    count += ok.sum(axis=0)
+    """total += column sums of values (n, k), count += non-NaN rows per column."""
+    if np.isnan(values).any():
+        ok = ~np.isnan(values)
+        values = np.where(ok, values, 0.0)
+        count += ok.sum(axis=0)
+    else:
+        count += values.shape[0]
+    total += np.ones(values.shape[0]) @ values  # BLAS: far faster than sum(axis=0)
+
+
+def _column_max(values: np.ndarray) -> np.ndarray:
+    """NaN-ignoring max of each column of values (n, k); -inf for an all-NaN column."""
+    return np.array([np.nanmax(c) if not np.isnan(c).all() else -np.inf for c in values.T])
 
 
 class Metrics:
@@ -74,8 +84,7 @@ class Metrics:
             _add(s.nis, s.n_nis, np.asarray(out.nis, dtype=float))
             lam = np.asarray(out.lam, dtype=float)
             _add(s.lam, s.n_lam, lam)
-            if not np.isnan(lam).all():
-                s.lam_max = np.fmax(s.lam_max, np.nanmax(lam, axis=0))
+            s.lam_max = np.fmax(s.lam_max, _column_max(lam))
 
     @property
     def duration_s(self) -> float:
