@@ -1,0 +1,537 @@
+"""The imu-tui Textual app: connection, calibration and filter panels, live plots.
+
+Data flow (one direction, threads talk only through messages)::
+
+    Source (serial / demo / replay) --reader thread (Feeder)--> Engine (Pipeline)
+        --> Recorder (CSV) --> DataBatch message (~every 50 ms) --> RingTable
+        --> timer (≤ 10 Hz) --> LivePlots.redraw (decimated to the plot width)
+
+``run(args)`` is the ``imu-tui`` TUI mode (no mode flag, ``--port``, ``--demo``,
+``--replay``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from textual import on
+from textual.app import App, ComposeResult, SystemCommand
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.css.query import NoMatches
+from textual.screen import Screen
+from textual.widgets import Button, Checkbox, Footer, Input, Select, TabbedContent, TabPane
+
+from imu_tui.errors import DataError, UsageError
+from imu_tui.tui.buffers import RingTable
+from imu_tui.tui.capture import StaticCapture
+from imu_tui.tui.engine import FILTERS, MODEL_ERRORS, Engine, FilterSettings, series_names
+from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
+from imu_tui.tui.recorder import Recorder
+from imu_tui.tui.screens.help import HelpScreen
+from imu_tui.tui.screens.wizard import WizardScreen
+from imu_tui.tui.session import Feeder
+from imu_tui.tui.sources import make_source
+from imu_tui.tui.widgets.calibration import CalibrationPanel
+from imu_tui.tui.widgets.connection import ConnectionPanel
+from imu_tui.tui.widgets.filters import WINDOWS_S, FilterPanel
+from imu_tui.tui.widgets.plots import LivePlots
+from imu_tui.tui.widgets.status import StatusBar, link_text
+
+USER_ERRORS = (DataError, UsageError, ValueError, OSError)
+
+
+class ImuApp(App[int]):
+    """The TUI.
+
+    Args:
+        args: the parsed command line (``imu_tui.cli.build_parser``).
+        connect: connect at start to what ``args`` names (``--port``/``--demo``/``--replay``).
+        redraw_hz: plot redraw rate, Hz (≤ 10).
+        recordings: folder for the record key.
+        list_ports: function returning the serial ports (default pyserial's list).
+    """
+
+    CSS_PATH = "app.tcss"
+    TITLE = "imu-tui"
+    HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (60, "-normal"), (110, "-wide")]
+    VERTICAL_BREAKPOINTS = [(0, "-short"), (18, "-tall")]
+    BINDINGS = [
+        Binding("c", "connect", "connect"),
+        Binding("r", "record", "record"),
+        Binding("b", "capture", "capture"),
+        Binding("w", "wizard", "wizard"),
+        Binding("f", "filters", "filters"),
+        Binding("e", "model_error", "model err"),
+        Binding("a", "axis", "axis"),
+        Binding("t", "window", "window", show=False),
+        Binding("z", "reset", "reset"),
+        Binding("p", "pause", "pause"),
+        Binding("question_mark,f1", "help", "help", key_display="?"),
+        Binding("q", "quit", "quit"),
+        Binding("escape", "unfocus", "leave field", show=False),
+        Binding("1", "tab('tab-link')", "link tab", show=False),
+        Binding("2", "tab('tab-cal')", "calib tab", show=False),
+        Binding("3", "tab('tab-filter')", "filter tab", show=False),
+    ]
+
+    def __init__(
+        self,
+        args: argparse.Namespace,
+        connect: bool = True,
+        redraw_hz: float = 5.0,
+        recordings: str | Path = "recordings",
+        list_ports: Any = None,
+    ):
+        super().__init__()
+        if not 0 < redraw_hz <= 10:
+            raise ValueError(f"redraw_hz must be in (0, 10] Hz, got {redraw_hz}")
+        self.args = args
+        self.engine = Engine(args)
+        self.settings = self.engine.settings
+        self.recorder = Recorder(recordings)
+        self.table = RingTable(series_names(FILTERS, self.engine.axes))
+        self.feeder: Feeder | None = None
+        self.source: Any = None
+        self.redraw_hz = redraw_hz
+        self.window_s = float(WINDOWS_S[0])
+        self.paused = False
+        self.samples_seen = 0  # samples that reached the UI (every DataBatch)
+        self.batches_seen = 0
+        self.redraws = 0
+        self.capture: StaticCapture | None = None
+        self.stats: Any = None
+        self._connect_at_start = connect
+        self._dirty = False
+        self._list_ports = list_ports
+        self._wizard: WizardScreen | None = None
+        self._last_state = ""
+
+    # -- layout --------------------------------------------------------------------
+    def compose(self) -> ComposeResult:
+        a = self.args
+        with Horizontal(id="main"):
+            with Vertical(id="side"):
+                with TabbedContent(id="tabs", initial="tab-link"):
+                    with TabPane("Link", id="tab-link"):
+                        yield ConnectionPanel(
+                            url=a.port or "", baud=a.baud, sensor=a.sensor, id="connection"
+                        )
+                    with TabPane("Calib", id="tab-cal"):
+                        yield CalibrationPanel(
+                            cal_path=a.calibration or "CAL.json", id="calibration"
+                        )
+                    with TabPane("Filter", id="tab-filter"):
+                        yield FilterPanel(self.settings, self.engine.axes, id="filters")
+            yield LivePlots(id="plots")
+        yield StatusBar(id="status")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.set_interval(1.0 / self.redraw_hz, self._tick)
+        self._refresh_ports()
+        self.query_one(CalibrationPanel).show(self.engine.calibration)
+        if self.engine.calibration is not None:
+            self.query_one("#cal-apply", Checkbox).value = self.engine.apply_calibration
+        if self.engine.error:
+            self._problem(self.engine.error)
+        if self._connect_at_start and (a := self.args) and (a.port or a.demo or a.replay):
+            self._start(make_source(a))
+        self._redraw()
+
+    # -- the source ----------------------------------------------------------------
+    def _start(self, source: Any) -> None:
+        if source is None:
+            return
+        self._stop()
+        self.source = source
+        self.table.clear()
+        self.engine.configure(self.settings)
+        self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
+        self.feeder.start()
+        self.query_one(ConnectionPanel).set_connected(True)
+        self._status(link=f"connecting {getattr(source, 'label', '')}".strip())
+
+    def _stop(self) -> None:
+        if self.feeder is not None:
+            self.feeder.stop(timeout=1.0)
+            self.feeder = None
+        self._set_connected(False)
+
+    def _set_connected(self, connected: bool) -> None:
+        try:
+            self.query_one(ConnectionPanel).set_connected(connected)
+        except NoMatches:  # shutting down
+            pass
+
+    @property
+    def connected(self) -> bool:
+        return self.feeder is not None and self.feeder.alive
+
+    def on_data_batch(self, msg: DataBatch) -> None:
+        n = int(msg.batch.t_s.shape[0])
+        self.samples_seen += n
+        self.batches_seen += 1
+        est = msg.estimates
+        if est is not None and msg.generation == self.engine.generation and len(est.t_s):
+            self.table.append(est.t_s, est.series)
+            self._dirty = True
+        if self.capture is not None:
+            self._feed_capture(msg.batch)
+        if self._wizard is not None:
+            self._wizard.feed(msg.batch.t_s, msg.batch.accel_mps2)
+
+    def on_source_status(self, msg: SourceStatus) -> None:
+        self.stats = msg.stats
+        state = getattr(msg.stats, "state", "")
+        label = getattr(self.source, "label", "")
+        text = link_text(msg.stats)
+        panel = self.query_one(ConnectionPanel)
+        panel.show_state(f"{label}\n{text}".strip())
+        panel.show_raw(msg.raw_lines)
+        rec = (
+            f"● REC {Path(msg.recording[0]).name} {msg.recording[1]} rows" if msg.recording else ""
+        )
+        if self._last_state == "lost" and state == "streaming":
+            self._problem("")
+        if state == "lost" and getattr(msg.stats, "last_error", None):
+            self._problem(f"link lost: {msg.stats.last_error}")
+        self._last_state = state
+        for m in msg.messages[-1:]:
+            self._status(extra=f"device: {m}")
+        self._status(link=text, recording=rec if msg.recording else self._saved_text())
+        if self.feeder is not None and not self.feeder.alive:
+            self._set_connected(False)
+
+    def on_source_problem(self, msg: SourceProblem) -> None:
+        self._problem(msg.text)
+        if msg.fatal:
+            self._set_connected(False)
+
+    # -- drawing -------------------------------------------------------------------
+    def _tick(self) -> None:
+        if self._dirty and not self.paused:
+            self._redraw()
+
+    def _redraw(self) -> None:
+        self._dirty = False
+        self.redraws += 1
+        s = self.settings
+        note = "" if s.error == "none" else f"[{MODEL_ERRORS[s.error]}]"
+        self.query_one(LivePlots).redraw(self.table, s.axis, s.filters, self.window_s, note)
+
+    def _status(self, **parts: str) -> None:
+        self.query_one(StatusBar).set(**parts)
+
+    def _problem(self, text: str) -> None:
+        self._status(problem=text)
+
+    def _saved_text(self) -> str:
+        if self.recorder.path is None:
+            return ""
+        return f"saved {self.recorder.path} ({self.recorder.rows} rows)"
+
+    # -- settings ------------------------------------------------------------------
+    def apply_settings(self, new: FilterSettings) -> bool:
+        """Use new filter settings (rebuild the pipeline if more than the axis changed)."""
+        old = self.settings
+        if new == old:
+            return True
+        if replace(new, axis=old.axis) != old:
+            try:
+                self.engine.configure(new)
+            except USER_ERRORS as exc:
+                self._problem(str(exc))
+                self.query_one(FilterPanel).show(old)
+                return False
+            self.table.clear()
+        self.settings = new
+        self.query_one(FilterPanel).show(new)
+        self._redraw()
+        return True
+
+    @on(Checkbox.Changed, "#filters Checkbox")
+    @on(Select.Changed, "#filters Select")
+    @on(Input.Submitted, "#filters Input")
+    def _filters_changed(self, event: Any) -> None:
+        panel = self.query_one(FilterPanel)
+        if getattr(event, "control", None) is not None and event.control.id == "window":
+            self.window_s = panel.window_s
+            self._redraw()
+            return
+        try:
+            new = panel.read(self.settings)
+        except ValueError as exc:
+            self._problem(str(exc))
+            return
+        self.apply_settings(new)
+
+    # -- actions (keys, buttons, command palette) ------------------------------------
+    def action_connect(self) -> None:
+        """Connect to the URL / port of the Link tab, or disconnect."""
+        if self.connected:
+            self._stop()
+            self._status(link="disconnected")
+            return
+        panel = self.query_one(ConnectionPanel)
+        url = panel.url or (
+            str(v) if (v := self.query_one("#ports", Select).value) != Select.BLANK else ""
+        )
+        if not url and not (self.args.demo or self.args.replay):
+            self._problem("no port: type a URL or pick a port in the Link tab")
+            return
+        try:
+            args = argparse.Namespace(**vars(self.args))
+            args.baud, args.sensor = panel.baud, panel.sensor
+            self._start(make_source(args, url=url or None))
+        except USER_ERRORS as exc:
+            self._problem(str(exc))
+
+    def action_record(self) -> None:
+        """Start or stop writing a recording."""
+        if self.recorder.active:
+            path, rows = self.recorder.stop()
+            self._status(recording=f"saved {path} ({rows} rows)")
+            return
+        if self.args.replay:
+            self._problem("recording is for live sources; this is a replay")
+            return
+        src = self.source
+        profile = getattr(src, "profile", None)
+        meta = {
+            "sensor": getattr(profile, "name", None) or self.args.sensor,
+            "port": getattr(src, "url", None) or getattr(src, "label", None),
+            "baud": self.args.baud,
+        }
+        cal = self.engine.calibration if self.engine.apply_calibration else None
+        self.recorder.calibration = cal
+        try:
+            path = self.recorder.start(meta)
+        except USER_ERRORS as exc:
+            self._problem(f"cannot record: {exc}")
+            return
+        self._status(recording=f"● REC {path.name} 0 rows")
+
+    def action_capture(self) -> None:
+        """Static bias capture (board still, seconds from the Calib tab)."""
+        seconds = self.query_one(CalibrationPanel).seconds
+        try:
+            self.capture = StaticCapture(seconds)
+        except ValueError as exc:
+            self._problem(str(exc))
+            return
+        self.query_one(CalibrationPanel).set_progress(0.0)
+        self._status(extra=f"capturing {seconds:g} s for the bias…")
+
+    def _feed_capture(self, batch: Any) -> None:
+        cap = self.capture
+        assert cap is not None
+        cap.feed(batch.t_s, batch.accel_mps2)
+        panel = self.query_one(CalibrationPanel)
+        panel.set_progress(cap.progress)
+        if not cap.done:
+            return
+        self.capture = None
+        try:
+            from imu_tui.tui.calfit import fit_bias
+
+            cal = fit_bias(cap.samples, gravity=self.args.gravity)
+        except USER_ERRORS as exc:
+            self._problem(str(exc))
+            return
+        self._use_calibration(cal, f"bias from {cap.samples.shape[0]} samples")
+
+    def _use_calibration(self, cal: Any, how: str) -> None:
+        self.engine.configure(self.settings, calibration=cal, apply_calibration=True)
+        self.table.clear()
+        self.query_one(CalibrationPanel).show(cal)
+        with self.prevent(Checkbox.Changed):
+            self.query_one("#cal-apply", Checkbox).value = True
+        self._status(extra=f"calibration: {how}")
+
+    def action_wizard(self) -> None:
+        """Open the six-position wizard."""
+        if self._wizard is not None:
+            return
+        self._wizard = WizardScreen(gravity=self.args.gravity)
+
+        def done(cal: Any) -> None:
+            self._wizard = None
+            if cal is not None:
+                self._use_calibration(cal, "six-position wizard")
+
+        self.push_screen(self._wizard, done)
+
+    def action_filters(self) -> None:
+        """Go to the filter panel."""
+        self.action_tab("tab-filter")
+        self.query_one("#use-kf", Checkbox).focus()
+
+    def action_tab(self, tab: str) -> None:
+        self.query_one(TabbedContent).active = tab
+
+    def action_model_error(self) -> None:
+        """Cycle the model error: none -> wrong Φ -> Q too small."""
+        keys = list(MODEL_ERRORS)
+        nxt = keys[(keys.index(self.settings.error) + 1) % len(keys)]
+        self.apply_settings(replace(self.settings, error=nxt))
+
+    def action_axis(self) -> None:
+        """Cycle the axis shown."""
+        axes = self.engine.axes
+        nxt = axes[(axes.index(self.settings.axis) + 1) % len(axes)]
+        self.apply_settings(replace(self.settings, axis=nxt))
+
+    def action_window(self) -> None:
+        """Cycle the plot window 10 / 30 / 120 s."""
+        i = WINDOWS_S.index(int(self.window_s)) if int(self.window_s) in WINDOWS_S else -1
+        self.window_s = float(WINDOWS_S[(i + 1) % len(WINDOWS_S)])
+        with self.prevent(Select.Changed):
+            self.query_one("#window", Select).value = int(self.window_s)
+        self._redraw()
+
+    def action_reset(self) -> None:
+        """Zero the velocities (restart the filters and the integration)."""
+        self.engine.reset()
+        self.table.clear()
+        self._redraw()
+        self._status(extra="velocities reset")
+
+    def action_pause(self) -> None:
+        """Pause/resume: the replay clock, or (live) the plots; data keeps flowing."""
+        self.paused = not self.paused
+        if self.source is not None and getattr(self.source, "can_pause", False):
+            self.source.set_paused(self.paused)
+        self._status(extra="paused" if self.paused else "")
+        if not self.paused:
+            self._redraw()
+
+    def action_help(self) -> None:
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen())
+
+    def action_unfocus(self) -> None:
+        self.set_focus(None)
+
+    async def action_quit(self) -> None:
+        self._release_resources()
+        self.exit(0)
+
+    def _release_resources(self) -> None:
+        self._stop()
+        if self.recorder.active:
+            self.recorder.stop()
+
+    def on_unmount(self) -> None:
+        self._release_resources()
+
+    # -- buttons -------------------------------------------------------------------
+    @on(Button.Pressed, "#connect")
+    def _b_connect(self) -> None:
+        self.action_connect()
+
+    @on(Button.Pressed, "#refresh-ports")
+    def _refresh_ports(self) -> None:
+        try:
+            if self._list_ports is not None:
+                ports = self._list_ports()
+            else:
+                from imu_tui.io.serial_source import list_ports
+
+                ports = list_ports()
+        except (ImportError, OSError) as exc:
+            self._problem(f"cannot list ports: {exc}")
+            return
+        self.query_one(ConnectionPanel).set_ports(list(ports))
+
+    @on(Button.Pressed, "#capture")
+    def _b_capture(self) -> None:
+        self.action_capture()
+
+    @on(Button.Pressed, "#wizard")
+    def _b_wizard(self) -> None:
+        self.action_wizard()
+
+    @on(Button.Pressed, "#reset")
+    def _b_reset(self) -> None:
+        self.action_reset()
+
+    @on(Button.Pressed, "#cal-save")
+    def _b_save(self) -> None:
+        cal = self.engine.calibration
+        path = self.query_one(CalibrationPanel).path
+        if cal is None:
+            self._problem("no calibration to save yet (capture, wizard or load)")
+            return
+        try:
+            cal.save(path)
+        except USER_ERRORS as exc:
+            self._problem(f"cannot save {path}: {exc}")
+            return
+        self._status(extra=f"saved {path}")
+
+    @on(Button.Pressed, "#cal-load")
+    def _b_load(self) -> None:
+        from imu_tui.pipeline import load_calibration
+
+        path = self.query_one(CalibrationPanel).path
+        try:
+            cal = load_calibration(path)
+        except USER_ERRORS as exc:
+            self._problem(str(exc))
+            return
+        self._use_calibration(cal, f"loaded {path}")
+
+    @on(Checkbox.Changed, "#cal-apply")
+    def _apply_changed(self, event: Checkbox.Changed) -> None:
+        if self.engine.calibration is None:
+            if event.value:
+                self._problem("no calibration to apply yet")
+                with self.prevent(Checkbox.Changed):
+                    event.checkbox.value = False
+            return
+        self.engine.configure(self.settings, apply_calibration=event.value)
+        self.table.clear()
+
+    # -- command palette -----------------------------------------------------------
+    def get_system_commands(self, screen: Screen) -> Any:
+        yield from super().get_system_commands(screen)
+        for name, title, help_text in (
+            ("connect", "Connect / disconnect", "the port or URL of the Link tab"),
+            ("record", "Record on / off", "recording CSV + .meta.json in recordings/"),
+            ("capture", "Capture bias", "bias-only calibration, board still"),
+            ("wizard", "Six-position wizard", "bias and scale from six poses"),
+            ("filters", "Filter panel", "filters, model, model error, q, r, c, λ cap"),
+            ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),
+            ("axis", "Cycle axis shown", "the plotted axis"),
+            ("window", "Cycle plot window", "10 / 30 / 120 s"),
+            ("reset", "Reset velocities", "zero the filters and the integration"),
+            ("pause", "Pause / resume", "replay clock, or the plots when live"),
+            ("help", "Keys and help", "what every key does"),
+        ):
+            yield SystemCommand(title, help_text, getattr(self, f"action_{name}"))
+        for f in FILTERS:
+            yield SystemCommand(
+                f"Toggle filter {f}", f"run {f} or not", lambda f=f: self._toggle_filter(f)
+            )
+
+    def _toggle_filter(self, f: str) -> None:
+        cur = self.settings.filters
+        new = tuple(x for x in FILTERS if (x in cur) != (x == f))
+        if new:
+            self.apply_settings(replace(self.settings, filters=new))
+
+
+def run(args: argparse.Namespace) -> int:
+    """The TUI mode: returns the exit code."""
+    if args.replay and not Path(args.replay).exists():
+        raise DataError.at(args.replay, None, "replay file not found")
+    if not math.isfinite(args.speed):
+        raise UsageError(f"--speed must be finite, got {args.speed}")
+    app = ImuApp(args)
+    code = app.run()
+    return int(code or 0)

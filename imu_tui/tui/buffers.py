@@ -1,0 +1,145 @@
+"""Bounded ring buffers for the live plots, and decimation to the plot width.
+
+The TUI keeps the last ``capacity`` samples of every plotted series in a
+:class:`RingTable` (fixed memory however long it runs) and, on each redraw,
+reduces the visible window to about two points per terminal column with
+:func:`decimate` (per-column min and max, so a spike of one sample still
+shows). Plain numpy; no textual here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DEFAULT_CAPACITY = 1 << 17  # rows; 131 s at 1000 Hz, enough for the 120 s window
+
+
+class RingTable:
+    """The last ``capacity`` rows of a time column and named float columns.
+
+    Storage is a linear array of ``2 * capacity`` rows; when it fills, the
+    newest ``capacity`` rows are copied to the front (amortised O(1) per row),
+    so the visible rows are always one contiguous view, no copy on read.
+
+    Args:
+        columns: names of the value columns (e.g. ``"v_meas_x"``, ``"v_kf_x"``).
+        capacity: rows kept (older rows are dropped).
+    """
+
+    def __init__(self, columns: list[str] | tuple[str, ...], capacity: int = DEFAULT_CAPACITY):
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.capacity = int(capacity)
+        self.columns: tuple[str, ...] = tuple(columns)
+        self._index = {name: i for i, name in enumerate(self.columns)}
+        self._t = np.empty(2 * self.capacity, dtype=np.float64)
+        self._v = np.full((2 * self.capacity, len(self.columns)), np.nan, dtype=np.float32)
+        self._end = 0  # rows used in the linear storage
+        self._start = 0  # first visible row
+        self.total = 0  # rows ever appended (for "samples shown")
+
+    def __len__(self) -> int:
+        return self._end - self._start
+
+    def clear(self) -> None:
+        """Forget every row (``total`` is kept)."""
+        self._start = self._end = 0
+
+    def append(self, t_s: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        """Append n rows.
+
+        Args:
+            t_s: (n,) times, seconds, increasing.
+            values: column name -> (n,) array; missing columns get NaN, unknown
+                names are ignored.
+        """
+        t_s = np.asarray(t_s, dtype=np.float64).reshape(-1)
+        n = t_s.shape[0]
+        if n == 0:
+            return
+        self.total += n
+        if n >= self.capacity:  # only the newest rows can fit
+            cut = n - self.capacity
+            t_s = t_s[cut:]
+            values = {k: np.asarray(v)[cut:] for k, v in values.items()}
+            n = self.capacity
+            self._start = self._end = 0
+        if self._end + n > 2 * self.capacity:
+            lo = max(self._start, self._end - (self.capacity - n))
+            keep = self._end - lo
+            self._t[:keep] = self._t[lo : self._end]
+            self._v[:keep] = self._v[lo : self._end]
+            self._start, self._end = 0, keep
+        a, b = self._end, self._end + n
+        self._t[a:b] = t_s
+        self._v[a:b] = np.nan
+        for name, col in values.items():
+            j = self._index.get(name)
+            if j is not None:
+                self._v[a:b, j] = np.asarray(col, dtype=np.float32).reshape(-1)
+        self._end = b
+        if self._end - self._start > self.capacity:
+            self._start = self._end - self.capacity
+
+    @property
+    def t(self) -> np.ndarray:
+        """(len,) times of the visible rows, seconds (a view)."""
+        return self._t[self._start : self._end]
+
+    def column(self, name: str) -> np.ndarray:
+        """(len,) values of one column (a view); KeyError for an unknown name."""
+        return self._v[self._start : self._end, self._index[name]]
+
+    def window(self, seconds: float) -> slice:
+        """Slice (into ``t`` / ``column``) of the rows in the last ``seconds``."""
+        t = self.t
+        if t.shape[0] == 0:
+            return slice(0, 0)
+        lo = int(np.searchsorted(t, t[-1] - seconds, side="left"))
+        return slice(lo, t.shape[0])
+
+
+def decimate(t: np.ndarray, y: np.ndarray, n_columns: int) -> tuple[np.ndarray, np.ndarray]:
+    """Reduce a series to at most ``2 * n_columns`` points: min and max per column.
+
+    The rows are split into ``n_columns`` equal groups by index; each group
+    gives its minimum and its maximum (in the order they occur), at the times
+    where they occur. NaN rows are ignored (a group of only NaN gives nothing).
+    Series no longer than ``2 * n_columns`` come back unchanged (minus NaN).
+
+    Args:
+        t: (n,) times, seconds.
+        y: (n,) values.
+        n_columns: plot width in terminal columns (>= 1).
+
+    Returns:
+        (t_out, y_out), each (m,) with m <= 2 * n_columns, float64.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    ok = np.isfinite(y)
+    if not ok.all():
+        t, y = t[ok], y[ok]
+    n = t.shape[0]
+    n_columns = max(1, int(n_columns))
+    if n <= 2 * n_columns:
+        return t, y
+    edges = np.linspace(0, n, n_columns + 1).astype(np.int64)
+    starts = edges[:-1]
+    lengths = np.diff(edges)
+    starts = starts[lengths > 0]
+    i_min = _arg_reduce(y, starts, np.minimum)
+    i_max = _arg_reduce(y, starts, np.maximum)
+    idx = np.sort(np.unique(np.concatenate([i_min, i_max])))
+    return t[idx], y[idx]
+
+
+def _arg_reduce(y: np.ndarray, starts: np.ndarray, op: np.ufunc) -> np.ndarray:
+    """Index of the first row in each group [starts[i], starts[i+1]) that equals op over it."""
+    best = op.reduceat(y, starts)
+    group = np.repeat(np.arange(starts.shape[0]), np.diff(np.append(starts, y.shape[0])))
+    hit = y == best[group]
+    # first hit per group: positions of hits, then the first per group id
+    pos = np.flatnonzero(hit)
+    first = np.unique(group[pos], return_index=True)[1]
+    return pos[first]

@@ -1,0 +1,238 @@
+"""The TUI's one door to the numbers: a thread-safe adapter over the pipeline.
+
+Every estimate the TUI shows comes from :class:`imu_tui.pipeline.Pipeline`,
+built by ``PipelineConfig.from_args`` from the same options ``--batch`` takes,
+so the live view and ``imu-tui --batch`` cannot differ. The filter panel edits a
+:class:`FilterSettings`; :meth:`Engine.configure` turns it into those options.
+
+Estimates come back as flat named series, with the column names of the
+``--batch --out`` CSV (``v_meas_x_mps``, ``v_kf_x_mps``, ``lambda_afkf1_x``,
+``nis_kf_x``, ...), so the plots and the estimates file speak the same names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import threading
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+FILTERS = ("kf", "ffkf", "afkf1", "afkf2")
+ADAPTIVE = ("ffkf", "afkf1", "afkf2")
+MODELS = ("velocity", "joint", "zupt")
+# model-error presets of the filter panel -> the --model-error spec
+MODEL_ERRORS: dict[str, str | None] = {
+    "none": None,
+    "phi": "phi=0.9",
+    "q": "q=1e-4",
+}
+MODEL_ERROR_LABELS = {"none": "none", "phi": "wrong Φ = 0.9", "q": "Q too small ×1e-4"}
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """What the filter panel sets (the same meaning as the CLI options).
+
+    Attributes:
+        filters: filters that run, from ``FILTERS``.
+        model: ``velocity`` | ``joint`` | ``zupt``.
+        error: model-error preset key of ``MODEL_ERRORS``.
+        q: white-acceleration variance per step, (m/s^2)^2.
+        r: measured-velocity noise variance, (m/s)^2.
+        fading: constant fading factor c >= 1 of ``ffkf``.
+        lambda_max: cap on λ.
+        axis: axis shown in the plots (one of the filtered axes).
+    """
+
+    filters: tuple[str, ...] = ("kf", "afkf1", "afkf2")
+    model: str = "velocity"
+    error: str = "none"
+    q: float = 1.0
+    r: float = 1e-4
+    fading: float = 1.02
+    lambda_max: float = 1e6
+    axis: str = "x"
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> FilterSettings:
+        """Start from the command line (``--filter``, ``--model``, ``--q`` ...)."""
+        filters = tuple(f.strip() for f in str(args.filter).split(",") if f.strip())
+        error = "none"
+        for key, spec in MODEL_ERRORS.items():
+            if spec is not None and spec == getattr(args, "model_error", None):
+                error = key
+        axes = axes_of(args)
+        return cls(
+            filters=filters,
+            model=args.model,
+            error=error,
+            q=float(args.q),
+            r=float(args.r),
+            fading=float(args.fading),
+            lambda_max=float(args.lambda_max),
+            axis=axes[0],
+        )
+
+    def to_args(self, base: argparse.Namespace) -> argparse.Namespace:
+        """A copy of ``base`` with these settings as CLI options (for PipelineConfig)."""
+        args = copy.copy(base)
+        args.filter = ",".join(self.filters)
+        args.model = self.model
+        custom = getattr(base, "model_error", None)
+        args.model_error = MODEL_ERRORS[self.error] if self.error != "custom" else custom
+        args.q, args.r = self.q, self.r
+        args.fading, args.lambda_max = self.fading, self.lambda_max
+        return args
+
+
+def axes_of(args: argparse.Namespace) -> tuple[str, ...]:
+    """The filtered axes from ``--axes`` (default x,y)."""
+    return tuple(a.strip() for a in str(getattr(args, "axes", "x,y")).split(",") if a.strip())
+
+
+@dataclass
+class Estimates:
+    """Pipeline output for one batch, as flat named series.
+
+    Attributes:
+        t_s: (n,) sample times, seconds.
+        series: column name (as in the ``--batch --out`` CSV) -> (n,) float array.
+        filters: labels of the filters that produced it.
+        axes: filtered axes.
+    """
+
+    t_s: np.ndarray
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    filters: tuple[str, ...] = ()
+    axes: tuple[str, ...] = ()
+
+
+def series_names(filters: tuple[str, ...], axes: tuple[str, ...]) -> list[str]:
+    """Every column an :class:`Estimates` of these filters and axes may hold."""
+    names = [f"v_meas_{a}_mps" for a in axes]
+    for f in filters:
+        for a in axes:
+            names += [f"v_{f}_{a}_mps", f"lambda_{f}_{a}", f"gain_{f}_{a}", f"nis_{f}_{a}"]
+    return names
+
+
+class Engine:
+    """Thread-safe wrapper of one Pipeline (the reader thread calls ``process``,
+    the UI calls ``configure`` / ``reset``).
+
+    Args:
+        args: the parsed command line (calibration, gravity, axes, ...).
+        settings: the filter panel's initial settings.
+    """
+
+    def __init__(self, args: argparse.Namespace, settings: FilterSettings | None = None):
+        self._base = args
+        self._lock = threading.Lock()
+        self.axes = axes_of(args)
+        self.settings = settings or FilterSettings.from_args(args)
+        self.calibration: Any = None  # imu_tui.calibration.Calibration or None
+        self.apply_calibration = False
+        self.generation = 0
+        self.error: str | None = None
+        self._pipe: Any = None
+        self.configure(self.settings)
+
+    def configure(
+        self,
+        settings: FilterSettings,
+        calibration: Any = None,
+        apply_calibration: bool | None = None,
+    ) -> None:
+        """Rebuild the pipeline with new settings (state starts from zero).
+
+        Raises:
+            ValueError: settings the pipeline refuses (the message says which).
+        """
+        if calibration is not None:
+            self.calibration = calibration
+        if apply_calibration is not None:
+            self.apply_calibration = apply_calibration
+        pipe = self._build(settings)
+        with self._lock:
+            self.settings = settings
+            self._pipe = pipe
+            self.generation += 1
+
+    def reset(self) -> None:
+        """Zero the velocities (the filter panel's reset)."""
+        with self._lock:
+            self._pipe.reset()
+            self.generation += 1
+
+    def process(self, batch: Any) -> tuple[Estimates, int]:
+        """Run one batch through the pipeline; returns (estimates, generation)."""
+        with self._lock:
+            est = self._pipe.process(batch)
+            return self._flatten(est), self.generation
+
+    def _build(self, settings: FilterSettings) -> Any:
+        """A Pipeline for these settings (UsageError / DataError name a bad value)."""
+        args = settings.to_args(self._base)
+        try:
+            from imu_tui.pipeline import Pipeline, PipelineConfig
+
+            cfg = PipelineConfig.from_args(args)
+            if self.calibration is None and cfg.calibration is not None:
+                self.calibration, self.apply_calibration = cfg.calibration, True
+            cal = self.calibration if self.apply_calibration else None
+            self.error = None
+            return Pipeline(replace(cfg, calibration=cal))
+        except ImportError:
+            return _StandIn(self.axes, settings, self)
+
+    def _flatten(self, est: Any) -> Estimates:
+        if isinstance(est, Estimates):
+            return est
+        out = Estimates(t_s=np.asarray(est.t_s), filters=self.settings.filters, axes=self.axes)
+        v_meas = np.asarray(est.v_meas)
+        for j, a in enumerate(self.axes):
+            out.series[f"v_meas_{a}_mps"] = v_meas[:, j]
+        outputs = getattr(est, "filters", None) or getattr(est, "outputs", {})
+        for label, fo in outputs.items():
+            for j, a in enumerate(self.axes):
+                out.series[f"v_{label}_{a}_mps"] = np.asarray(fo.x)[:, j]
+                out.series[f"lambda_{label}_{a}"] = np.asarray(fo.lam)[:, j]
+                out.series[f"gain_{label}_{a}"] = np.asarray(fo.gain)[:, j]
+                out.series[f"nis_{label}_{a}"] = np.asarray(fo.nis)[:, j]
+        return out
+
+
+class _StandIn:
+    """Until imu_tui.pipeline lands: measured velocity only (no filters).
+
+    v_meas = running sum of a·Δt on the filtered axes (Δt from the timestamps).
+    """
+
+    _AXIS = {"x": 0, "y": 1, "z": 2}
+
+    def __init__(self, axes: tuple[str, ...], settings: FilterSettings, engine: Engine):
+        self.axes = axes
+        self.v = np.zeros(len(axes))
+        self.t_last: float | None = None
+        engine.error = "pipeline not available yet: showing measured velocity only"
+
+    def reset(self) -> None:
+        self.v[:] = 0.0
+
+    def process(self, batch: Any) -> Estimates:
+        t = np.asarray(batch.t_s, dtype=np.float64)
+        a = np.asarray(batch.accel_mps2, dtype=np.float64)
+        out = Estimates(t_s=t, axes=self.axes)
+        if t.shape[0] == 0:
+            return out
+        prev = t[0] if self.t_last is None else self.t_last
+        dt = np.diff(np.concatenate([[prev], t]))
+        for j, ax in enumerate(self.axes):
+            v = self.v[j] + np.cumsum(a[:, self._AXIS[ax]] * dt)
+            self.v[j] = v[-1]
+            out.series[f"v_meas_{ax}_mps"] = v
+        self.t_last = float(t[-1])
+        return out

@@ -1,0 +1,94 @@
+"""The record key: the contract's recording CSV + sidecar, written through
+:class:`imu_tui.io.recording.RecordingWriter`.
+
+Thread-safe: the reader thread calls :meth:`Recorder.write` with every batch,
+the UI starts and stops. A write error (disk full, folder removed) closes the
+file (what was written stays on disk) and comes back as a one-line message.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class Recorder:
+    """Owns at most one open recording.
+
+    Args:
+        folder: where new recordings go (created when needed), default ``recordings``.
+    """
+
+    def __init__(self, folder: str | Path = "recordings"):
+        self.folder = Path(folder)
+        self._lock = threading.Lock()
+        self._writer: Any = None
+        self.path: Path | None = None
+        self.rows = 0
+        self.calibration: Any = None  # applied to accel_mps2 before writing, when set
+
+    @property
+    def active(self) -> bool:
+        return self._writer is not None
+
+    def start(self, meta: dict, name: str | None = None) -> Path:
+        """Open ``folder/imu-YYYYmmdd-HHMMSS.csv`` (+ ``.meta.json``); OSError if it cannot."""
+        from imu_tui.io.recording import RecordingWriter
+
+        with self._lock:
+            if self._writer is not None:
+                return self.path  # type: ignore[return-value]
+            self.folder.mkdir(parents=True, exist_ok=True)
+            stem = name or time.strftime("imu-%Y%m%d-%H%M%S", time.gmtime())
+            path = self.folder / f"{stem}.csv"
+            k = 1
+            while path.exists():
+                path = self.folder / f"{stem}-{k}.csv"
+                k += 1
+            meta = dict(meta)
+            if self.calibration is not None:
+                meta["calibration"] = self.calibration.to_dict()
+            self._writer = RecordingWriter(path, meta)
+            self.path, self.rows = path, 0
+            return path
+
+    def write(self, batch: Any) -> str | None:
+        """Append a batch; returns an error line if the file had to be closed."""
+        with self._lock:
+            if self._writer is None:
+                return None
+            accel = np.asarray(batch.accel_mps2)
+            if self.calibration is not None:
+                accel = self.calibration.apply(accel)
+            try:
+                self._writer.write(
+                    batch.t_s, batch.seq, batch.accel_raw, batch.gyro_raw, accel, batch.gyro_radps
+                )
+            except (OSError, ValueError) as exc:
+                self._close_locked()
+                return f"recording stopped: {exc} ({self.rows} rows kept in {self.path})"
+            self.rows += int(np.asarray(batch.t_s).shape[0])
+            return None
+
+    def stop(self) -> tuple[Path | None, int]:
+        """Close the file; returns (path, rows)."""
+        with self._lock:
+            self._close_locked()
+            return self.path, self.rows
+
+    def _close_locked(self) -> None:
+        if self._writer is not None:
+            try:
+                self._writer.close()
+            except OSError:
+                pass
+            self._writer = None
+
+    def status(self) -> tuple[str, int] | None:
+        """(path, rows) while recording, else None."""
+        with self._lock:
+            return (str(self.path), self.rows) if self._writer is not None else None

@@ -1,0 +1,1 @@
+"""Screens of the imu-tui app (help, six-position wizard)."""

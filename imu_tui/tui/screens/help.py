@@ -1,0 +1,49 @@
+"""Help screen: what the keys do and how to get around without a mouse."""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import VerticalScroll
+from textual.screen import ModalScreen
+from textual.widgets import Markdown
+
+HELP = """\
+# imu-tui keys
+
+| key | what it does |
+| --- | --- |
+| `c` | connect / disconnect (port, URL, baud and sensor in the Link tab) |
+| `r` | start / stop a recording (CSV + .meta.json in `recordings/`) |
+| `b` | capture the bias with the board still (seconds in the Calib tab) |
+| `w` | six-position calibration wizard |
+| `f` | go to the filter panel |
+| `e` | model error: none → wrong Φ = 0.9 → Q too small ×1e-4 |
+| `a` | axis shown |
+| `t` | plot window: 10 / 30 / 120 s |
+| `z` | reset: zero the velocities |
+| `p` | pause / resume (replay: the clock; live: the plots — data keeps flowing) |
+| `?` `F1` | this help |
+| `ctrl+p` | command palette (every action by name) |
+| `q` | quit (an open recording is closed first) |
+
+`tab` / `shift+tab` move between fields, `escape` leaves a field so the
+keys above work again, `1` `2` `3` switch the Link / Calib / Filter tabs.
+
+The plots show the measured velocity (integrated acceleration) and each
+running filter for the selected axis, and below it log10 λ of the adaptive
+filters (λ = 1 is the plain Kalman filter). Pick the wrong model (`e`) to see
+the KF depart from the measurement while the adaptive filter holds.
+"""
+
+
+class HelpScreen(ModalScreen[None]):
+    """A modal page of keys; any of escape, q, ? or F1 closes it."""
+
+    BINDINGS = [
+        Binding("escape,q,question_mark,f1", "dismiss", "close", show=True),
+    ]
+
+    def compose(self) -> ComposeResult:
+        with VerticalScroll(id="help-box"):
+            yield Markdown(HELP)

@@ -1,0 +1,1 @@
+"""Widgets of the imu-tui app (panels, plots, status bar)."""

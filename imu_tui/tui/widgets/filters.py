@@ -1,0 +1,108 @@
+"""Filter panel: which filters run, model, model error, q, r, c, λ cap, axis, window."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from textual.app import ComposeResult
+from textual.containers import Horizontal, VerticalScroll
+from textual.widgets import Button, Checkbox, Input, Label, Select
+
+from imu_tui.tui.engine import FILTERS, MODEL_ERROR_LABELS, MODELS, FilterSettings
+
+WINDOWS_S = (10, 30, 120)
+
+
+class FilterPanel(VerticalScroll):
+    """Edits a FilterSettings; the app rebuilds the pipeline on each change."""
+
+    def __init__(self, settings: FilterSettings, axes: tuple[str, ...], **kw: Any):
+        super().__init__(**kw)
+        self._settings = settings
+        self._axes = axes
+
+    def compose(self) -> ComposeResult:
+        s = self._settings
+        with Horizontal(classes="row filters"):
+            for f in FILTERS:
+                yield Checkbox(f, f in s.filters, id=f"use-{f}", compact=True)
+        with Horizontal(classes="row"):
+            yield Label("model", classes="key")
+            yield Select(
+                [(m, m) for m in MODELS], value=s.model, id="model", compact=True, allow_blank=False
+            )
+        with Horizontal(classes="row"):
+            yield Label("error", classes="key")
+            yield Select(
+                [(v, k) for k, v in MODEL_ERROR_LABELS.items()],
+                value=s.error,
+                id="model-error",
+                compact=True,
+                allow_blank=False,
+            )
+        for key, label, value in (
+            ("q", "q", s.q),
+            ("r", "r", s.r),
+            ("fading", "c", s.fading),
+            ("lambda-max", "λcap", s.lambda_max),
+        ):
+            with Horizontal(classes="row"):
+                yield Label(label, classes="key")
+                yield Input(f"{value:g}", id=f"set-{key}", compact=True)
+        with Horizontal(classes="row"):
+            yield Label("axis", classes="key")
+            yield Select(
+                [(a, a) for a in self._axes],
+                value=s.axis,
+                id="axis",
+                compact=True,
+                allow_blank=False,
+            )
+        with Horizontal(classes="row"):
+            yield Label("window", classes="key")
+            yield Select(
+                [(f"{w} s", w) for w in WINDOWS_S],
+                value=10,
+                id="window",
+                compact=True,
+                allow_blank=False,
+            )
+        yield Button("Reset velocities (z)", id="reset", compact=True)
+
+    def read(self, current: FilterSettings) -> FilterSettings:
+        """The settings as the widgets show them; ValueError names a bad field."""
+        filters = tuple(f for f in FILTERS if self.query_one(f"#use-{f}", Checkbox).value)
+        if not filters:
+            raise ValueError("choose at least one filter")
+        values = {}
+        for key, attr in (
+            ("q", "q"),
+            ("r", "r"),
+            ("fading", "fading"),
+            ("lambda-max", "lambda_max"),
+        ):
+            text = self.query_one(f"#set-{key}", Input).value
+            try:
+                values[attr] = float(text)
+            except ValueError:
+                raise ValueError(f"{attr} must be a number, got {text!r}") from None
+        return FilterSettings(
+            filters=filters,
+            model=str(self.query_one("#model", Select).value),
+            error=str(self.query_one("#model-error", Select).value),
+            axis=str(self.query_one("#axis", Select).value),
+            **values,
+        )
+
+    def show(self, s: FilterSettings) -> None:
+        """Show settings changed from elsewhere (keys, command palette)."""
+        with self.prevent(Checkbox.Changed, Select.Changed):
+            for f in FILTERS:
+                self.query_one(f"#use-{f}", Checkbox).value = f in s.filters
+            self.query_one("#model", Select).value = s.model
+            self.query_one("#model-error", Select).value = s.error
+            self.query_one("#axis", Select).value = s.axis
+
+    @property
+    def window_s(self) -> float:
+        return float(self.query_one("#window", Select).value)  # type: ignore[arg-type]

@@ -1,0 +1,93 @@
+"""Live plots: velocity (measured vs each filter) and log10 λ of the adaptive filters.
+
+Plots never redraw per sample: the app appends batches to a bounded
+:class:`RingTable` and calls :meth:`LivePlots.redraw` from a timer (≤ 10 Hz),
+which decimates the visible window to about two points per column and asks
+plotext to rebuild only then. ``frames`` counts the plot renders (for the
+benchmark).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from textual.app import ComposeResult
+from textual.containers import Vertical
+from textual_plotext import PlotextPlot
+
+from imu_tui.tui.buffers import RingTable, decimate
+from imu_tui.tui.engine import ADAPTIVE
+
+COLORS = {"meas": "white", "kf": "red", "ffkf": "magenta", "afkf1": "green", "afkf2": "cyan"}
+
+
+class CountingPlot(PlotextPlot):
+    """A PlotextPlot that counts how often it is rendered."""
+
+    frames = 0
+
+    def render(self) -> Any:
+        type(self).frames += 1
+        self.rendered = getattr(self, "rendered", 0) + 1
+        return super().render()
+
+
+class LivePlots(Vertical):
+    """Velocity plot above, λ plot below."""
+
+    def compose(self) -> ComposeResult:
+        yield CountingPlot(id="plot-velocity")
+        yield CountingPlot(id="plot-lambda")
+
+    def on_mount(self) -> None:
+        for plot in self.query(CountingPlot):
+            plot.theme = "clear"
+
+    def redraw(
+        self,
+        table: RingTable,
+        axis: str,
+        filters: tuple[str, ...],
+        window_s: float,
+        note: str = "",
+    ) -> None:
+        """Rebuild both figures from the last ``window_s`` seconds of ``table``."""
+        vel = self.query_one("#plot-velocity", CountingPlot)
+        lam = self.query_one("#plot-lambda", CountingPlot)
+        sl = table.window(window_s)
+        t = table.t[sl]
+        width = max(10, vel.size.width - 10)
+        t_end = float(t[-1]) if t.shape[0] else 0.0
+        x_lo = max(0.0, t_end - window_s)
+        x_hi = max(window_s, t_end)
+
+        p = vel.plt
+        p.clear_data()
+        p.title(f"velocity {axis} [m/s]  {note}".rstrip())
+        series = [("meas", f"v_meas_{axis}_mps")] + [(f, f"v_{f}_{axis}_mps") for f in filters]
+        for name, col in series:
+            if col in table.columns and t.shape[0]:
+                tx, y = decimate(t, table.column(col)[sl], width)
+                if y.shape[0]:
+                    p.plot(tx, y, label=name, color=COLORS.get(name, "yellow"), marker="braille")
+        p.xlim(x_lo, x_hi)
+        p.xlabel("t [s]")
+        vel.refresh()
+
+        q = lam.plt
+        q.clear_data()
+        q.title(f"log10 λ {axis}")
+        drawn = False
+        for f in filters:
+            col = f"lambda_{f}_{axis}"
+            if f in ADAPTIVE and col in table.columns and t.shape[0]:
+                tx, y = decimate(t, table.column(col)[sl], width)
+                y = np.log10(np.maximum(y, 1e-12))
+                if y.shape[0]:
+                    q.plot(tx, y, label=f, color=COLORS.get(f, "yellow"), marker="braille")
+                    drawn = True
+        if not drawn:
+            q.ylim(0, 1)
+        q.xlim(x_lo, x_hi)
+        lam.refresh()

@@ -1,0 +1,53 @@
+"""Status bar: link state, rates, recording, and the last problem, in two lines."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.text import Text
+from textual.widgets import Static
+
+
+def link_text(stats: Any, label: str = "") -> str:
+    """One line of a SourceStats-like value."""
+    if stats is None:
+        return "disconnected"
+    state = getattr(stats, "state", "?")
+    if state == "lost":
+        retry = getattr(stats, "retry_in_s", None)
+        state = f"lost — retrying in {retry:.0f} s" if retry is not None else "lost"
+    parts = [state]
+    rate = getattr(stats, "line_rate_hz", 0.0) or 0.0
+    parts.append(f"{rate:.0f} lines/s")
+    parts.append(f"{getattr(stats, 'samples', 0)} samples")
+    errs = getattr(stats, "parse_errors", 0)
+    if errs:
+        parts.append(f"{errs} parse errors")
+    msgs = getattr(stats, "device_messages", 0)
+    if msgs:
+        parts.append(f"{msgs} device msgs")
+    return " · ".join(parts)
+
+
+class StatusBar(Static):
+    """Two lines: what is going on, and what went wrong (kept until replaced)."""
+
+    def __init__(self, **kw: Any):
+        super().__init__("", **kw)
+        self.link = "disconnected"
+        self.recording = ""
+        self.problem = ""
+        self.extra = ""
+
+    def set(self, **parts: str) -> None:
+        """Update some of: link, recording, problem, extra; redraws once."""
+        changed = False
+        for k, v in parts.items():
+            if getattr(self, k) != v:
+                setattr(self, k, v)
+                changed = True
+        if changed:
+            line1 = " │ ".join(p for p in (self.link, self.recording, self.extra) if p)
+            line2 = f"⚠ {self.problem}" if self.problem else ""
+            self.update(Text(line1 + ("\n" + line2 if line2 else "")))
+            self.set_class(bool(self.problem), "-problem")

@@ -1,0 +1,243 @@
+"""The TUI's non-visual parts: ring buffers, decimation, calibration captures,
+the pipeline adapter and the recorder (no textual needed, no terminal)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from imu_tui.cli import build_parser
+from imu_tui.tui.buffers import RingTable, decimate
+from imu_tui.tui.capture import POSES, SixPositionCapture, StaticCapture
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    return build_parser().parse_args(list(argv))
+
+
+# -- ring buffer ---------------------------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ring_table_keeps_exactly_the_last_rows(seed):
+    rng = np.random.default_rng(seed)
+    cap = 97
+    table = RingTable(["a", "b"], capacity=cap)
+    all_t, all_a = [], []
+    t0 = 0.0
+    for _ in range(60):
+        n = int(rng.integers(0, 150))  # sometimes more than the capacity at once
+        t = t0 + np.arange(n) * 0.01
+        t0 += n * 0.01
+        a = rng.standard_normal(n)
+        table.append(t, {"a": a})  # "b" missing -> NaN
+        all_t.append(t)
+        all_a.append(a)
+        ref_t = np.concatenate(all_t)[-cap:]
+        ref_a = np.concatenate(all_a)[-cap:].astype(np.float32)
+        assert len(table) == ref_t.shape[0]
+        np.testing.assert_array_equal(table.t, ref_t)
+        np.testing.assert_array_equal(table.column("a"), ref_a)
+        assert np.isnan(table.column("b")).all()
+    assert table.total == sum(x.shape[0] for x in all_t)
+
+
+def test_ring_table_window_and_clear():
+    table = RingTable(["v"], capacity=1000)
+    t = np.arange(500) * 0.1  # 0 .. 49.9 s
+    table.append(t, {"v": t})
+    sl = table.window(10.0)
+    assert table.t[sl][0] == pytest.approx(39.9)
+    assert table.t[sl][-1] == pytest.approx(49.9)
+    table.clear()
+    assert len(table) == 0 and table.window(10.0) == slice(0, 0)
+    assert table.total == 500
+
+
+def test_ring_table_rejects_bad_capacity():
+    with pytest.raises(ValueError, match="capacity"):
+        RingTable(["v"], capacity=0)
+
+
+# -- decimation ----------------------------------------------------------------------
+@pytest.mark.parametrize("n,width", [(10_000, 50), (12_345, 77), (101, 50), (40, 50)])
+def test_decimate_keeps_each_columns_min_and_max(n, width):
+    rng = np.random.default_rng(n)
+    t = np.cumsum(rng.uniform(0.5, 1.5, n))
+    y = rng.standard_normal(n)
+    y[n // 3] = 50.0  # a one-sample spike must survive
+    td, yd = decimate(t, y, width)
+    assert yd.shape[0] <= max(2 * width, n)
+    assert yd.shape[0] <= 2 * width or n <= 2 * width
+    assert 50.0 in yd and y.min() in yd
+    assert np.all(np.diff(td) > 0)  # in time order
+    # every point is an input point
+    idx = np.searchsorted(t, td)
+    np.testing.assert_array_equal(y[idx], yd)
+    if n > 2 * width:  # each group's extremes are there (reference loop)
+        edges = np.linspace(0, n, width + 1).astype(int)
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            if hi > lo:
+                assert y[lo:hi].min() in yd and y[lo:hi].max() in yd
+
+
+def test_decimate_drops_nan():
+    t = np.arange(10.0)
+    y = np.where(t % 2 == 0, t, np.nan)
+    td, yd = decimate(t, y, 100)
+    np.testing.assert_array_equal(td, [0, 2, 4, 6, 8])
+    np.testing.assert_array_equal(yd, [0, 2, 4, 6, 8])
+
+
+# -- calibration captures --------------------------------------------------------------
+def test_static_capture_collects_the_asked_seconds():
+    cap = StaticCapture(2.0)
+    t = np.arange(0, 300) / 100.0  # 3 s at 100 Hz, fed in 7 pieces
+    a = np.tile([0.1, -0.2, 9.8], (300, 1))
+    for part in np.array_split(np.arange(300), 7):
+        cap.feed(t[part], a[part])
+    assert cap.done and cap.progress == 1.0
+    assert cap.samples.shape == (200, 3)  # exactly t < 2 s
+    with pytest.raises(ValueError, match="duration_s"):
+        StaticCapture(0)
+
+
+def test_six_position_wizard_on_a_simulated_capture_recovers_the_bias():
+    from imu_tui.simulation import Motion, Simulator
+    from imu_tui.tui.calfit import fit_six, pose_residuals
+
+    rate = 100.0
+    sim = Simulator("six-position", rate_hz=rate, seed=3, motion=Motion(pose_s=3.0, turn_s=1.0))
+    wiz = SixPositionCapture(capture_s=1.5)
+    states = set()
+    for _ in range(int(30 * rate / 5)):  # 5-sample batches, at most 30 s
+        c = sim.next(5)
+        wiz.feed(c.t_s, c.accel_mps2)
+        states.add(wiz.state)
+        if wiz.state == "done":
+            break
+    assert wiz.state == "done", (wiz.captured.keys(), states)
+    assert set(wiz.captured) == set(POSES)
+    assert {"waiting", "settling", "capturing"} <= states
+    for p, cap in wiz.captured.items():  # each capture is of the face it claims
+        j = "xyz".index(p[1])
+        assert np.sign(cap.mean[j]) == (1 if p[0] == "+" else -1)
+        assert cap.samples.shape[0] >= 1.5 * rate - 5
+    cal = fit_six(wiz, gravity=9.80665)
+    np.testing.assert_allclose(cal.bias_array, sim.sensor.vec("bias_mps2"), atol=5e-3)
+    scale = 1.0 + np.asarray(sim.sensor.vec("scale_error"))
+    np.testing.assert_allclose(1.0 / np.diag(cal.matrix_array), scale, atol=2e-3)
+    res = pose_residuals(cal, wiz, 9.80665)
+    assert set(res) == set(POSES) and max(res.values()) < 0.02
+
+
+def test_six_position_wizard_restarts_a_pose_when_the_board_moves():
+    rng = np.random.default_rng(7)
+    wiz = SixPositionCapture(capture_s=1.0, settle_s=0.2)
+    t = 0.0
+
+    def feed(mean, seconds, noise=0.005):
+        nonlocal t
+        n = int(seconds * 100)
+        tt = t + np.arange(n) / 100.0
+        t = tt[-1] + 0.01
+        wiz.feed(tt, np.asarray(mean) + noise * rng.standard_normal((n, 3)))
+
+    feed([0, 0, 9.8], 1.2)  # still: settles, starts capturing, 0.5 s in
+    assert wiz.state == "capturing"
+    feed([0, 0, 9.8], 0.2, noise=1.0)  # shaken
+    assert wiz.state in ("waiting", "settling") and "+z" not in wiz.captured
+    feed([0, 0, 9.8], 2.5)
+    assert "+z" in wiz.captured and wiz.next_pose == "-z"
+    feed([0, 9.8, 0.0], 3.0)  # a face that is not next is taken too
+    assert "+y" in wiz.captured and wiz.state == "waiting"
+    feed([5, 5, 5], 3.0)  # no face up (tilted): nothing is captured
+    assert len(wiz.captured) == 2
+
+
+# -- the pipeline adapter -----------------------------------------------------------------
+def test_engine_gives_the_numbers_of_the_pipeline():
+    pytest.importorskip("imu_tui.estimation.bank", reason="estimation core not built yet")
+    from imu_tui.pipeline import Pipeline, PipelineConfig
+    from imu_tui.simulation import simulate
+    from imu_tui.tui.engine import Engine, FilterSettings
+
+    args = _args("--filter", "kf,afkf1", "--model-error", "phi=0.9")
+    rec = simulate("bench", duration_s=8.0, rate_hz=100.0, seed=1)
+    engine = Engine(args)
+    assert engine.settings == FilterSettings(filters=("kf", "afkf1"), error="phi")
+    pipe = Pipeline(PipelineConfig.from_args(args))
+    got: dict[str, list[np.ndarray]] = {}
+    ref: dict[str, list[np.ndarray]] = {}
+    for part in np.array_split(np.arange(len(rec.t_s)), 13):
+        batch = argparse.Namespace(t_s=rec.t_s[part], accel_mps2=rec.accel_mps2[part])
+        est, _ = engine.process(batch)
+        for k, v in est.series.items():
+            got.setdefault(k, []).append(v)
+        out = pipe.process(batch)
+        if len(out) == 0:  # the first second is held back (vertical axis)
+            continue
+        ref.setdefault("v_meas_x_mps", []).append(out.v_meas[:, 0])
+        ref.setdefault("v_afkf1_y_mps", []).append(out.filters["afkf1"].x[:, 1])
+        ref.setdefault("lambda_afkf1_x", []).append(out.filters["afkf1"].lam[:, 0])
+    for k, parts in ref.items():
+        np.testing.assert_array_equal(np.concatenate(got[k]), np.concatenate(parts))
+    assert np.concatenate(got["v_meas_x_mps"]).shape[0] > 600
+
+
+def test_engine_settings_map_to_the_cli_options():
+    from imu_tui.tui.engine import FilterSettings
+
+    base = _args()
+    s = FilterSettings(
+        filters=("kf", "ffkf"),
+        model="joint",
+        error="q",
+        q=2.0,
+        r=1e-3,
+        fading=1.5,
+        lambda_max=100.0,
+    )
+    a = s.to_args(base)
+    assert (a.filter, a.model, a.model_error) == ("kf,ffkf", "joint", "q=1e-4")
+    assert (a.q, a.r, a.fading, a.lambda_max) == (2.0, 1e-3, 1.5, 100.0)
+    assert base.filter != a.filter  # the base is not changed
+    assert FilterSettings.from_args(a) == s.__class__(**{**s.__dict__, "axis": "x"})
+
+
+# -- the recorder ---------------------------------------------------------------------------
+def test_recorder_writes_the_contract_csv_and_sidecar(tmp_path):
+    from imu_tui.io.recording import RECORDING_COLUMNS
+    from imu_tui.simulation import simulate
+    from imu_tui.tui.recorder import Recorder
+    from imu_tui.tui.sources import Batch
+
+    rec = simulate("bench", duration_s=2.0, rate_hz=50.0, seed=2)
+    r = Recorder(tmp_path / "recs")
+    assert r.status() is None
+    path = r.start({"sensor": "minimu9v5", "port": "socket://x:1", "baud": 115200}, name="t")
+    for part in np.array_split(np.arange(100), 4):
+        b = Batch(
+            rec.t_s[part],
+            rec.seq[part],
+            rec.accel_raw[part],
+            rec.gyro_raw[part],
+            rec.accel_mps2[part],
+            rec.gyro_radps[part],
+        )
+        assert r.write(b) is None
+    assert r.status() == (str(path), 100)
+    assert r.stop() == (path, 100)
+    assert r.write(b) is None and r.rows == 100  # closed: ignored
+    lines = path.read_text().splitlines()
+    assert tuple(lines[0].split(",")) == RECORDING_COLUMNS
+    assert len(lines) == 101
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(data[:, 0], rec.t_s, atol=1e-6)
+    np.testing.assert_allclose(data[:, 8:11], rec.accel_mps2, atol=1e-5)
+    meta = json.loads(path.with_name(path.name + ".meta.json").read_text())
+    assert meta["port"] == "socket://x:1" and meta["baud"] == 115200
+    path2 = r.start({}, name="t")  # same name again: a new file, the old one is kept
+    r.stop()
+    assert path2 != path and path.exists()
