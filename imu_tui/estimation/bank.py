@@ -1,0 +1,245 @@
+"""FilterBank: several filters over the same stream, chunk by chunk.
+
+``FilterBank(model, filters).process(dt, y)`` runs every configured filter over a
+chunk and keeps the state, so ``process(a)`` then ``process(b)`` gives exactly the
+numbers of ``process(concat(a, b))``. The ``velocity`` model runs through the
+fast per-axis kernel (``kernels.velocity_kernel``); other models run the generic
+``kalman.step`` per sample with matrices built from each Δt.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .kalman import FilterState, init_state, step
+from .models import ModelSpec, check_observable, initial_covariance, matrices
+from .policies import FilterConfig, unique_labels
+
+#: Δt used for the observability check when a bank is built (s); the models'
+#: observability does not depend on the value of Δt > 0.
+_CHECK_DT = 0.01
+
+
+@dataclass(frozen=True)
+class FilterOutput:
+    """One filter's per-sample output for a chunk of N samples.
+
+    x: (N, n_axes) velocity estimate, m/s; lam: (N, n_axes) fading factor λ
+    (joint: the one λ repeated); gain: (N, n_axes) velocity gain K of each axis
+    (joint: the diagonal of K); nis: (N, n_axes) normalised innovation squared
+    (joint: repeated); bias: (N, n_axes) m/s² or None (zupt only).
+    λ, K and NIS are NaN on samples without a measurement update.
+    """
+
+    x: np.ndarray
+    lam: np.ndarray
+    gain: np.ndarray
+    nis: np.ndarray
+    bias: np.ndarray | None = None
+
+
+class FilterBank:
+    """Runs ``filters`` over one model; streaming (state carries over between calls)."""
+
+    def __init__(self, model: ModelSpec, filters: Sequence[FilterConfig]) -> None:
+        if not isinstance(model, ModelSpec):
+            raise ValueError(f"model: must be a ModelSpec, got {model!r}")
+        filters = tuple(filters)
+        if not filters:
+            raise ValueError("filters: at least one filter is needed")
+        for f in filters:
+            if not isinstance(f, FilterConfig):
+                raise ValueError(f"filters: must be FilterConfig values, got {f!r}")
+        unique_labels(filters)
+        self.model = model
+        self.filters = filters
+        mats = matrices(model, _CHECK_DT)  # also refuses a model not built yet
+        for f in filters:
+            if f.fades:
+                check_observable(mats.Phi, mats.H, f.policy, model.name)
+        self._kernel = kernels.velocity_kernel() if model.name == "velocity" else None
+        self.reset()
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The output keys, in the order of ``filters``."""
+        return tuple(f.label for f in self.filters)
+
+    def reset(self) -> None:
+        """Back to the initial state (x = 0, P = P0, λ = 1, empty C0), skipped = 0."""
+        spec = self.model
+        self.skipped = 0
+        self._vel: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._gen: dict[str, list[FilterState]] = {}
+        for f in self.filters:
+            if spec.name == "velocity":
+                self._vel[f.label] = [
+                    kernels.new_velocity_state(spec.p0, f.c0_spec.window)
+                    for _ in range(spec.n_axes)
+                ]
+            else:
+                n, m = spec.state_dim, spec.meas_dim
+                P0 = initial_covariance(spec)
+                count = spec.n_axes if spec.per_axis else 1
+                self._gen[f.label] = [init_state(np.zeros(n), P0, m, f) for _ in range(count)]
+
+    def _check(
+        self,
+        dt: np.ndarray,
+        y: np.ndarray,
+        u: np.ndarray | None,
+        has_meas: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+        n_axes = self.model.n_axes
+        dt = np.ascontiguousarray(dt, dtype=np.float64)
+        if dt.ndim != 1:
+            raise ValueError(f"dt: must have shape (N,), got {dt.shape}")
+        N = dt.shape[0]
+        if not np.all(np.isfinite(dt)) or np.any(dt <= 0):
+            bad = int(np.flatnonzero(~(np.isfinite(dt) & (dt > 0)))[0])
+            raise ValueError(
+                f"dt: sample intervals must be finite and > 0 s (row {bad}: {dt[bad]})"
+            )
+        y = np.asarray(y, dtype=np.float64)
+        if y.ndim == 1 and n_axes == 1:
+            y = y[:, None]
+        if y.shape != (N, n_axes):
+            raise ValueError(f"y: must have shape ({N}, {n_axes}), got {y.shape}")
+        if np.any(np.isinf(y)):
+            raise ValueError("y: measurements must be finite (NaN marks a sample to skip)")
+        if u is not None:
+            if self.model.name != "zupt":
+                raise ValueError(f"u: the {self.model.name} model takes no control input")
+            u = np.asarray(u, dtype=np.float64)
+            if u.shape != (N, n_axes):
+                raise ValueError(f"u: must have shape ({N}, {n_axes}), got {u.shape}")
+            if not np.all(np.isfinite(u)):
+                raise ValueError("u: the control input must be finite")
+        if has_meas is None:
+            hm = np.ones(N, dtype=np.bool_)
+        else:
+            hm = np.asarray(has_meas)
+            if hm.shape != (N,) or hm.dtype != np.bool_:
+                raise ValueError(f"has_meas: must be a bool array of shape ({N},)")
+            hm = np.ascontiguousarray(hm)
+        return dt, y, u, hm
+
+    def process(
+        self,
+        dt: np.ndarray,
+        y: np.ndarray,
+        u: np.ndarray | None = None,
+        has_meas: np.ndarray | None = None,
+    ) -> dict[str, FilterOutput]:
+        """Filter one chunk.
+
+        dt (N,) s between samples (> 0); y (N, n_axes) measured velocity, m/s
+        (a NaN skips that axis's sample, or the row for ``joint``, state held);
+        u (N, n_axes) m/s² control input (zupt only); has_meas (N,) bool, False =
+        predict only. Returns ``{label: FilterOutput}``.
+        """
+        dt, y, u, hm = self._check(dt, y, u, has_meas)
+        N = dt.shape[0]
+        self.skipped += int(np.count_nonzero(np.isnan(y[hm]).any(axis=1)))
+        out: dict[str, FilterOutput] = {}
+        for f in self.filters:
+            if self.model.name == "velocity":
+                out[f.label] = self._run_velocity(f, dt, y, hm)
+            else:
+                out[f.label] = self._run_generic(f, dt, y, u, hm, N)
+        return out
+
+    def _run_velocity(
+        self, f: FilterConfig, dt: np.ndarray, y: np.ndarray, hm: np.ndarray
+    ) -> FilterOutput:
+        spec = self.model
+        e = spec.error
+        n_axes = spec.n_axes
+        N = dt.shape[0]
+        res = np.empty((4, n_axes, N))
+        for a, (st, wbuf) in enumerate(self._vel[f.label]):
+            self._kernel(
+                dt,
+                np.ascontiguousarray(y[:, a]),
+                hm,
+                e.phi,
+                spec.q * e.q,
+                spec.r * e.r,
+                f.beta,
+                f.policy_code,
+                f.fading,
+                f.lambda_max,
+                f.c0_spec.code,
+                f.c0_spec.b,
+                f.warmup,
+                st,
+                wbuf,
+                res[0, a],
+                res[1, a],
+                res[2, a],
+                res[3, a],
+            )
+        x, lam, gain, nis = (np.ascontiguousarray(res[i].T) for i in range(4))
+        return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
+
+    def _run_generic(
+        self,
+        f: FilterConfig,
+        dt: np.ndarray,
+        y: np.ndarray,
+        u: np.ndarray | None,
+        hm: np.ndarray,
+        N: int,
+    ) -> FilterOutput:
+        spec = self.model
+        n_axes = spec.n_axes
+        x = np.empty((N, n_axes))
+        lam = np.empty((N, n_axes))
+        gain = np.empty((N, n_axes))
+        nis = np.empty((N, n_axes))
+        bias = np.empty((N, n_axes)) if spec.name == "zupt" else None
+        states = self._gen[f.label]
+        for k in range(N):
+            mats = matrices(spec, dt[k])
+            if spec.per_axis:
+                for a in range(n_axes):
+                    states[a], d = step(
+                        states[a],
+                        y[k, a : a + 1],
+                        mats.Phi,
+                        mats.G,
+                        mats.Q,
+                        mats.H,
+                        mats.R,
+                        f,
+                        B=mats.B,
+                        u=None if u is None else u[k, a : a + 1],
+                        has_meas=bool(hm[k]),
+                    )
+                    x[k, a] = d.x[0]
+                    lam[k, a] = d.lam
+                    gain[k, a] = d.K[0, 0]
+                    nis[k, a] = d.nis
+                    if bias is not None:
+                        bias[k, a] = d.x[1]
+            else:
+                states[0], d = step(
+                    states[0],
+                    y[k],
+                    mats.Phi,
+                    mats.G,
+                    mats.Q,
+                    mats.H,
+                    mats.R,
+                    f,
+                    has_meas=bool(hm[k]),
+                )
+                x[k] = d.x
+                lam[k] = d.lam
+                gain[k] = np.diag(d.K)
+                nis[k] = d.nis
+        return FilterOutput(x=x, lam=lam, gain=gain, nis=nis, bias=bias)

@@ -1,0 +1,74 @@
+"""Property tests (hypothesis): P stays symmetric PSD; λ pinned to 1 is the plain KF."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from imu_tui.estimation import FilterConfig, init_state, step
+
+POLICY_CONFIGS = [
+    FilterConfig("kf"),
+    FilterConfig("ffkf", fading=1.3),
+    FilterConfig("afkf1"),
+    FilterConfig("afkf2"),
+    FilterConfig("afkf1", c0="forget:0.9", lambda_max=1e3),
+    FilterConfig("afkf2", c0="window:4", warmup=2, beta=2.0),
+    FilterConfig("afkf1", c0="hybrid:0.7"),
+]
+
+floats = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False)
+
+
+@st.composite
+def scenario(draw):
+    n = draw(st.integers(1, 3))
+    m = draw(st.integers(1, min(n, 2)))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    Phi = rng.normal(size=(n, n)) * draw(st.floats(0.1, 1.5))
+    G = rng.normal(size=(n, n))
+    A = rng.normal(size=(n, n))
+    Q = A @ A.T * draw(st.floats(0.0, 10.0))
+    H = rng.normal(size=(m, n))
+    Bm = rng.normal(size=(m, m))
+    R = Bm @ Bm.T + draw(st.floats(1e-3, 10.0)) * np.eye(m)
+    steps = draw(st.integers(1, 40))
+    ys = draw(st.lists(st.lists(floats, min_size=m, max_size=m), min_size=steps, max_size=steps))
+    cfg = draw(st.sampled_from(POLICY_CONFIGS))
+    return Phi, G, Q, H, R, np.array(ys, dtype=float), cfg
+
+
+@settings(max_examples=150, deadline=None)
+@given(scenario())
+def test_P_stays_symmetric_positive_semidefinite(case):
+    Phi, G, Q, H, R, ys, cfg = case
+    n, m = Phi.shape[0], H.shape[0]
+    state = init_state(np.zeros(n), np.eye(n), m, cfg)
+    for y in ys:
+        state, diag = step(state, y, Phi, G, Q, H, R, cfg)
+        P = state.P
+        assert np.array_equal(P, P.T)
+        if np.all(np.isfinite(P)):
+            scale = max(1.0, float(np.max(np.abs(P))))
+            assert np.min(np.linalg.eigvalsh(P)) >= -1e-9 * scale
+        assert diag.lam >= 1.0
+
+
+@settings(max_examples=100, deadline=None)
+@given(scenario())
+def test_lambda_one_policies_equal_plain_kf(case):
+    """ffkf with c = 1, and afkf1/afkf2 capped at λ_max = 1, are exactly the KF."""
+    Phi, G, Q, H, R, ys, _ = case
+    n, m = Phi.shape[0], H.shape[0]
+    configs = [
+        FilterConfig("kf"),
+        FilterConfig("ffkf", fading=1.0),
+        FilterConfig("afkf1", lambda_max=1.0),
+        FilterConfig("afkf2", lambda_max=1.0, c0="window:3"),
+    ]
+    states = [init_state(np.zeros(n), np.eye(n), m, c) for c in configs]
+    for y in ys:
+        states = [step(s, y, Phi, G, Q, H, R, c)[0] for s, c in zip(states, configs, strict=True)]
+        for s in states[1:]:
+            np.testing.assert_array_equal(s.x, states[0].x)
+            np.testing.assert_array_equal(s.P, states[0].P)
