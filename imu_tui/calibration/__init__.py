@@ -6,13 +6,22 @@ means; ``detect_static_segments`` finds the poses in a capture; ``allan_deviatio
 and ``identify_noise`` characterise a static capture's noise.
 """
 
+from imu_tui.calibration.allan import AllanResult, NoiseParameters, allan_deviation, identify_noise
 from imu_tui.calibration.fit import fit_bias_only, fit_full, fit_six_position
 from imu_tui.calibration.model import FORMAT_VERSION, Calibration
+from imu_tui.calibration.static import StaticSegment, detect_static_segments, group_poses
 
 __all__ = [
     "FORMAT_VERSION",
+    "AllanResult",
     "Calibration",
+    "NoiseParameters",
+    "StaticSegment",
+    "allan_deviation",
+    "detect_static_segments",
     "fit_bias_only",
     "fit_full",
     "fit_six_position",
+    "group_poses",
+    "identify_noise",
 ]
