@@ -158,6 +158,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="gravity magnitude, m/s^2 (default 9.80665, standard)",
     )
 
+    cal = p.add_argument_group("calibration (--calibrate, --allan)")
+    cal.add_argument(
+        "--fit",
+        default="auto",
+        choices=["auto", "bias-only", "six-position", "full"],
+        help="calibration model (default auto: full with >= 9 orientations, else "
+        "six-position, else bias-only from one pose)",
+    )
+    cal.add_argument(
+        "--still-window", type=float, default=0.5, metavar="S", help="still test window, s"
+    )
+    cal.add_argument(
+        "--still-threshold",
+        type=float,
+        metavar="MPS2",
+        help="still when the window std is below this, m/s^2 (default: 4x the noise floor)",
+    )
+    cal.add_argument(
+        "--min-still", type=float, default=1.0, metavar="S", help="shortest still pose, s"
+    )
+
     out = p.add_argument_group("input and output")
     out.add_argument("--out", metavar="FILE", help="output file (estimates CSV, CAL.json, ...)")
     out.add_argument("--json", action="store_true", help="print the summary as JSON")
