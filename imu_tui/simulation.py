@@ -90,7 +90,10 @@ def _axis_vector(spec: str, name: str = "up") -> np.ndarray:
 
 
 def _vec3(value: float | tuple[float, ...], name: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    except (ValueError, TypeError):
+        raise ValueError(f"{name} must be a number or 3 numbers (x, y, z), got {value!r}") from None
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return arr
