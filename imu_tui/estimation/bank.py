@@ -3,7 +3,8 @@
 ``FilterBank(model, filters).process(dt, y)`` runs every configured filter over a
 chunk and keeps the state, so ``process(a)`` then ``process(b)`` gives exactly the
 numbers of ``process(concat(a, b))``. The ``velocity`` model runs through the
-fast per-axis kernel (``kernels.velocity_kernel``); other models run the generic
+fast kernel (``kernels.velocity_kernel``, one call per axis), and so does
+``joint`` (one call for all axes, one λ); other models run the generic
 ``kalman.step`` per sample with matrices built from each Δt.
 """
 
@@ -61,7 +62,8 @@ class FilterBank:
         for f in filters:
             if f.fades:
                 check_observable(mats.Phi, mats.H, f.policy, model.name)
-        self._kernel = kernels.velocity_kernel() if model.name == "velocity" else None
+        self._fast = model.name in ("velocity", "joint")
+        self._kernel = kernels.velocity_kernel() if self._fast else None
         self.reset()
 
     @property
@@ -80,6 +82,10 @@ class FilterBank:
                 self._vel[f.label] = [
                     kernels.new_velocity_state(spec.p0, f.c0_spec.window)
                     for _ in range(spec.n_axes)
+                ]
+            elif spec.name == "joint":
+                self._vel[f.label] = [
+                    kernels.new_velocity_state(spec.p0, f.c0_spec.window, spec.n_axes)
                 ]
             else:
                 n, m = spec.state_dim, spec.meas_dim
@@ -104,7 +110,7 @@ class FilterBank:
             raise ValueError(
                 f"dt: sample intervals must be finite and > 0 s (row {bad}: {dt[bad]})"
             )
-        y = np.asarray(y, dtype=np.float64)
+        y = np.ascontiguousarray(y, dtype=np.float64)
         if y.ndim == 1 and n_axes == 1:
             y = y[:, None]
         if y.shape != (N, n_axes):
@@ -147,43 +153,26 @@ class FilterBank:
         self.skipped += int(np.count_nonzero(np.isnan(y[hm]).any(axis=1)))
         out: dict[str, FilterOutput] = {}
         for f in self.filters:
-            if self.model.name == "velocity":
-                out[f.label] = self._run_velocity(f, dt, y, hm)
+            if self._fast:
+                out[f.label] = self._run_fast(f, dt, y, hm)
             else:
                 out[f.label] = self._run_generic(f, dt, y, u, hm, N)
         return out
 
-    def _run_velocity(
+    def _run_fast(
         self, f: FilterConfig, dt: np.ndarray, y: np.ndarray, hm: np.ndarray
     ) -> FilterOutput:
         spec = self.model
         e = spec.error
-        n_axes = spec.n_axes
         N = dt.shape[0]
-        res = np.empty((4, n_axes, N))
+        x, lam, gain, nis = (np.empty((N, spec.n_axes)) for _ in range(4))
+        m = 1 if spec.name == "velocity" else spec.n_axes
         for a, (st, wbuf) in enumerate(self._vel[f.label]):
             self._kernel(
-                dt,
-                np.ascontiguousarray(y[:, a]),
-                hm,
-                e.phi,
-                spec.q * e.q,
-                spec.r * e.r,
-                f.beta,
-                f.policy_code,
-                f.fading,
-                f.lambda_max,
-                f.c0_spec.code,
-                f.c0_spec.b,
-                f.warmup,
-                st,
-                wbuf,
-                res[0, a],
-                res[1, a],
-                res[2, a],
-                res[3, a],
-            )
-        x, lam, gain, nis = (np.ascontiguousarray(res[i].T) for i in range(4))
+                dt, y, hm, a * m, m, e.phi, spec.q * e.q, spec.r * e.r, f.beta,
+                f.policy_code, f.fading, f.lambda_max, f.c0_spec.code, f.c0_spec.b,
+                f.warmup, st, wbuf, x, lam, gain, nis,
+            )  # fmt: skip
         return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
 
     def _run_generic(

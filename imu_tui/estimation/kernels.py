@@ -1,4 +1,4 @@
-"""Fast per-sample loop of the scalar ``velocity`` model (one axis, one filter).
+"""Fast per-sample loop of the velocity models (``velocity`` per axis, ``joint``).
 
 ``velocity_loop`` is plain Python over numpy arrays; ``velocity_kernel()`` returns
 the very same function compiled with ``numba.njit(cache=True)`` when numba is
@@ -6,14 +6,24 @@ importable (the ``fast`` / ``test`` extras), else the plain function. Setting th
 environment variable ``IMU_TUI_NO_NUMBA=1`` forces the plain path. Numba is only
 imported on first use, so importing the package stays cheap.
 
-It implements exactly ``kalman.step`` with Φ = φ, G = Δt, Q = q, H = 1, R = r
-(scalars; m = 1, so algorithms 1 and 2 coincide: tr(N M⁻¹)/m = tr N / tr M = N/M);
+It implements exactly ``kalman.step`` for the models of ``models.matrices``:
+Φ = φ I, G = Δt I, Q = q I, H = I, R = r I with m = 1 (``velocity``, one call per
+axis) or m = n_axes (``joint``, one λ). Starting from P0 = p0 I, every P, P⁻, S
+and K stays a scalar times I (each step maps c·I to c'·I), so the loop carries
+the scalar P and only the trace of C0, and
+
+    tr M = m φ² P,  tr N = tr C0 − m Δt² q − β m r,
+    λ(alg 1) = tr(N M⁻¹)/m = tr N / (m φ² P) = tr N / tr M = λ(alg 2),
+
+i.e. the two algorithms coincide for these models (they differ only when the
+axes have unequal noise; see tests/test_estimation_policies.py).
 tests/test_estimation_kernels.py proves the fast, the plain and the generic
 matrix paths agree to ~1e-12 for every policy and C0 estimator.
 
-The state of one axis lives in a float64 array ``st`` of length ``STATE_LEN``:
-``[x, P, λ(k−1), D1, D2, n_updates, wpos, wcount, wsum]`` and the window ring
-``wbuf`` (W,); both are updated in place so chunks stream.
+The state of one filter lives in a float64 array ``st`` of length
+``STATE_LEN + m``: ``[P, λ(k−1), tr D1, D2, n_updates, wpos, wcount, wsum, x_0 … x_m−1]``
+and the window ring ``wbuf`` (W,) of |z|²; both are updated in place so chunks
+stream.
 """
 
 from __future__ import annotations
@@ -32,13 +42,14 @@ from .policies import (
     POLICY_KF,
 )
 
-STATE_LEN = 9
-S_X, S_P, S_LAM, S_D1, S_D2, S_NUPD, S_WPOS, S_WCOUNT, S_WSUM = range(STATE_LEN)
+STATE_LEN = 8
+S_P, S_LAM, S_D1, S_D2, S_NUPD, S_WPOS, S_WCOUNT, S_WSUM = range(STATE_LEN)
+S_X = STATE_LEN  # x_i is st[S_X + i]
 
 
-def new_velocity_state(p0: float, window: int) -> tuple[np.ndarray, np.ndarray]:
-    """Initial (st, wbuf) of one axis: x = 0, P = p0, λ(0) = 1, D1 = D2 = 0."""
-    st = np.zeros(STATE_LEN)
+def new_velocity_state(p0: float, window: int, m: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Initial (st, wbuf) of one filter of m axes: x = 0, P = p0, λ(0) = 1, D1 = D2 = 0."""
+    st = np.zeros(STATE_LEN + m)
     st[S_P] = p0
     st[S_LAM] = 1.0
     return st, np.zeros(max(int(window), 1))
@@ -48,6 +59,8 @@ def velocity_loop(
     dt: np.ndarray,
     y: np.ndarray,
     has_meas: np.ndarray,
+    a0: int,
+    m: int,
     phi: float,
     q: float,
     r: float,
@@ -65,48 +78,57 @@ def velocity_loop(
     gain_out: np.ndarray,
     nis_out: np.ndarray,
 ) -> int:
-    """Filter one axis: dt (N,) s, y (N,) m/s (NaN = skip), has_meas (N,) bool.
+    """Filter columns a0 … a0+m−1 of y jointly (m = 1: one axis of ``velocity``).
 
-    phi, q ((m/s²)² per step), r ((m/s)²) are the (mis-specified) model scalars;
-    policy / c0_kind are the integer codes of ``policies``. Writes x, λ, K, NIS
-    into the (N,) outputs, updates ``st``/``wbuf`` in place; returns the number
-    of NaN measurements skipped.
+    dt (N,) s; y (N, A) m/s (a NaN in those columns skips the row, state held);
+    has_meas (N,) bool (False: predict only). phi, q ((m/s²)² per step) and
+    r ((m/s)²) are the (mis-specified) model scalars; policy / c0_kind are the
+    integer codes of ``policies``. Writes x, λ, K (diagonal), NIS into the same
+    columns of the (N, A) outputs, updates ``st``/``wbuf`` in place; returns the
+    number of rows skipped for a NaN.
     """
     nan = np.nan
-    x = st[0]
-    P = st[1]
-    lam_prev = st[2]
-    D1 = st[3]
-    D2 = st[4]
-    n_upd = int(st[5])
-    wpos = int(st[6])
-    wcount = int(st[7])
-    wsum = st[8]
+    P = st[0]
+    lam_prev = st[1]
+    D1 = st[2]
+    D2 = st[3]
+    n_upd = int(st[4])
+    wpos = int(st[5])
+    wcount = int(st[6])
+    wsum = st[7]
+    x = st[8 : 8 + m].copy()
+    z = np.empty(m)
     W = wbuf.shape[0]
     skipped = 0
     for k in range(dt.shape[0]):
         G = dt[k]
-        GQG = G * q * G  # G Q Gᵀ
+        GQG = G * q * G  # G Q Gᵀ (per axis)
         if not has_meas[k]:
-            x = phi * x  # (1) x⁻ = Φ x
+            for i in range(m):
+                x[i] = phi * x[i]  # (1) x⁻ = Φ x
+                x_out[k, a0 + i] = x[i]
+                lam_out[k, a0 + i] = nan
+                gain_out[k, a0 + i] = nan
+                nis_out[k, a0 + i] = nan
             P = phi * P * phi + GQG  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
-            x_out[k] = x
-            lam_out[k] = nan
-            gain_out[k] = nan
-            nis_out[k] = nan
             continue
-        yk = y[k]
-        if yk != yk:  # NaN measurement: skipped, state held
+        has_nan = False
+        for i in range(m):
+            if y[k, a0 + i] != y[k, a0 + i]:
+                has_nan = True
+        if has_nan:  # NaN measurement: skipped, state held
             skipped += 1
-            x_out[k] = x
-            lam_out[k] = nan
-            gain_out[k] = nan
-            nis_out[k] = nan
+            for i in range(m):
+                x_out[k, a0 + i] = x[i]
+                lam_out[k, a0 + i] = nan
+                gain_out[k, a0 + i] = nan
+                nis_out[k, a0 + i] = nan
             continue
-        x_prior = phi * x  # (1) x⁻ = Φ x
-        z = yk - x_prior  # (8) z = y − H x⁻
-        zz = z * z
-        if c0_kind == C0_WINDOW:  # mean of z² over the last W innovations
+        zz = 0.0
+        for i in range(m):
+            z[i] = y[k, a0 + i] - phi * x[i]  # (8) z = y − H x⁻, x⁻ = Φ x
+            zz += z[i] * z[i]  # tr(z zᵀ) = |z|²
+        if c0_kind == C0_WINDOW:  # mean of |z|² over the last W innovations
             if wcount == W:
                 wsum = wsum - wbuf[wpos]
             wbuf[wpos] = zz
@@ -120,18 +142,18 @@ def velocity_loop(
             C0 = wsum / wcount
         else:
             if c0_kind == C0_FORGET:
-                D1 = c0_b * D1 + zz  # D1 = b D1 + z²
+                D1 = c0_b * D1 + zz  # D1 = b D1 + z zᵀ
                 D2 = c0_b * D2 + 1.0  # D2 = b D2 + 1
             else:
                 if c0_kind == C0_THESIS:
                     d = lam_prev
                 else:  # hybrid: divide by max(λ(k−1), 1/b)
                     d = max(lam_prev, 1.0 / c0_b)
-                D1 = D1 / d + zz  # (12) D1 = D1/λ(k−1) + z²
+                D1 = D1 / d + zz  # (12) D1 = D1/λ(k−1) + z zᵀ
                 D2 = D2 / d + 1.0  # (13) D2 = D2/λ(k−1) + 1
-            C0 = D1 / D2  # (11) C0 = D1/D2
-        M = phi * P * phi  # (16) M = H Φ P Φᵀ Hᵀ
-        N = C0 - GQG - beta * r  # (17) N = C0 − H G Q Gᵀ Hᵀ − β R
+            C0 = D1 / D2  # (11) C0 = D1/D2   (trace)
+        M = phi * P * phi  # (16) M = H Φ P Φᵀ Hᵀ   (per axis; tr M = m M)
+        N = C0 - m * GQG - beta * m * r  # (17) tr N = tr C0 − tr H G Q Gᵀ Hᵀ − β tr R
         if policy == POLICY_KF:
             lam = 1.0
         elif policy == POLICY_FFKF:
@@ -141,29 +163,31 @@ def velocity_loop(
         elif M <= M_EPS * r:
             lam = lam_prev  # trace(M) guard: hold λ(k−1)
         else:
-            lam = max(1.0, N / M)  # (15) = (18) for m = 1
+            lam = max(1.0, N / (m * M))  # (15) = (18): tr N / tr M
         lam = min(lam, lambda_max)
         P_prior = lam * M + GQG  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
         S = P_prior + r  # (9) S = H P⁻ Hᵀ + R
         K = P_prior / S  # K = P⁻ Hᵀ S⁻¹
-        x = x_prior + K * z  # x = x⁻ + K z
         IKH = 1.0 - K
         P = IKH * P_prior * IKH + K * r * K  # Joseph form
+        nis = zz / S  # NIS = zᵀ S⁻¹ z
+        for i in range(m):
+            x[i] = phi * x[i] + K * z[i]  # x = x⁻ + K z
+            x_out[k, a0 + i] = x[i]
+            lam_out[k, a0 + i] = lam
+            gain_out[k, a0 + i] = K
+            nis_out[k, a0 + i] = nis
         lam_prev = lam
         n_upd += 1
-        x_out[k] = x
-        lam_out[k] = lam
-        gain_out[k] = K
-        nis_out[k] = zz / S  # NIS = z² / S
-    st[0] = x
-    st[1] = P
-    st[2] = lam_prev
-    st[3] = D1
-    st[4] = D2
-    st[5] = n_upd
-    st[6] = wpos
-    st[7] = wcount
-    st[8] = wsum
+    st[0] = P
+    st[1] = lam_prev
+    st[2] = D1
+    st[3] = D2
+    st[4] = n_upd
+    st[5] = wpos
+    st[6] = wcount
+    st[7] = wsum
+    st[8 : 8 + m] = x
     return skipped
 
 
