@@ -23,10 +23,11 @@ accelerometer shows at short τ; at long τ (other noise) the bounds are approxi
 Noise identification per axis (IEEE Std 952 style slopes on the log-log plot):
 
 * white noise density N (velocity random walk): the line of slope −½ through the
-  points whose local slope is within 0.15 of −½, read at τ = 1 s:
+  shortest-τ run of points whose local slope is within 0.15 of −½, read at τ = 1 s:
   σ(τ) = N / √τ, so N = σ(τ) √τ (m/s^2/√Hz = m/s/√s);
 * bias instability B: the flat minimum, B = σ_min / 0.664 (√(2 ln 2 / π) = 0.664);
-* rate (bias) random walk K: the line of slope +½, σ(τ) = K √(τ / 3), read at
+* rate (bias) random walk K: the line of slope +½ through the longest-τ run of
+  points with a slope within 0.15 of +½, σ(τ) = K √(τ / 3), read at
   τ = 3 s: K = σ(τ) √(3 / τ) (m/s^3/√Hz); None when no +½ region is seen.
 
 Discrete filter settings they imply at sample interval Δt: σd = N / √Δt (white
@@ -223,16 +224,16 @@ def _local_slopes(tau: np.ndarray, sig: np.ndarray) -> np.ndarray:
 
 
 def _fixed_slope_fit(
-    tau: np.ndarray, sig: np.ndarray, w: np.ndarray, slopes: np.ndarray, target: float
+    tau: np.ndarray, sig: np.ndarray, w: np.ndarray, slopes: np.ndarray, target: float, last: bool
 ) -> tuple[float, tuple[float, float]] | None:
-    """log-weighted line of slope ``target`` through points of local slope near it:
-    returns (log-intercept value at τ = 1 s, τ range used)."""
+    """Line of slope ``target`` (log-log, weighted by ``w``) through the first (or,
+    with ``last``, the last) contiguous run of points whose local slope is within
+    0.15 of it: returns (its value at τ = 1 s, τ range used)."""
     near = np.abs(slopes - target) <= SLOPE_TOLERANCE
     if not near.any():
         return None
-    # the contiguous run of near points around the single best one
-    best = int(np.nanargmin(np.where(near, np.abs(slopes - target), np.inf)))
-    lo = hi = best
+    idx = np.flatnonzero(near)
+    lo = hi = int(idx[-1] if last else idx[0])
     while lo > 0 and near[lo - 1]:
         lo -= 1
     while hi + 1 < len(near) and near[hi + 1]:
@@ -256,14 +257,16 @@ def identify_noise(result: AllanResult, axis: int = 0) -> NoiseParameters:
         raise ValueError("Allan deviation is zero everywhere (constant data?)")
     tau, sig, w = result.tau_s[ok], sig[ok], result.edf[ok]
     slopes = _local_slopes(tau, sig)
-    white = _fixed_slope_fit(tau, sig, w, slopes, -0.5)
+    white = _fixed_slope_fit(tau, sig, w, slopes, -0.5, last=False)
     if white is None:  # no −½ region: the single point closest to it
         j = int(np.nanargmin(np.abs(slopes + 0.5))) if np.isfinite(slopes).any() else 0
         white = (float(sig[j] * math.sqrt(tau[j])), (float(tau[j]), float(tau[j])))
     n_density, tau_white = white  # σ(1 s) on the −½ line = N
     jmin = int(np.argmin(sig))
     bound = jmin == len(sig) - 1
-    rw = _fixed_slope_fit(tau, sig, w, slopes, +0.5) if np.nanmax(slopes) > 0.25 else None
+    rw = (
+        _fixed_slope_fit(tau, sig, w, slopes, +0.5, last=True) if np.nanmax(slopes) > 0.25 else None
+    )
     k_value: float | None = None
     tau_rw: tuple[float, float] | None = None
     if rw is not None:

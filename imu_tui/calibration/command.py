@@ -1,0 +1,447 @@
+"""The headless faces ``--calibrate`` and ``--allan``.
+
+``imu-tui --calibrate FILE [FILE ...] --out CAL.json``: finds the still poses
+in each capture (one long capture, or one file per pose), fits the model
+(``--fit``), prints the result and the residual per pose, writes CAL.json
+(atomically; nothing is written on any error).
+
+``imu-tui --allan FILE [--json] [--plot]``: overlapping Allan deviation of a
+static capture per axis, the noise terms read off it, and the filter settings
+they imply.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imu_tui.calibration.allan import AllanResult, allan_deviation, identify_noise
+from imu_tui.calibration.fit import (
+    FULL_MIN_ORIENTATIONS,
+    distinct_orientations,
+    fit_bias_only,
+    fit_full,
+    fit_six_position,
+)
+from imu_tui.calibration.model import STANDARD_GRAVITY, Calibration
+from imu_tui.calibration.static import (
+    StaticSegment,
+    detect_static_segments,
+    group_poses,
+    still_mask,
+)
+from imu_tui.errors import DataError, UsageError
+
+AXES = "xyz"
+RATE_TOLERANCE = 0.02  # files whose rates differ by more than 2 % are refused
+ALLAN_MIN_DURATION_S = 10.0
+ALLAN_MIN_SAMPLES = 100
+DRIFT_WARN_MPS2 = 0.05  # a pose whose half-means differ by more: "not still"
+
+
+@dataclass
+class Capture:
+    """One file read whole: time (n,) s, acceleration (n, 3) m/s^2, file lines (n,)."""
+
+    path: str
+    t_s: np.ndarray
+    accel_mps2: np.ndarray
+    lines: np.ndarray
+    unit: str
+    rate_hz: float
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s[-1] - self.t_s[0]) if len(self.t_s) > 1 else 0.0
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr)
+
+
+def _warn(text: str) -> None:
+    print(f"warning: {text}", file=sys.stderr)
+
+
+def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Capture:
+    """Read a recording's time and acceleration (chunked, keeping only those)."""
+    from imu_tui.io.table import open_table  # lazy: keeps `import imu_tui.calibration` light
+
+    try:
+        reader = open_table(path, rate_hz=rate_hz, sensor=sensor)
+    except ValueError as exc:  # a bad --sensor spec
+        raise UsageError(f"--sensor: {exc}") from None
+    ts, accs, lines = [], [], []
+    for chunk in reader:
+        ts.append(chunk.t_s)
+        accs.append(chunk.accel_mps2)
+        lines.append(chunk.lines)
+    for w in reader.warnings:
+        _warn(w)
+    if not ts:
+        raise DataError.at(path, None, "no data rows")
+    t = np.concatenate(ts)
+    a = np.concatenate(accs)
+    missing = [AXES[i] for i in range(3) if np.isnan(a[:, i]).all()]
+    if missing:
+        raise DataError.at(
+            path, None, f"no a{missing[0]} column: --calibrate and --allan need all three axes"
+        )
+    rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    return Capture(path, t, a, np.concatenate(lines), str(reader.columns.get("accel")), rate)
+
+
+def _check_same(captures: list[Capture]) -> None:
+    """Refuse files in different units or at different rates."""
+    first = captures[0]
+    for c in captures[1:]:
+        if c.unit != first.unit:
+            raise DataError.at(
+                c.path,
+                None,
+                f"acceleration in {c.unit} but {first.path} is in {first.unit}; "
+                "calibrate from captures in one unit",
+            )
+        if abs(c.rate_hz / first.rate_hz - 1) > RATE_TOLERANCE:
+            raise DataError.at(
+                c.path,
+                None,
+                f"sample rate {c.rate_hz:.4g} Hz but {first.path} is at {first.rate_hz:.4g} Hz; "
+                "calibrate from captures at one rate",
+            )
+
+
+def _check_still_options(args: argparse.Namespace) -> None:
+    if not args.still_window > 0:
+        raise UsageError(f"--still-window must be > 0 s, got {args.still_window}")
+    if args.still_threshold is not None and not args.still_threshold > 0:
+        raise UsageError(f"--still-threshold must be > 0 m/s^2, got {args.still_threshold}")
+    if not args.min_still > 0:
+        raise UsageError(f"--min-still must be > 0 s, got {args.min_still}")
+    if not args.gravity > 0:
+        raise UsageError(f"--gravity must be > 0 m/s^2, got {args.gravity}")
+
+
+def _segments(args: argparse.Namespace, cap: Capture) -> list[StaticSegment]:
+    if len(cap.t_s) < 3 or cap.duration_s < args.min_still:
+        raise DataError.at(
+            cap.path,
+            None,
+            f"capture too short ({cap.duration_s:.2f} s); hold each pose still for at least "
+            f"{args.min_still:g} s (--min-still)",
+        )
+    segs = detect_static_segments(
+        cap.t_s,
+        cap.accel_mps2,
+        window_s=args.still_window,
+        threshold_mps2=args.still_threshold,
+        min_duration_s=args.min_still,
+    )
+    if not segs:
+        _, thr = still_mask(cap.t_s, cap.accel_mps2, args.still_window, args.still_threshold)
+        raise DataError.at(
+            cap.path,
+            int(cap.lines[0]),
+            f"the board moves throughout: no still stretch of {args.min_still:g} s "
+            f"(window std above {thr:.3g} m/s^2); hold each pose still",
+        )
+    still_s = sum(s.duration_s for s in segs)
+    if still_s < 0.9 * cap.duration_s:
+        _say(
+            args,
+            f"{cap.path}: {len(segs)} still segment(s), {still_s:.1f} s of "
+            f"{cap.duration_s:.1f} s; the moving parts are ignored",
+        )
+    return segs
+
+
+def _choose_fit(kind: str, poses: np.ndarray, gravity: float, sources: list[str]) -> Calibration:
+    n_orient = int(distinct_orientations(poses).max() + 1)
+    if kind == "auto":
+        if n_orient >= FULL_MIN_ORIENTATIONS:
+            kind = "full"
+        elif len(poses) == 1:
+            kind = "bias-only"
+        else:
+            kind = "six-position"
+    if kind == "bias-only":
+        if len(poses) != 1:
+            raise DataError(
+                f"calibration: a bias-only fit takes one pose, found {len(poses)}; "
+                "use --fit six-position or full, or capture a single flat pose"
+            )
+        return fit_bias_only(poses[0], gravity, sources)
+    if kind == "six-position":
+        return fit_six_position(poses, gravity, sources)
+    return fit_full(poses, gravity, sources)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """``--calibrate FILE [FILE ...] --out CAL.json``; returns the exit code."""
+    _check_still_options(args)
+    out = Path(args.out)
+    files = list(args.calibrate)
+    captures = [read_capture(f, args.rate, args.sensor) for f in files]
+    _check_same(captures)
+    segments: list[tuple[Capture, StaticSegment]] = []
+    for cap in captures:
+        segments += [(cap, s) for s in _segments(args, cap)]
+    segs = [s for _, s in segments]
+    poses = group_poses(segs)
+    means = np.array([p.mean_mps2 for p in poses])
+    cal = _choose_fit(args.fit, means, args.gravity, files)
+    resid = cal.residuals(means)
+
+    # warnings: poses that were not quite still, or do not fit
+    med_std = float(np.median([max(s.std_mps2) for s in segs]))
+    notes: list[str] = []
+    for cap, s in segments:
+        where = f"{cap.path}:{int(cap.lines[s.start])}: t {s.t_start_s:.2f}-{s.t_stop_s:.2f} s"
+        if s.drift_mps2 > DRIFT_WARN_MPS2:
+            notes.append(f"{where}: pose not still (its mean moved {s.drift_mps2:.3g} m/s^2)")
+        elif max(s.std_mps2) > 2.0 * med_std:
+            notes.append(
+                f"{where}: pose not still (std {max(s.std_mps2):.3g} m/s^2, others {med_std:.3g})"
+            )
+    if len(poses) > 1:
+        for k, r in enumerate(resid):
+            if (
+                abs(r) > max(5.0 * cal.residual_rms_mps2, 0.01 * cal.gravity_mps2)
+                and len(resid) > 6
+            ):
+                notes.append(f"pose {k + 1}: residual {r:+.4g} m/s^2 (moved, or a bad pose?)")
+    for n in notes:
+        _warn(n)
+
+    cal.save(out)  # last: nothing is written on an error above
+    if args.json:
+        doc = {
+            "calibration": cal.to_dict(),
+            "out": str(out),
+            "poses": [_pose_json(segments, p, means[k], resid[k]) for k, p in enumerate(poses)],
+            "warnings": notes,
+        }
+        print(json.dumps(doc, indent=2))
+    else:
+        print(cal.describe())
+        print(_pose_table(segments, poses, means, cal, resid))
+        print(f"written: {out}")
+    return 0
+
+
+def _pose_source(segments: list[tuple[Capture, StaticSegment]], member: int) -> str:
+    cap, s = segments[member]
+    return f"{Path(cap.path).name} {s.t_start_s:.1f}-{s.t_stop_s:.1f} s"
+
+
+def _pose_json(segments, pose, mean, r) -> dict:
+    return {
+        "mean_mps2": [float(v) for v in mean],
+        "samples": pose.n,
+        "sources": [_pose_source(segments, i) for i in pose.members],
+        "residual_mps2": float(r),
+    }
+
+
+def _pose_table(segments, poses, means, cal: Calibration, resid: np.ndarray) -> str:
+    rows = [
+        f"{'pose':>4}  {'mean reading x, y, z (m/s^2)':>30}  {'|a| raw':>8}  "
+        f"{'|a| cal':>8}  {'residual':>10}  {'(mg)':>7}  source"
+    ]
+    cal_norm = np.linalg.norm(cal.apply(means), axis=1)
+    for k, p in enumerate(poses):
+        m = means[k]
+        src = _pose_source(segments, p.members[0])
+        if len(p.members) > 1:
+            src += f" (+{len(p.members) - 1})"
+        rows.append(
+            f"{k + 1:>4}  {m[0]:+9.4f} {m[1]:+9.4f} {m[2]:+9.4f}  {np.linalg.norm(m):8.4f}  "
+            f"{cal_norm[k]:8.4f}  {resid[k]:+10.5f}  {resid[k] / STANDARD_GRAVITY * 1e3:+7.3f}  "
+            f"{src}"
+        )
+    return "\n".join(rows)
+
+
+# ---- --allan ---------------------------------------------------------------------------
+UNITS = {
+    "tau_s": "s",
+    "adev": "m/s^2",
+    "white_noise_density": "m/s^2/sqrt(Hz)",
+    "bias_instability": "m/s^2",
+    "random_walk": "m/s^3/sqrt(Hz)",
+    "qa": "(m/s^2)^2/Hz",
+    "qb": "(m/s^3)^2/Hz",
+    "sigma_d_mps2": "m/s^2",
+    "sigma_bd_mps2": "m/s^2",
+}
+
+
+def _allan_capture(args: argparse.Namespace) -> Capture:
+    cap = read_capture(args.allan, args.rate, args.sensor)
+    if args.calibration:
+        cap.accel_mps2 = Calibration.load(args.calibration).apply(cap.accel_mps2)
+    if len(cap.t_s) < ALLAN_MIN_SAMPLES or cap.duration_s < ALLAN_MIN_DURATION_S:
+        raise DataError.at(
+            cap.path,
+            None,
+            f"capture too short for Allan deviation ({len(cap.t_s)} samples, "
+            f"{cap.duration_s:.1f} s); need at least {ALLAN_MIN_DURATION_S:g} s "
+            "(minutes for the white noise, hours for the bias instability)",
+        )
+    still, thr = still_mask(cap.t_s, cap.accel_mps2, args.still_window, args.still_threshold)
+    if not still.all():
+        j = int(np.argmin(still))
+        raise DataError.at(
+            cap.path,
+            int(cap.lines[j]),
+            f"motion at t = {cap.t_s[j]:.2f} s (window std above {thr:.3g} m/s^2): "
+            "Allan deviation needs a static capture",
+        )
+    dt = np.diff(cap.t_s)
+    gaps = int(np.count_nonzero(dt > 1.5 * np.median(dt)))
+    if gaps:
+        _warn(f"{cap.path}: {gaps} gap(s) in time (lost samples?); treated as evenly spaced")
+    return cap
+
+
+def allan_summary(cap: Capture, res: AllanResult) -> dict:
+    """The contract's ``--allan --json`` document."""
+    dt = 1.0 / res.rate_hz
+    axes = {}
+    for i, name in enumerate(AXES):
+        p = identify_noise(res, i)
+        axes[name] = {
+            "tau_s": res.tau_s.tolist(),
+            "adev": res.adev[:, i].tolist(),
+            "adev_lo": res.adev_lo[:, i].tolist(),
+            "adev_hi": res.adev_hi[:, i].tolist(),
+            "white_noise_density": p.white_noise_density,
+            "bias_instability": p.bias_instability,
+            "random_walk": p.random_walk,
+            "tau_white_s": list(p.tau_white_s),
+            "tau_bias_instability_s": p.tau_bias_s,
+            "tau_random_walk_s": None if p.tau_random_walk_s is None else list(p.tau_random_walk_s),
+            "bias_instability_is_bound": p.bias_instability_is_bound,
+            "datasheet": p.datasheet(),
+            "filter": p.filter_settings(dt),
+        }
+    return {
+        "file": cap.path,
+        "samples": int(res.n_samples),
+        "duration_s": cap.duration_s,
+        "rate_hz": res.rate_hz,
+        "axes": axes,
+        "units": UNITS,
+        "confidence": "68.3 % chi-squared interval, white-noise edf (NIST SP 1065 Table 5)",
+    }
+
+
+def _fmt(v: float | None, spec: str = ".4g") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def _allan_table(doc: dict, res: AllanResult) -> str:
+    lines = [
+        f"{doc['file']}: {doc['samples']} samples, {doc['duration_s']:.1f} s at "
+        f"{doc['rate_hz']:.4g} Hz; overlapping Allan deviation (m/s^2), "
+        "68.3 % bounds in the JSON",
+        f"{'tau_s':>10} {'terms':>9} " + " ".join(f"{'adev_' + a:>11}" for a in AXES),
+    ]
+    for j in range(len(res.tau_s)):
+        vals = " ".join(f"{res.adev[j, i]:11.4e}" for i in range(3))
+        lines.append(f"{res.tau_s[j]:10.4g} {res.n_terms[j]:9d} {vals}")
+    lines.append("")
+    head = (
+        f"{'axis':<4} {'N m/s^2/rtHz':>13} {'ug/rtHz':>9} {'m/s/rth':>9} {'B m/s^2':>10} "
+        f"{'ug':>8} {'at tau s':>9} {'K m/s^3/rtHz':>13} {'ug/rts':>8}"
+    )
+    lines.append(head)
+    for a in AXES:
+        ax = doc["axes"][a]
+        ds = ax["datasheet"]
+        bound = "<" if ax["bias_instability_is_bound"] else " "
+        lines.append(
+            f"{a:<4} {ax['white_noise_density']:13.4e} "
+            f"{ds['white_noise_density_ug_per_sqrt_hz']:9.2f} "
+            f"{ds['velocity_random_walk_m_per_s_per_sqrt_h']:9.4f} "
+            f"{bound}{ax['bias_instability']:9.3e} {ds['bias_instability_ug']:8.2f} "
+            f"{ax['tau_bias_instability_s']:9.4g} {_fmt(ax['random_walk'], '13.4e'):>13} "
+            f"{_fmt(ds['random_walk_ug_per_sqrt_s'], '8.3f'):>8}"
+        )
+    lines.append("")
+    lines.append(
+        f"filter settings at dt = {1 / doc['rate_hz']:.4g} s (zupt model: qa = N^2, qb = K^2):"
+    )
+    for a in AXES:
+        f = doc["axes"][a]["filter"]
+        lines.append(
+            f"  {a}: qa = {f['qa']:.4e} (m/s^2)^2/Hz   qb = {_fmt(f['qb'], '.4e')} (m/s^3)^2/Hz   "
+            f"sigma_d = N/sqrt(dt) = {f['sigma_d_mps2']:.4e} m/s^2   "
+            f"sigma_bd = K sqrt(dt) = {_fmt(f['sigma_bd_mps2'], '.4e')} m/s^2"
+        )
+    if any(doc["axes"][a]["random_walk"] is None for a in AXES):
+        lines.append("  (K '-': no +1/2 slope within the capture; record longer to see it)")
+    if any(doc["axes"][a]["bias_instability_is_bound"] for a in AXES):
+        lines.append("  (B '<': still falling at the longest tau, an upper bound; record longer)")
+    return "\n".join(lines)
+
+
+def _allan_plot(doc: dict, res: AllanResult) -> str:
+    """Log-log terminal plot with −½ and +½ reference slopes (plotext, lazily)."""
+    import plotext as plt  # lazy: only --plot needs it
+
+    plt.clear_figure()
+    if not sys.stdout.isatty():
+        plt.theme("clear")  # no colour codes in a pipe or a file
+    tau = res.tau_s
+    for i, a in enumerate(AXES):
+        plt.plot(tau.tolist(), res.adev[:, i].tolist(), label=f"adev {a}", marker="dot")
+    lo, hi = float(res.adev.min()) / 2.0, float(res.adev.max()) * 1.2
+    ax = doc["axes"]["x"]
+    k = ax["random_walk"]
+    if k is None:  # a +1/2 reference through the minimum, for the eye
+        j = int(np.argmin(res.adev[:, 0]))
+        k = res.adev[j, 0] / math.sqrt(tau[j] / 3.0)
+    refs = (
+        ("slope -1/2 (N, x)", ax["white_noise_density"] / np.sqrt(tau)),
+        ("slope +1/2 (K, x)", k * np.sqrt(tau / 3.0)),
+    )
+    for label, line in refs:
+        keep = (line >= lo) & (line <= hi)  # only where it meets the data's range
+        if keep.sum() >= 2:
+            plt.plot(tau[keep].tolist(), line[keep].tolist(), label=label, marker="-")
+    plt.xscale("log")
+    plt.yscale("log")
+    plt.title("Allan deviation (m/s^2) vs tau (s)")
+    plt.xlabel("tau s")
+    plt.plotsize(100, 30)
+    text = plt.build()
+    return text if sys.stdout.isatty() else re.sub(r"\x1b\[[0-9;]*m", "", text)
+
+
+def run_allan(args: argparse.Namespace) -> int:
+    """``--allan FILE [--json] [--plot]``; returns the exit code."""
+    _check_still_options(args)
+    cap = _allan_capture(args)
+    res = allan_deviation(cap.accel_mps2, cap.rate_hz)
+    doc = allan_summary(cap, res)
+    if args.out:
+        out = Path(args.out)
+        tmp = out.with_name(out.name + ".tmp")
+        tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        tmp.replace(out)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        print(_allan_table(doc, res))
+    if args.plot:  # with --json the plot goes to stderr, keeping stdout JSON
+        print(_allan_plot(doc, res), file=sys.stderr if args.json else sys.stdout)
+    return 0
