@@ -135,6 +135,7 @@ class _Stream:
         self.f, self.raw = _open_bytes(path)
         self.warnings = warnings
         self.eof = False
+        self.cut = False  # a compressed stream that ended early
 
     def _guard(self, fn, *a):
         try:
@@ -143,7 +144,7 @@ class _Stream:
             self.warnings.append(
                 f"{self.path}: compressed data ends early (file cut short?); read what was there"
             )
-            self.eof = True
+            self.eof = self.cut = True
             return b""
         except (gzip.BadGzipFile, zlib.error) as exc:
             raise DataError.at(str(self.path), None, f"corrupt gzip data: {exc}") from None
@@ -159,7 +160,15 @@ class _Stream:
         """About ``size`` bytes, ending at a line end (or at the end of the file)."""
         if self.eof:
             return b""
-        data = self._guard(self.f.read, size)
+        parts: list[bytes] = []
+        got = 0
+        while got < size:  # read1: a cut gzip stream loses nothing already decompressed
+            piece = self._guard(self.f.read1, size - got)
+            if not piece:
+                break
+            parts.append(piece)
+            got += len(piece)
+        data = b"".join(parts)
         if not data:
             self.eof = True
             return b""
@@ -414,7 +423,7 @@ class TableReader:
             line_no += 1
             if line.strip():
                 break
-        block_bytes = max(4096, self.chunk_rows * max(self._first_len, 8))
+        block_bytes = self.chunk_rows * max(self._first_len, 8)
         self._t_last: float | None = None
         self._fast_mode = "all" if len(self._usecols) * 2 >= self._ncells else "used"
         while True:
@@ -443,7 +452,9 @@ class TableReader:
         else:
             lines = np.arange(first_line, first_line + n_lines, dtype=np.int64)
         if tail.strip():
-            row = self._tail_row(tail, first_line + n_lines)
+            row = None if stream.cut else self._tail_row(tail, first_line + n_lines)
+            if stream.cut:
+                self._warn_cut(first_line + n_lines)
             if row is not None:
                 values = np.vstack([values, row[None, :]])
                 lines = np.append(lines, first_line + n_lines)
@@ -543,10 +554,13 @@ class TableReader:
                 raise DataError("binary")
             return self._parse_line(tail.decode("utf-8").rstrip("\r"), line_no)
         except (DataError, UnicodeDecodeError):
-            self.warnings.append(
-                f"{self._where}:{line_no}: last line is cut short (no newline); dropped"
-            )
+            self._warn_cut(line_no)
             return None
+
+    def _warn_cut(self, line_no: int) -> None:
+        self.warnings.append(
+            f"{self._where}:{line_no}: last line is cut short (no newline); dropped"
+        )
 
     def _check_finite(self, values: np.ndarray, lines: np.ndarray) -> None:
         bad = ~np.isfinite(values)
