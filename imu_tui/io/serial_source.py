@@ -46,6 +46,7 @@ from imu_tui.io.profiles import SensorProfile, get_profile
 READ_SIZE = 65536  # bytes per read at most
 SILENT_AFTER_S = 3.0  # say so when a streaming device printed nothing this long
 BACKOFF_MIN_S, BACKOFF_MAX_S = 0.1, 2.0
+MIN_STEP_S = 1e-5  # smallest step between two samples' t_s, s
 KEEP_TEXT = 20  # messages / errors / raw lines kept between two batches
 DIALOUT_HINT = (
     "add yourself to the dialout group: sudo usermod -aG dialout $USER (then log in again)"
@@ -185,6 +186,7 @@ class SerialSource:
         self._stats = SourceStats(sensor=self.profile.name if self.profile else None)
         self._t0 = 0.0
         self._t_last = 0.0  # stamp of the last line, s since start
+        self._t_sample = -1.0  # stamp of the last sample, s since start
         self._dt_est: float | None = None  # recent line interval, s
         self._seq = 0
         self._last_byte = 0.0
@@ -368,6 +370,7 @@ class SerialSource:
         messages: list[str] = []
         errors: list[str] = []
         seq0 = self._seq
+        t_prev = self._t_sample
         nan3 = (np.nan, np.nan, np.nan)
         parse = self._parser.parse
         for i, line in enumerate(lines):
@@ -375,15 +378,18 @@ class SerialSource:
             if p.kind == "data":
                 if p.accel is None and p.gyro is None:
                     continue  # "!ANG:" without AN: angles only, no sensor values
-                t = t_read - (k - 1 - i) * dt
+                # stamps at least MIN_STEP_S apart: strictly increasing at the CSV's µs
+                t = max(t_read - (k - 1 - i) * dt, t_prev + MIN_STEP_S)
+                t_prev = t
                 rows.append((t, seq0 + i, p.accel or nan3, p.gyro or nan3))
             elif p.kind == "message":
                 messages.append(p.text)
             else:
                 errors.append(p.text)
         if k:
-            self._t_last = max(t_read, self._t_last)
+            self._t_last = max(t_read, t_prev)
         self._seq += k
+        self._t_sample = t_prev
         raw = [line[:200].decode("utf-8", errors="replace") for line in lines[-KEEP_TEXT:]]
         with self._ready:
             st = self._stats
