@@ -1,0 +1,190 @@
+"""``imu-tui --record FILE --port URL [--baud N] [--sensor P] [--duration S]``.
+
+Headless capture for bench work over SSH: a ``SerialSource`` feeds a
+``RecordingWriter`` (the recording CSV of interfaces.md plus FILE.meta.json).
+
+- Live one-line status on stderr (unless ``-q``): samples, seconds, line rate,
+  errors, link state, and advice when the device is silent. On a terminal it
+  rewrites one line; otherwise it prints a line every 5 s.
+- Stops cleanly at ``--duration``, on Ctrl-C (SIGINT), SIGTERM or SIGHUP (SSH gone):
+  what was received is written, the file closed, the sidecar completed.
+- Crash-safe: the writer flushes and fsyncs at most 0.5 s after a row arrives,
+  so ``kill -9`` loses at most the last half second and leaves a file the
+  table reader accepts (a cut last line is dropped with a warning).
+- A lost link is not the end: the source reconnects; ``seq`` keeps counting.
+- The file is created at the first data line (the sensor profile then known
+  from the line format), or at once when ``--sensor`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from imu_tui.errors import DataError, UsageError
+from imu_tui.io.serial_source import SampleBatch, SerialSource, SourceStats
+
+STATUS_TTY_S = 0.25  # status refresh on a terminal, s
+STATUS_LOG_S = 5.0  # status line period when stderr is not a terminal, s
+
+
+def _status(path: Path, stats: SourceStats, samples: int, elapsed: float) -> str:
+    parts = [
+        f"recording {path}: {samples} samples",
+        f"{elapsed:.1f} s",
+        f"{stats.line_rate_hz:.0f} lines/s",
+        f"{stats.parse_errors} bad lines",
+        stats.state,
+    ]
+    if stats.dropped:
+        parts.append(f"{stats.dropped} dropped")
+    if stats.state == "lost":
+        parts.append(f"retry in {stats.retry_in_s or 0:.1f} s: {stats.last_error}")
+    elif stats.warning:
+        parts.append(stats.warning)
+    return ", ".join(parts)
+
+
+def _check_writable(path: Path) -> None:
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise DataError.at(str(path), None, "is a directory; give a file name for --record")
+    if not parent.is_dir():
+        raise DataError.at(str(path), None, f"directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise DataError.at(str(path), None, f"cannot write in {parent} (permission denied)")
+
+
+class Recorder:
+    """Source -> writer loop of ``--record`` (usable without the command line).
+
+    Args:
+        path: recording CSV to write. src: an unstarted SerialSource.
+        duration_s: stop after this long (s since the port opened), None: until stopped.
+        quiet: no status on stderr.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        src: SerialSource,
+        duration_s: float | None = None,
+        quiet: bool = False,
+    ) -> None:
+        from imu_tui.io.recording import RecordingWriter
+
+        self._writer_cls = RecordingWriter
+        self.path = Path(path)
+        self.src = src
+        self.duration_s = duration_s
+        self.quiet = quiet
+        self.writer = None
+        self.samples = 0
+        self.stopping = False
+        self._tty = sys.stderr.isatty()
+        self._status_len = 0
+
+    def _ensure_writer(self, sensor: str | None) -> None:
+        if self.writer is None:
+            meta = {
+                "sensor": sensor,
+                "port": self.src.url,
+                "baud": self.src.baud,
+                "line_format": self.src.stats.fmt,
+                "calibration": None,
+                "recorded_by": "imu-tui --record",
+            }
+            self.writer = self._writer_cls(self.path, meta, flush_interval_s=0.5)
+
+    def _write(self, batch: SampleBatch) -> None:
+        for m in batch.messages:
+            self._print(f"device: {m}")
+        if not len(batch):
+            return
+        self._ensure_writer(batch.sensor)
+        self.writer.write(
+            batch.t_s,
+            batch.seq,
+            batch.accel_raw,
+            batch.gyro_raw,
+            batch.accel_mps2,
+            batch.gyro_radps,
+        )
+        self.samples += len(batch)
+
+    def _print(self, text: str, status: bool = False) -> None:
+        if self.quiet:
+            return
+        if self._tty:
+            pad = max(0, self._status_len - len(text))
+            end = "" if status else "\n"
+            sys.stderr.write("\r" + text + " " * pad + end)
+            self._status_len = len(text) if status else 0
+        else:
+            sys.stderr.write(text + "\n")
+        sys.stderr.flush()
+
+    def run(self) -> int:
+        """Record until the duration or a stop; returns the number of samples written."""
+        self.src.start()  # DataError with advice when the port will not open
+        if self.src.profile is not None:
+            self._ensure_writer(self.src.profile.name)
+        t0 = self.src.t0
+        next_status = time.monotonic() + (STATUS_TTY_S if self._tty else STATUS_LOG_S)
+        try:
+            while not self.stopping:
+                now = time.monotonic()
+                if self.duration_s is not None and now - t0 >= self.duration_s:
+                    break
+                wait = 0.05
+                if self.duration_s is not None:
+                    wait = max(0.0, min(wait, t0 + self.duration_s - now))
+                self._write(self.src.read_batch(wait))
+                if now >= next_status:
+                    line = _status(self.path, self.src.stats, self.samples, now - t0)
+                    self._print(line, status=True)
+                    next_status = now + (STATUS_TTY_S if self._tty else STATUS_LOG_S)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            elapsed = time.monotonic() - t0
+            self.src.stop()
+            self._write(self.src.read_batch(0.0))  # what arrived before the stop
+            if self.writer is not None:
+                self.writer.close()
+        st = self.src.stats
+        if self.samples == 0:
+            advice = st.warning or st.last_error or "no lines at all"
+            raise DataError(
+                f"{self.src.url}: no data lines in {elapsed:.1f} s ({st.lines} lines, "
+                f"{st.parse_errors} unreadable, {st.device_messages} device messages): {advice}"
+            )
+        self._print(
+            f"recorded {self.samples} samples in {elapsed:.1f} s to {self.path} "
+            f"(+ .meta.json); sensor {self.writer.meta.get('sensor')}; {st.parse_errors} bad "
+            f"lines, {st.dropped} dropped, {st.reconnects} reconnects"
+        )
+        return self.samples
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``--record`` mode: returns 0, or raises DataError (exit 1)."""
+    path = Path(args.record)
+    _check_writable(path)
+    try:
+        src = SerialSource(args.port, baud=args.baud, sensor=args.sensor)
+    except ValueError as exc:
+        raise UsageError(f"--sensor/--baud: {exc}") from None
+    rec = Recorder(path, src, duration_s=args.duration, quiet=args.quiet)
+
+    def _stop(signum, frame):  # noqa: ARG001
+        rec.stopping = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _stop)
+    rec.run()
+    return 0
