@@ -114,3 +114,23 @@ def test_bank_matches_the_generic_loop(model):
         ref = run_generic(cfg, spec, dt, y, hm)[0]
     for got, want in zip((out.x, out.lam, out.gain, out.nis), ref, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("model, axes", [("velocity", 2), ("joint", 2), ("joint", 3)])
+def test_bank_fast_and_generic_paths_agree(model, axes):
+    """FilterBank(fast=False) runs step() per sample (the path other models use)."""
+    spec = ModelSpec(model, n_axes=axes, q=0.7, r=2e-3, error=ModelError(phi=0.98))
+    cfgs = [FilterConfig(p, c0=c, fading=1.1, name=f"{p}-{c}") for p in POLICIES for c in C0S]
+    dt, y, hm = sequence(13, 200, axes)
+    fast, slow = FilterBank(spec, cfgs), FilterBank(spec, cfgs, fast=False)
+    for a, b in ((0, 120), (120, 200)):  # streaming on both paths
+        f_out = fast.process(dt[a:b], y[a:b], has_meas=hm[a:b])
+        s_out = slow.process(dt[a:b], y[a:b], has_meas=hm[a:b])
+        for label in f_out:
+            for field in ("x", "lam", "gain", "nis"):
+                np.testing.assert_allclose(
+                    getattr(f_out[label], field), getattr(s_out[label], field),
+                    rtol=1e-12, atol=1e-13, err_msg=f"{label}.{field}",
+                )  # fmt: skip
+            assert f_out[label].bias is None and s_out[label].bias is None
+    assert fast.skipped == slow.skipped > 0

@@ -241,3 +241,34 @@ def test_parse_list_and_labels():
         FilterConfig.parse_list("kf,kf")
     with pytest.raises(ValueError, match="filter"):
         FilterConfig.parse_list(" , ")
+
+
+def test_step_refuses_wrong_shapes_and_negative_variances():
+    cfg = FilterConfig("kf")
+    state = init_state(np.zeros(2), np.eye(2), 1, cfg)
+    Phi, G, Q, H, R = np.eye(2), np.eye(2), np.eye(2), np.array([[1.0, 0.0]]), ONE
+    step(state, [1.0], Phi, G, Q, H, R, cfg)  # fine
+    bad = [
+        ({"Phi": np.eye(3)}, "Phi"),
+        ({"G": np.ones((3, 2))}, "G"),
+        ({"Q": np.eye(3)}, "Q"),
+        ({"H": np.ones((2, 2))}, "H"),
+        ({"R": np.eye(2)}, "R"),
+        ({"y": [1.0, 2.0]}, "y"),
+        ({"Q": -np.eye(2)}, "Q"),
+        ({"R": -ONE}, "R"),
+        ({"B": np.ones((2, 1))}, "B, u"),
+        ({"B": np.ones((3, 1)), "u": [1.0]}, "B"),
+    ]
+    for change, word in bad:
+        args = {"y": [1.0], "Phi": Phi, "G": G, "Q": Q, "H": H, "R": R} | change
+        with pytest.raises(ValueError, match=f"^{word}:"):
+            step(state, config=cfg, **args)
+
+
+def test_numbers_are_stored_as_floats():
+    """Integers given by a caller become floats (one compiled kernel specialisation)."""
+    spec = ModelSpec(q=1, r=1, p0=2)
+    assert all(type(v) is float for v in (spec.q, spec.r, spec.p0))
+    cfg = FilterConfig("ffkf", fading=2, lambda_max=10, beta=1)
+    assert all(type(v) is float for v in (cfg.fading, cfg.lambda_max, cfg.beta))

@@ -44,9 +44,15 @@ class FilterOutput:
 
 
 class FilterBank:
-    """Runs ``filters`` over one model; streaming (state carries over between calls)."""
+    """Runs ``filters`` over one model; streaming (state carries over between calls).
 
-    def __init__(self, model: ModelSpec, filters: Sequence[FilterConfig]) -> None:
+    ``fast=False`` runs the generic ``step()`` loop even for the models that have
+    the compiled kernel (the reference path; slow, same numbers to ~1e-12).
+    """
+
+    def __init__(
+        self, model: ModelSpec, filters: Sequence[FilterConfig], fast: bool = True
+    ) -> None:
         if not isinstance(model, ModelSpec):
             raise ValueError(f"model: must be a ModelSpec, got {model!r}")
         filters = tuple(filters)
@@ -62,7 +68,7 @@ class FilterBank:
         for f in filters:
             if f.fades:
                 check_observable(mats.Phi, mats.H, f.policy, model.name)
-        self._fast = model.name in ("velocity", "joint")
+        self._fast = bool(fast) and model.name in ("velocity", "joint")
         self._kernel = kernels.velocity_kernel() if self._fast else None
         self.reset()
 
@@ -78,7 +84,12 @@ class FilterBank:
         self._vel: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._gen: dict[str, list[FilterState]] = {}
         for f in self.filters:
-            if spec.name == "velocity":
+            if not self._fast:
+                n, m = spec.state_dim, spec.meas_dim
+                P0 = initial_covariance(spec)
+                count = spec.n_axes if spec.per_axis else 1
+                self._gen[f.label] = [init_state(np.zeros(n), P0, m, f) for _ in range(count)]
+            elif spec.name == "velocity":
                 self._vel[f.label] = [
                     kernels.new_velocity_state(spec.p0, f.c0_spec.window)
                     for _ in range(spec.n_axes)
@@ -87,11 +98,6 @@ class FilterBank:
                 self._vel[f.label] = [
                     kernels.new_velocity_state(spec.p0, f.c0_spec.window, spec.n_axes)
                 ]
-            else:
-                n, m = spec.state_dim, spec.meas_dim
-                P0 = initial_covariance(spec)
-                count = spec.n_axes if spec.per_axis else 1
-                self._gen[f.label] = [init_state(np.zeros(n), P0, m, f) for _ in range(count)]
 
     def _check(
         self,
@@ -132,6 +138,12 @@ class FilterBank:
             if hm.shape != (N,) or hm.dtype != np.bool_:
                 raise ValueError(f"has_meas: must be a bool array of shape ({N},)")
             hm = np.ascontiguousarray(hm)
+        if not y.flags.writeable:  # a read-only view would compile another kernel
+            y = y.copy()
+        if not dt.flags.writeable:
+            dt = dt.copy()
+        if not hm.flags.writeable:
+            hm = hm.copy()
         return dt, y, u, hm
 
     def process(

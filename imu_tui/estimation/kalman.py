@@ -182,6 +182,30 @@ def _fading_factor(
     return min(lam, config.lambda_max)
 
 
+def _check_model(n, m, state, y, Phi, G, Q, H, R, B, u) -> None:
+    """Shapes and variance signs of one step's inputs; ``ValueError`` naming the culprit."""
+    p = G.shape[1] if G.ndim == 2 else -1
+    want = {"Phi": (Phi, (n, n)), "G": (G, (n, p)), "Q": (Q, (p, p)), "H": (H, (m, n))}
+    want["R"] = (R, (m, m))
+    for name, (arr, shape) in want.items():
+        if arr.shape != shape:
+            raise ValueError(f"{name}: must have shape {shape} for n={n}, m={m}, got {arr.shape}")
+    if state.P.shape != (n, n):
+        raise ValueError(f"state: P has shape {state.P.shape}, x has {n} element(s)")
+    if y is not None and np.size(y) != m:
+        raise ValueError(f"y: must have {m} element(s), got {np.shape(y)}")
+    if (B is None) != (u is None):
+        raise ValueError("B, u: give both the control matrix and the input, or neither")
+    if B is not None:
+        c = np.size(u)
+        if B.shape != (n, c):
+            raise ValueError(f"B: must have shape ({n}, {c}) for u of size {c}, got {B.shape}")
+    if np.any(np.diagonal(Q) < 0):
+        raise ValueError("Q: process noise variances (diagonal) must be >= 0")
+    if np.any(np.diagonal(R) <= 0):
+        raise ValueError("R: measurement noise variances (diagonal) must be > 0")
+
+
 def step(
     state: FilterState,
     y: np.ndarray | None,
@@ -199,15 +223,17 @@ def step(
 
     Shapes: state.x (n,), y (m,) or None, Φ (n, n), G (n, p), Q (p, p), H (m, n),
     R (m, m), B (n, c) and u (c,) or both None. ``has_meas=False`` (or ``y=None``)
-    makes it a predict-only step. Shapes are trusted here (FilterBank checks them).
+    makes it a predict-only step. Wrong shapes, or a negative variance on the
+    diagonal of Q or R, raise ``ValueError`` naming the matrix.
     """
     x, P = state.x, state.P
     n = x.shape[0]
-    m = H.shape[0]
+    m = state.D1.shape[0]  # the measurement size the state was made for
+    _check_model(n, m, state, y, Phi, G, Q, H, R, B, u)
     GQG = G @ Q @ G.T
     x_prior = Phi @ x  # (1) x⁻ = Φ x (+ B u)
-    if B is not None and u is not None:
-        x_prior = x_prior + B @ np.asarray(u, dtype=float).reshape(-1)
+    if B is not None:
+        x_prior = x_prior + B @ np.asarray(u, dtype=float).reshape(-1)  # + B u
     if not has_meas or y is None:
         P_prior = Phi @ P @ Phi.T + GQG  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
         P_prior = (P_prior + P_prior.T) / 2

@@ -8,8 +8,8 @@ Model: ``x[k+1] = Φ x[k] + B u[k] + G w[k]``, ``y[k] = H x[k] + v[k]``,
   R = r ((m/s)², noise of the measured velocity).
 - ``joint``: the same for 2 or 3 axes in one filter (x = [vx, vy(, vz)], one λ):
   Φ = I, G = Δt I, Q = q I, H = I, R = r I.
-- ``zupt``: x = [v, b] per axis with acceleration as control input (issue 7;
-  not built here yet).
+- ``zupt``: x = [v, b] per axis with acceleration as control input and
+  zero-velocity updates while still (``zupt.py``).
 
 A deliberately wrong model (``ModelError``) scales Φ, Q and R, to reproduce the
 thesis's "wrong model" experiment. ``ModelError.bias_mps2`` is not applied by the
@@ -19,6 +19,7 @@ filter: the pipeline adds it to the acceleration data.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +47,7 @@ class ModelError:
     def __post_init__(self) -> None:
         for key in ("phi", "q", "r", "bias_mps2"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int | float):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"model error {key}: must be a number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"model error {key}: must be finite, got {value}")
@@ -129,11 +130,15 @@ class ModelSpec:
             raise ValueError(f"n_axes: must be 1, 2 or 3, got {self.n_axes}")
         if self.name == "joint" and self.n_axes < 2:
             raise ValueError(f"n_axes: the joint model needs 2 or 3 axes, got {self.n_axes}")
-        for key, low, strict in (("q", 0.0, False), ("r", 0.0, True), ("p0", 0.0, False)):
-            value = float(getattr(self, key))
-            if not math.isfinite(value) or value < low or (strict and value == low):
+        for key, strict in (("q", False), ("r", True), ("p0", False)):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ValueError(f"{key}: the variance must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value) or value < 0 or (strict and value == 0):
                 rule = "> 0" if strict else ">= 0"
                 raise ValueError(f"{key}: the variance must be finite and {rule}, got {value}")
+            object.__setattr__(self, key, value)
         for key in ("qa", "qb"):
             value = getattr(self, key)
             if value is not None and not (math.isfinite(value) and value >= 0):
@@ -199,7 +204,9 @@ def matrices(spec: ModelSpec, dt: float) -> ModelMatrices:
             H=eye.copy(),
             R=(spec.r * e.r) * eye,
         )
-    raise ValueError("model: 'zupt' is not available yet (issue 7); use velocity or joint")
+    from .zupt import zupt_matrices  # x = [v, b] per axis (zupt.py, issue 7)
+
+    return zupt_matrices(spec, dt)
 
 
 def initial_covariance(spec: ModelSpec) -> np.ndarray:

@@ -21,6 +21,7 @@ The integer codes below are what the compiled per-sample loops dispatch on.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -121,6 +122,11 @@ class FilterConfig:
     c0_spec: C0Spec = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        for key in ("fading", "lambda_max", "beta"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ValueError(f"{key}: must be a number, got {value!r}")
+            object.__setattr__(self, key, float(value))
         if self.policy not in POLICY_CODES:
             raise ValueError(
                 f"policy: unknown filter {self.policy!r} (choose from {', '.join(POLICIES)})"
