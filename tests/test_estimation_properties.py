@@ -35,30 +35,42 @@ def scenario(draw):
     steps = draw(st.integers(1, 40))
     ys = draw(st.lists(st.lists(floats, min_size=m, max_size=m), min_size=steps, max_size=steps))
     cfg = draw(st.sampled_from(POLICY_CONFIGS))
-    return Phi, G, Q, H, R, np.array(ys, dtype=float), cfg
+    # per step: 0 = measurement, 1 = predict only, 2 = NaN measurement (skipped)
+    kinds = draw(st.lists(st.sampled_from([0, 0, 0, 1, 2]), min_size=steps, max_size=steps))
+    return Phi, G, Q, H, R, np.array(ys, dtype=float), cfg, kinds
 
 
 @settings(max_examples=150, deadline=None)
 @given(scenario())
 def test_P_stays_symmetric_positive_semidefinite(case):
-    Phi, G, Q, H, R, ys, cfg = case
+    Phi, G, Q, H, R, ys, cfg, kinds = case
     n, m = Phi.shape[0], H.shape[0]
     state = init_state(np.zeros(n), np.eye(n), m, cfg)
-    for y in ys:
-        state, diag = step(state, y, Phi, G, Q, H, R, cfg)
+    for y, kind in zip(ys, kinds, strict=True):
+        before = state
+        if kind == 2:
+            y = y.copy()
+            y[0] = np.nan
+        state, diag = step(state, y, Phi, G, Q, H, R, cfg, has_meas=kind != 1)
         P = state.P
         assert np.array_equal(P, P.T)
         if np.all(np.isfinite(P)):
             scale = max(1.0, float(np.max(np.abs(P))))
             assert np.min(np.linalg.eigvalsh(P)) >= -1e-9 * scale
-        assert diag.lam >= 1.0
+        if kind == 0:
+            assert diag.lam >= 1.0
+        else:
+            assert np.isnan(diag.lam) and np.isnan(diag.nis)
+            assert state.lam == before.lam and state.n_updates == before.n_updates
+        if kind == 2:
+            assert state is before and diag.skipped
 
 
 @settings(max_examples=100, deadline=None)
 @given(scenario())
 def test_lambda_one_policies_equal_plain_kf(case):
     """ffkf with c = 1, and afkf1/afkf2 capped at λ_max = 1, are exactly the KF."""
-    Phi, G, Q, H, R, ys, _ = case
+    Phi, G, Q, H, R, ys, _, _ = case
     n, m = Phi.shape[0], H.shape[0]
     configs = [
         FilterConfig("kf"),
