@@ -69,16 +69,30 @@ def test_six_position_recovers_bias_and_scale_exactly():
     np.testing.assert_allclose(np.abs(cal.apply(raw)).max(axis=1), G, rtol=1e-12)
 
 
-def test_six_position_order_does_not_matter_and_extra_poses_only_count_in_residual():
+def test_six_position_order_and_extra_consistent_poses_do_not_change_it():
     scale = np.array([1.03, 0.96, 1.012])
     raw = distort(directions()[:6] * G, np.diag(1 / scale))
     a = fit_six_position(raw, G)
     b = fit_six_position(raw[::-1], G)
-    assert a.bias == b.bias and a.matrix == b.matrix
+    np.testing.assert_allclose(a.bias_array, b.bias_array, atol=1e-12)
+    np.testing.assert_allclose(a.matrix_array, b.matrix_array, atol=1e-12)
     corner = distort(directions()[6:7] * G, np.diag(1 / scale))
     c = fit_six_position(np.vstack([raw, corner]), G)
-    assert c.bias == a.bias
+    np.testing.assert_allclose(c.bias_array, a.bias_array, atol=1e-12)  # consistent data
     assert c.orientations == 7
+
+
+def test_six_position_with_tilted_poses_is_still_exact():
+    # each pose 4 deg off its axis: the textbook (up - down) / 2g is off by ~0.24 %
+    scale = np.array([1.03, 0.96, 1.012])
+    rng = np.random.default_rng(12)
+    dirs = directions()[:6] + rng.normal(0, 1, (6, 3)) * np.tan(np.radians(4)) / np.sqrt(2)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    raw = distort(dirs * G, np.diag(1 / scale))
+    cal = fit_six_position(raw, G)
+    np.testing.assert_allclose(cal.bias_array, B_TRUE, atol=1e-9)
+    np.testing.assert_allclose(np.diag(cal.matrix_array), 1 / scale, rtol=1e-9)
+    assert cal.residual_rms_mps2 < 1e-9
 
 
 def test_bias_only_on_a_flat_board():

@@ -11,6 +11,10 @@ m/s^2, and returns a :class:`Calibration` for ``a = M (a_raw − b)``:
 
       b_i = (up_i + down_i) / 2,   scale_i = (up_i − down_i) / (2 g),   M = diag(1/scale)
 
+  then refined by least squares on ``|M (m_k − b)| = g`` (M diagonal), which
+  removes the small-tilt error of the textbook formula (a pose 3° off vertical
+  reads g cos 3° on its axis);
+
 * ``fit_full``: ≥ 9 distinct orientations; ``M = T`` upper triangular
   (misalignment × scale, Tedaldi et al. 2014's convention: a general 3×3 T is
   only defined up to a rotation R, since |R T d| = |T d|, so T is taken as the
@@ -211,8 +215,56 @@ def fit_six_position(
         )
     bias = (up + down) / 2.0
     scale = (up - down) / (2.0 * gravity)
+    # the textbook values assume each pose exactly vertical; refine bias and scale
+    # by least squares on |diag(1/scale) (m_k − b)| = g over all poses (a tilted
+    # pose then counts at its true angle; exact data stay exact)
+    p, _, _, cost = _levenberg_marquardt(
+        lambda q: _diagonal_residual(q, m, gravity), np.concatenate([1.0 / scale, bias]), 50
+    )
+    if np.isfinite(cost) and np.all(p[:3] > 0):
+        scale, bias = 1.0 / p[:3], p[3:]
     n_orient = int(distinct_orientations(m).max() + 1)
     return _finish("six-position", bias, np.diag(1.0 / scale), m, gravity, source_files, n_orient)
+
+
+def _levenberg_marquardt(fun, p: np.ndarray, max_iter: int):
+    """Minimise |r(p)|² where ``fun(p) -> (r, J)``; returns (p, r, J, cost)."""
+    r, J = fun(p)
+    cost = r @ r
+    mu = 1e-3
+    for _ in range(max_iter):
+        JTJ = J.T @ J
+        # (LM) (JᵀJ + μ diag(JᵀJ)) δ = −Jᵀ r
+        damp = JTJ + mu * np.diag(np.diag(JTJ) + 1e-300)
+        try:
+            delta = -np.linalg.solve(damp, J.T @ r)
+        except np.linalg.LinAlgError:
+            break
+        r_new, J_new = fun(p + delta)
+        cost_new = r_new @ r_new
+        if cost_new <= cost:
+            small = np.max(np.abs(delta) / (np.abs(p) + 1.0)) < 1e-15
+            p, r, J, cost = p + delta, r_new, J_new, cost_new
+            mu = max(mu / 10.0, 1e-12)
+            if small or cost == 0.0:
+                break
+        else:
+            mu *= 10.0
+            if mu > 1e12:
+                break
+    return p, r, J, cost
+
+
+def _diagonal_residual(p: np.ndarray, m: np.ndarray, g: float) -> tuple[np.ndarray, np.ndarray]:
+    """r (k,) = |k ⊙ (m − b)| − g and J (k, 6) w.r.t. p = [k (3), b (3)]."""
+    k, b = p[:3], p[3:]
+    d = m - b
+    u = d * k
+    nu = np.linalg.norm(u, axis=1)
+    J = np.empty((len(m), 6))
+    J[:, :3] = u * d / nu[:, None]  # ∂|u|/∂k_i = u_i d_i / |u|
+    J[:, 3:] = -u * k / nu[:, None]  # ∂|u|/∂b_i = −u_i k_i / |u|
+    return nu - g, J
 
 
 # ---- full fit ------------------------------------------------------------------------
@@ -296,32 +348,9 @@ def fit_full(
         T0, b0 = np.eye(3), np.zeros(3)
     else:
         T0, b0 = start
-    p = _pack(T0, b0)
-    r, J = _residual_jacobian(p, m, gravity)
-    cost = r @ r
-    mu = 1e-3
-    for _ in range(max_iter):
-        JTJ = J.T @ J
-        grad = J.T @ r
-        # (LM) (JᵀJ + μ diag(JᵀJ)) δ = −Jᵀ r
-        damp = JTJ + mu * np.diag(np.diag(JTJ) + 1e-300)
-        try:
-            delta = -np.linalg.solve(damp, grad)
-        except np.linalg.LinAlgError:
-            break
-        p_new = p + delta
-        r_new, J_new = _residual_jacobian(p_new, m, gravity)
-        cost_new = r_new @ r_new
-        if cost_new <= cost:
-            small = np.max(np.abs(delta) / (np.abs(p) + 1.0)) < 1e-15
-            p, r, J, cost = p_new, r_new, J_new, cost_new
-            mu = max(mu / 10.0, 1e-12)
-            if small or cost == 0.0:
-                break
-        else:
-            mu *= 10.0
-            if mu > 1e12:
-                break
+    p, r, J, cost = _levenberg_marquardt(
+        lambda q: _residual_jacobian(q, m, gravity), _pack(T0, b0), max_iter
+    )
     # identifiability: how far a unit error in the pose means moves the parameters,
     # sqrt(diag((JᵀJ)⁻¹)) with the T entries times g (both then in m/s^2 per m/s^2)
     try:
