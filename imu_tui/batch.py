@@ -100,6 +100,7 @@ class EstimatesWriter:
         if n == 0 or self._fh is None:
             return
         table = estimate_table(est, self.axes, self.labels, self.model)
+        table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
         self._fh.write((self._row_fmt * n) % tuple(table.ravel().tolist()))
 
     def commit(self) -> None:
@@ -206,14 +207,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         for chunk in reader:
-            try:
-                est = pipe.process(chunk)
-            except DataError as exc:
-                raise DataError.at(path, None, str(exc)) from None
-            consume(est)
+            consume(_named(path, pipe.process, chunk))
             if progress is not None:
                 progress.advance(len(chunk.t_s))
-        consume(pipe.flush())
+        consume(_named(path, pipe.flush))
         if metrics.samples == 0:
             raise DataError.at(path, None, "no samples")
         if writer is not None:
@@ -236,6 +233,14 @@ def run(args: argparse.Namespace) -> int:
         stream = sys.stderr if args.json else sys.stdout
         stream.write(plot.render())
     return 0
+
+
+def _named(path: str, func: Any, *args: Any) -> EstimateChunk:
+    """Call a pipeline step; a DataError from it gets the file's name in front."""
+    try:
+        return func(*args)
+    except DataError as exc:
+        raise DataError.at(path, None, str(exc)) from None
 
 
 def _notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:

@@ -214,3 +214,172 @@ def test_decimator_keeps_an_even_grid_within_bounds(sizes):
     assert len(kept) > 100 or start <= 200
     assert kept[0] == 0
     np.testing.assert_array_equal(kept, np.arange(0, start, d.stride, dtype=float))
+
+
+# -- the whole pipeline (estimation core, simulator, calibration) ------------------
+
+
+def make_config(argv: list[str]):
+    from imu_tui.cli import build_parser
+    from imu_tui.pipeline import PipelineConfig
+
+    return PipelineConfig.from_args(build_parser().parse_args(["--batch", "x.csv", *argv]))
+
+
+@dataclass
+class Chunk:
+    t_s: np.ndarray
+    accel_mps2: np.ndarray
+    vel_true_mps: np.ndarray | None = None
+
+
+def run_pipeline(cfg, t, a, cuts=(), v_true=None):
+    from imu_tui.pipeline import Pipeline
+
+    pipe = Pipeline(cfg)
+    outs = []
+    bounds = [0, *cuts, len(t)]
+    for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+        vt = None if v_true is None else v_true[lo:hi]
+        outs.append(pipe.process(Chunk(t[lo:hi], a[lo:hi], vt)))
+    outs.append(pipe.flush())
+    outs = [o for o in outs if len(o)]
+    return pipe, outs
+
+
+def stack(outs, field_name, label=None):
+    if label is None:
+        return np.concatenate([getattr(o, field_name) for o in outs])
+    return np.concatenate([getattr(o.filters[label], field_name) for o in outs])
+
+
+def bench_data(seed: int, n: int = 4000):
+    rng = np.random.default_rng(seed)
+    t = jittered_times(rng, n)
+    a = flat(rng, n, 2, 1.0, noise=0.3)
+    a[:, 0] += np.sin(t)
+    return t, a
+
+
+@pytest.mark.parametrize("seed", [20, 21])
+def test_pipeline_chunked_equals_whole_bit_for_bit(seed):
+    cfg = make_config(["--filter", "kf,ffkf,afkf1,afkf2", "--model-error", "phi=0.9,bias=0.1"])
+    t, a = bench_data(seed)
+    _, whole = run_pipeline(cfg, t, a)
+    rng = np.random.default_rng(seed)
+    cuts = [3, 50, *np.sort(rng.choice(np.arange(51, len(t)), 15, replace=False))]
+    _, parts = run_pipeline(cfg, t, a, cuts=cuts)
+    assert np.array_equal(stack(parts, "t_s"), t)
+    assert np.array_equal(stack(parts, "v_meas"), stack(whole, "v_meas"))
+    for label in cfg.labels:
+        for name in ("x", "lam", "gain", "nis"):
+            assert np.array_equal(stack(parts, name, label), stack(whole, name, label)), name
+
+
+def test_pipeline_holds_back_the_first_second_then_releases_it():
+    from imu_tui.pipeline import Pipeline
+
+    cfg = make_config(["--filter", "kf"])
+    t = np.arange(300) * 0.01
+    a = np.tile([0.0, 0.0, G0], (300, 1))
+    pipe = Pipeline(cfg)
+    assert len(pipe.process(Chunk(t[:50], a[:50]))) == 0  # 0.49 s seen: held back
+    assert len(pipe.process(Chunk(t[50:100], a[50:100]))) == 0  # 0.99 s
+    assert len(pipe.process(Chunk(t[100:120], a[100:120]))) == 120  # ≥ 1 s: released
+    assert len(pipe.process(Chunk(t[120:], a[120:]))) == 180
+    assert len(pipe.flush()) == 0
+    assert pipe.vertical_axis == "+z"
+
+
+def test_short_stream_is_released_by_flush_and_one_sample_is_refused():
+    from imu_tui.errors import DataError
+    from imu_tui.pipeline import Pipeline
+
+    cfg = make_config(["--filter", "kf"])
+    pipe = Pipeline(cfg)
+    t = np.arange(20) * 0.01
+    assert len(pipe.process(Chunk(t, np.zeros((20, 3))))) == 0
+    assert len(pipe.flush()) == 20
+    assert pipe.vertical is None and "gravity not removed" in pipe.warnings[0]
+    pipe = Pipeline(cfg)
+    pipe.process(Chunk(t[:1], np.zeros((1, 3))))
+    with pytest.raises(DataError, match="single sample"):
+        pipe.flush()
+
+
+def test_kf_in_the_pipeline_equals_filterpy_on_its_measured_velocity():
+    from filterpy.kalman import KalmanFilter
+
+    cfg = make_config(["--filter", "kf,ffkf", "--fading", "1.44", "--q", "2", "--r", "1e-3"])
+    t, a = bench_data(22, n=1500)
+    _, outs = run_pipeline(cfg, t, a, cuts=[700])
+    v_meas, dt = stack(outs, "v_meas"), stack(outs, "dt_s")
+    assert dt[0] == pytest.approx(t[1] - t[0]) and np.allclose(dt[1:], np.diff(t))
+    for label, alpha in (("kf", 1.0), ("ffkf", 1.2)):
+        x = stack(outs, "x", label)
+        for i in range(2):
+            kf = KalmanFilter(dim_x=1, dim_z=1)
+            kf.x = np.zeros((1, 1))
+            kf.F[:] = kf.H[:] = 1.0
+            kf.R *= 1e-3
+            kf.alpha = alpha
+            ref = []
+            for k in range(len(t)):
+                kf.Q = np.array([[2.0 * dt[k] ** 2]])  # G Q Gᵀ with G = Δt
+                kf.predict()
+                kf.update(v_meas[k, i])
+                ref.append(kf.x[0, 0])
+            np.testing.assert_allclose(x[:, i], ref, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_gravity_comes_off_a_filtered_vertical_axis(sign):
+    cfg = make_config(["--filter", "kf", "--axes", "x,z"])
+    rng = np.random.default_rng(23)
+    t = np.arange(500) * 0.01
+    a = flat(rng, 500, 2, sign)
+    pipe, outs = run_pipeline(cfg, t, a)
+    assert pipe.vertical == (2, sign)
+    expected = reference_integral(t, a[:, [0, 2]] - [0.0, sign * G0])
+    np.testing.assert_allclose(stack(outs, "v_meas"), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_model_error_bias_is_added_to_the_data():
+    t = np.arange(400) * 0.01
+    a = np.tile([0.2, -0.1, G0], (400, 1))
+    _, plain = run_pipeline(make_config(["--filter", "kf"]), t, a)
+    _, biased = run_pipeline(make_config(["--filter", "kf", "--model-error", "bias=0.05"]), t, a)
+    diff = stack(biased, "v_meas") - stack(plain, "v_meas")
+    np.testing.assert_allclose(diff, np.outer(t, [0.05, 0.05]), rtol=1e-9, atol=1e-12)
+
+
+def test_calibration_is_applied_before_integration(tmp_path):
+    from imu_tui.calibration import Calibration
+
+    bias = np.array([0.3, -0.2, 0.4])
+    matrix = np.array([[1.02, 0.01, 0.0], [0.0, 0.98, -0.02], [0.0, 0.0, 1.01]])
+    cal = Calibration(kind="full", bias=tuple(bias), matrix=tuple(map(tuple, matrix)))
+    path = tmp_path / "cal.json"
+    cal.save(path)
+    rng = np.random.default_rng(24)
+    t = np.arange(600) * 0.01
+    a = flat(rng, 600, 2, 1.0, noise=0.5)
+    cfg = make_config(["--filter", "kf", "--axes", "x,y,z", "--calibration", str(path)])
+    pipe, outs = run_pipeline(cfg, t, a, cuts=[10, 333])
+    corrected = (a - bias) @ matrix.T
+    assert pipe.vertical == (2, 1.0)
+    expected = reference_integral(t, corrected - [0.0, 0.0, G0])
+    np.testing.assert_allclose(stack(outs, "v_meas"), expected, rtol=1e-10, atol=1e-10)
+
+
+def test_ideal_simulated_sensor_measures_the_true_velocity():
+    # the simulator's truth is the trapezoid of its piecewise-linear acceleration
+    from imu_tui.simulation import SensorModel, simulate
+
+    rec = simulate("bench", duration_s=40, rate_hz=100, seed=3, sensor=SensorModel.ideal())
+    cfg = make_config(["--filter", "kf", "--axes", "x,y,z"])
+    _, outs = run_pipeline(cfg, rec.t_s, rec.accel_mps2, cuts=[77, 2000], v_true=rec.vel_true_mps)
+    v = stack(outs, "v_meas")
+    assert np.abs(rec.vel_true_mps).max() > 0.2  # the board did move
+    np.testing.assert_allclose(v, rec.vel_true_mps, atol=1e-9)
+    np.testing.assert_array_equal(stack(outs, "v_true"), rec.vel_true_mps)
