@@ -353,12 +353,13 @@ class TableReader:
                     cols.append(_Col(names[n], n, kind, _AXES.index(a), scale or 1.0, True))
                 break
         # raw counts alongside SI columns are returned too (not converted)
-        if found["accel"] != "raw":
-            for a in _AXES:
-                if f"a{a}_raw" in names:
-                    n = f"a{a}_raw"
-                    cols.append(_Col(names[n], n, "accel_raw_extra", _AXES.index(a)))
-                    found["raw"] = True
+        for p, kind in (("a", "accel"), ("g", "gyro")):
+            if found[kind] != "raw":
+                for a in _AXES:
+                    n = f"{p}{a}_raw"
+                    if n in names:
+                        cols.append(_Col(names[n], n, f"{kind}_raw_extra", _AXES.index(a)))
+                        found["raw"] = True
         found["truth"] = False
         for prefix, unit, kind in (("v", "true_mps", "vtrue"), ("a", "true_mps2", "atrue")):
             for a in _AXES:
@@ -601,6 +602,7 @@ class TableReader:
             else:
                 key = {
                     "accel_raw_extra": "accel_raw",
+                    "gyro_raw_extra": "gyro_raw",
                     "accel_raw": "accel_raw",
                     "gyro_raw": "gyro_raw",
                 }.get(col.kind, col.kind)
