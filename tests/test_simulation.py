@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import shlex
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from imu_tui.cli import main
 from imu_tui.io.profiles import STANDARD_GRAVITY, get_profile
 from imu_tui.io.table import open_table
 from imu_tui.simulation import SCENARIOS, Motion, SensorModel, SimChunk, Simulator, simulate
@@ -365,3 +369,33 @@ def test_simulate_command_sensor_option_and_bad_scenario(tmp_path):
     )
     assert bad.returncode == 2 and "--sensor" in bad.stderr
     assert not (tmp_path / "x.csv").exists()
+
+
+ROOT = Path(__file__).resolve().parents[1]
+README_COMMANDS = re.findall(
+    r"`imu-tui (--simulate [^`]+)`", (ROOT / "recordings" / "README.md").read_text()
+)
+
+
+def test_readme_lists_every_shipped_recording():
+    shipped = sorted(p.name for p in (ROOT / "recordings").glob("*.csv"))
+    named = sorted(Path(cmd.split("--out ")[1].split()[0]).name for cmd in README_COMMANDS)
+    assert shipped == named and len(shipped) >= 5
+
+
+@pytest.mark.parametrize("command", README_COMMANDS, ids=lambda c: c.split()[1])
+def test_shipped_recordings_come_from_the_readme_commands(tmp_path, command, capsys):
+    argv = shlex.split(command)
+    shipped = ROOT / argv[argv.index("--out") + 1]
+    argv[argv.index("--out") + 1] = str(tmp_path / shipped.name)
+    assert main(argv) == 0
+    assert shipped.stat().st_size < 1_100_000
+    new = open_table(tmp_path / shipped.name).read_all()
+    old = open_table(shipped).read_all()
+    assert len(new) == len(old)
+    assert np.abs(new.accel_raw - old.accel_raw).max() <= 1  # same numbers (1 count: libm)
+    np.testing.assert_allclose(new.vel_true_mps, old.vel_true_mps, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(new.accel_true_mps2, old.accel_true_mps2, rtol=1e-9, atol=1e-12)
+    meta = json.loads((tmp_path / f"{shipped.name}.meta.json").read_text())
+    old_meta = json.loads(shipped.with_name(shipped.name + ".meta.json").read_text())
+    assert meta["simulated"] == old_meta["simulated"]
