@@ -8,8 +8,9 @@ Headless capture for bench work over SSH: a ``SerialSource`` feeds a
   rewrites one line; otherwise it prints a line every 5 s.
 - Stops cleanly at ``--duration``, on Ctrl-C (SIGINT), SIGTERM or SIGHUP (SSH gone):
   what was received is written, the file closed, the sidecar completed.
-- Crash-safe: the writer flushes and fsyncs at most 0.5 s after a row arrives,
-  so ``kill -9`` loses at most the last half second and leaves a file the
+- Crash-safe: rows reach the writer every 50 ms and are flushed and fsynced
+  within 0.4 s more, so a row is on disk at most 0.45 s after it arrived:
+  ``kill -9`` loses at most the last half second and leaves a file the
   table reader accepts (a cut last line is dropped with a warning).
 - A lost link is not the end: the source reconnects; ``seq`` keeps counting.
 - The file is created at the first data line (the sensor profile then known
@@ -28,6 +29,8 @@ from pathlib import Path
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io.serial_source import SampleBatch, SerialSource, SourceStats
 
+BATCH_S = 0.05  # rows are handed to the writer every 50 ms ...
+FLUSH_S = 0.4  # ... which flushes + fsyncs them within 0.4 s: on disk <= 0.45 s after arrival
 STATUS_TTY_S = 0.25  # status refresh on a terminal, s
 STATUS_LOG_S = 5.0  # status line period when stderr is not a terminal, s
 
@@ -98,7 +101,7 @@ class Recorder:
                 "calibration": None,
                 "recorded_by": "imu-tui --record",
             }
-            self.writer = self._writer_cls(self.path, meta, flush_interval_s=0.5)
+            self.writer = self._writer_cls(self.path, meta, flush_interval_s=FLUSH_S)
 
     def _write(self, batch: SampleBatch) -> None:
         for m in batch.messages:
@@ -140,10 +143,11 @@ class Recorder:
                 now = time.monotonic()
                 if self.duration_s is not None and now - t0 >= self.duration_s:
                     break
-                wait = 0.05
+                wait = BATCH_S
                 if self.duration_s is not None:
                     wait = max(0.0, min(wait, t0 + self.duration_s - now))
-                self._write(self.src.read_batch(wait))
+                time.sleep(wait)  # collect a batch: fewer, larger writes
+                self._write(self.src.read_batch(0.0))
                 if now >= next_status:
                     line = _status(self.path, self.src.stats, self.samples, now - t0)
                     self._print(line, status=True)
