@@ -2,6 +2,7 @@
 
 import select
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -9,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from imu_tui.io.emulator import LineFormatter, corrupt
+from imu_tui.io.emulator import BackgroundEmulator, Emulator, LineFormatter, corrupt
 from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import LineParser
 from imu_tui.io.profiles import STANDARD_GRAVITY
@@ -213,3 +214,38 @@ def test_pty_drop_after_gives_the_unplug_error():
         stop(proc)
     assert st.state == "lost" and st.samples > 0 and "link lost" in st.last_error
     assert proc.returncode == 0
+
+
+def test_background_emulator_in_process_is_exact():
+    emu = Emulator("lsm6", 300.0, "static", seed=4)
+    bg = BackgroundEmulator(emu)
+    url = bg.start()
+    src = SerialSource(url)
+    try:
+        src.start()
+        got = collect(src, 200)
+    finally:
+        src.stop()
+        bg.stop()
+    ref = Simulator("static", 300.0, 4, sensor=SensorModel(profile="minimu9v5")).next(
+        len(got["accel_raw"])
+    )
+    np.testing.assert_array_equal(got["accel_raw"], ref.accel_raw)
+    assert emu.stats.clients == 1 and emu.stats.sent >= 200
+
+
+def test_listen_on_a_taken_port_is_exit_1():
+    holder = socket.socket()
+    holder.bind(("127.0.0.1", 0))
+    holder.listen(1)
+    try:
+        port = holder.getsockname()[1]
+        proc = subprocess.run(
+            [sys.executable, "-m", "imu_tui", "--emulate", "--listen", f"127.0.0.1:{port}"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    finally:
+        holder.close()
+    assert proc.returncode == 1 and "cannot listen" in proc.stderr

@@ -34,6 +34,7 @@ import select
 import signal
 import socket
 import sys
+import threading
 import time
 import tty
 from dataclasses import dataclass
@@ -310,19 +311,29 @@ def _serve_pty(emu: Emulator, args: argparse.Namespace, deadline: float | None) 
         os.close(slave)
 
 
-def _serve_tcp(emu: Emulator, args: argparse.Namespace, deadline: float | None) -> None:
-    host, port = _parse_listen(args.listen)
+def listen_socket(host: str = "127.0.0.1", port: int = 0) -> tuple[socket.socket, str]:
+    """A listening TCP socket and the ``socket://HOST:PORT`` URL to reach it."""
     server = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
     server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         server.bind((host, port))
     except OSError as exc:
-        raise OSError(f"--listen {args.listen}: cannot listen: {exc.strerror or exc}") from None
+        server.close()
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
     server.listen(1)
     host, port = server.getsockname()[:2]
-    url = f"socket://{host}:{port}"
-    print(url, flush=True)
-    _say(args, f"{emu.fmt} at {emu.rate_hz:g} Hz on {url} (connect with --port {url})")
+    return server, f"socket://{host}:{port}"
+
+
+def serve_tcp(
+    emu: Emulator,
+    server: socket.socket,
+    deadline: float | None = None,
+    drop_after: float | None = None,
+    say=lambda text: None,
+) -> None:
+    """Serve one client at a time on ``server`` until ``emu.stopping`` or ``deadline``
+    (monotonic s); ``drop_after`` s after the first client connected, drop it once."""
     drop_at: float | None = None
     try:
         while not emu.stopping and (deadline is None or time.monotonic() < deadline):
@@ -332,9 +343,9 @@ def _serve_tcp(emu: Emulator, args: argparse.Namespace, deadline: float | None) 
             client, peer = server.accept()
             client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             emu.stats.clients += 1
-            _say(args, f"client {peer[0]}:{peer[1]} connected")
-            if args.drop_after is not None and emu.stats.clients == 1:
-                drop_at = time.monotonic() + args.drop_after
+            say(f"client {peer[0]}:{peer[1]} connected")
+            if drop_after is not None and emu.stats.clients == 1:
+                drop_at = time.monotonic() + drop_after
             until = deadline
             if drop_at is not None and (until is None or drop_at < until):
                 until = drop_at
@@ -342,14 +353,53 @@ def _serve_tcp(emu: Emulator, args: argparse.Namespace, deadline: float | None) 
             # pyserial's socket:// open discards what already arrived: start after it
             why = emu.serve(link, until, boot_s=BOOT_S)
             if why == "until" and drop_at is not None and time.monotonic() >= drop_at:
-                _say(args, f"dropping the link after {args.drop_after:g} s (--drop-after)")
+                say(f"dropping the link after {drop_after:g} s (--drop-after)")
                 drop_at = None
             elif why == "peer":
-                _say(args, f"client {peer[0]}:{peer[1]} left")
+                say(f"client {peer[0]}:{peer[1]} left")
             emu.stats.dropped += link.pending_lines  # never reached that client
             client.close()
     finally:
         server.close()
+
+
+class BackgroundEmulator:
+    """An emulator on a local TCP port, served by a thread of this process
+    (for the TUI's ``--demo``: the simulated board read through the real serial path).
+
+    ``url = BackgroundEmulator(Emulator(...)).start()``; ``stop()`` ends it.
+    """
+
+    def __init__(self, emu: Emulator, host: str = "127.0.0.1", port: int = 0) -> None:
+        self.emu = emu
+        self._server, self.url = listen_socket(host, port)
+        self._thread = threading.Thread(
+            target=serve_tcp, args=(emu, self._server), name="emulator", daemon=True
+        )
+
+    def start(self) -> str:
+        """Start serving; returns the ``socket://`` URL."""
+        self._thread.start()
+        return self.url
+
+    def stop(self) -> None:
+        """Stop serving and close the port."""
+        self.emu.stopping = True
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        else:
+            self._server.close()
+
+
+def _serve_tcp(emu: Emulator, args: argparse.Namespace, deadline: float | None) -> None:
+    host, port = _parse_listen(args.listen)
+    try:
+        server, url = listen_socket(host, port)
+    except OSError as exc:
+        raise OSError(f"--listen {args.listen}: {exc}") from None
+    print(url, flush=True)
+    _say(args, f"{emu.fmt} at {emu.rate_hz:g} Hz on {url} (connect with --port {url})")
+    serve_tcp(emu, server, deadline, args.drop_after, say=lambda text: _say(args, text))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -401,4 +451,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["MAX_RATE_HZ", "Emulator", "LineFormatter", "corrupt", "run"]
+__all__ = [
+    "MAX_RATE_HZ",
+    "BackgroundEmulator",
+    "Emulator",
+    "LineFormatter",
+    "corrupt",
+    "listen_socket",
+    "run",
+    "serve_tcp",
+]
