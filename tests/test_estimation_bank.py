@@ -134,8 +134,10 @@ def test_bank_refuses_bad_construction():
         FilterBank(ModelSpec(), [])
     with pytest.raises(ValueError, match="label 'kf'"):
         FilterBank(ModelSpec(), [FilterConfig("kf"), FilterConfig("kf")])
-    with pytest.raises(ValueError, match="zupt"):
-        FilterBank(ModelSpec("zupt"), [FilterConfig("kf")])
+    with pytest.raises(ValueError, match="^model:"):
+        FilterBank("velocity", [FilterConfig("kf")])
+    with pytest.raises(ValueError, match="^filters:"):
+        FilterBank(ModelSpec(), ["kf"])
 
 
 def test_importing_the_estimation_package_loads_neither_textual_nor_serial():

@@ -96,8 +96,6 @@ def velocity_loop(
     wpos = int(st[5])
     wcount = int(st[6])
     wsum = st[7]
-    x = st[8 : 8 + m].copy()
-    z = np.empty(m)
     W = wbuf.shape[0]
     skipped = 0
     for k in range(dt.shape[0]):
@@ -105,8 +103,8 @@ def velocity_loop(
         GQG = G * q * G  # G Q Gᵀ (per axis)
         if not has_meas[k]:
             for i in range(m):
-                x[i] = phi * x[i]  # (1) x⁻ = Φ x
-                x_out[k, a0 + i] = x[i]
+                st[8 + i] = phi * st[8 + i]  # (1) x⁻ = Φ x
+                x_out[k, a0 + i] = st[8 + i]
                 lam_out[k, a0 + i] = nan
                 gain_out[k, a0 + i] = nan
                 nis_out[k, a0 + i] = nan
@@ -119,15 +117,15 @@ def velocity_loop(
         if has_nan:  # NaN measurement: skipped, state held
             skipped += 1
             for i in range(m):
-                x_out[k, a0 + i] = x[i]
+                x_out[k, a0 + i] = st[8 + i]
                 lam_out[k, a0 + i] = nan
                 gain_out[k, a0 + i] = nan
                 nis_out[k, a0 + i] = nan
             continue
         zz = 0.0
         for i in range(m):
-            z[i] = y[k, a0 + i] - phi * x[i]  # (8) z = y − H x⁻, x⁻ = Φ x
-            zz += z[i] * z[i]  # tr(z zᵀ) = |z|²
+            z = y[k, a0 + i] - phi * st[8 + i]  # (8) z = y − H x⁻, x⁻ = Φ x
+            zz += z * z  # tr(z zᵀ) = |z|²
         if c0_kind == C0_WINDOW:  # mean of |z|² over the last W innovations
             if wcount == W:
                 wsum = wsum - wbuf[wpos]
@@ -172,8 +170,9 @@ def velocity_loop(
         P = IKH * P_prior * IKH + K * r * K  # Joseph form
         nis = zz / S  # NIS = zᵀ S⁻¹ z
         for i in range(m):
-            x[i] = phi * x[i] + K * z[i]  # x = x⁻ + K z
-            x_out[k, a0 + i] = x[i]
+            x_prior = phi * st[8 + i]
+            st[8 + i] = x_prior + K * (y[k, a0 + i] - x_prior)  # x = x⁻ + K z
+            x_out[k, a0 + i] = st[8 + i]
             lam_out[k, a0 + i] = lam
             gain_out[k, a0 + i] = K
             nis_out[k, a0 + i] = nis
@@ -187,7 +186,6 @@ def velocity_loop(
     st[5] = wpos
     st[6] = wcount
     st[7] = wsum
-    st[8 : 8 + m] = x
     return skipped
 
 
