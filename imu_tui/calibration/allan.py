@@ -7,8 +7,9 @@ small). With N = n + 1 phase points and τ = m τ0 (NIST SP 1065 eq. 11)::
 
     σ²(τ) = Σ_{i=0}^{N−2m−1} (x_{i+2m} − 2 x_{i+m} + x_i)² / (2 m² (N − 2m))
 
-which is allantools' ``oadev(y, rate, data_type="freq")``. Each τ costs O(N)
-(two vectorised differences of the cumulative sum and one dot product).
+which is allantools' ``oadev(y, rate, data_type="freq")``. Each τ costs O(N):
+three in-place vectorised passes over the cumulative sum and one sum of squares,
+in blocks of 32 768 samples that stay in the CPU cache.
 
 Confidence bounds: the 68.3 % (±1 σ) chi-squared interval
 ``σ √(edf / χ²_{0.841}) … σ √(edf / χ²_{0.159})`` with the equivalent degrees
@@ -154,7 +155,8 @@ def allan_deviation(
                 np.subtract(x[2 * mj + i0 : 2 * mj + i1], x[mj + i0 : mj + i1], out=d)
                 d -= x[mj + i0 : mj + i1]  # x_{i+2m} − 2 x_{i+m} + x_i
                 d += x[i0:i1]
-                total += float(np.dot(d, d))
+                # einsum, not np.dot: BLAS threads spin badly on a shared, loaded machine
+                total += float(np.einsum("i,i->", d, d))
             adev[t, col] = math.sqrt(total / (2.0 * mj * mj * L))
     edf = edf_white(n_phase, ms)
     lo = adev * np.sqrt(edf / chi2_quantile(+Z_68, edf))[:, None]
