@@ -246,3 +246,20 @@ def test_allan_of_a_simulated_static_recording(tmp_path):
     truth = meta["simulated"]["sensor_model"]["noise_density"]
     for k, ax in enumerate("xyz"):
         assert doc["axes"][ax]["white_noise_density"] == pytest.approx(truth[k], rel=0.05)
+
+
+def test_calibrate_a_simulated_six_position_recording(tmp_path):
+    rec = tmp_path / "six.csv"
+    proc = run("--simulate", "six-position", "--out", rec, "--duration", 120, "--seed", 4)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "cal.json"
+    proc = run("--calibrate", rec, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    cal = Calibration.load(out)
+    model = json.loads((tmp_path / "six.csv.meta.json").read_text())["simulated"]["sensor_model"]
+    assert cal.kind == "six-position"
+    # the bias drifts (random walk) and a few mrad of misalignment are not modelled: 1 mg
+    np.testing.assert_allclose(cal.bias_array, model["bias_mps2"], atol=1 * MG)
+    np.testing.assert_allclose(
+        np.diag(cal.matrix_array) * (1 + np.array(model["scale_error"])), 1, atol=1e-3
+    )
