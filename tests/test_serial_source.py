@@ -299,3 +299,58 @@ def test_list_ports_command_runs_without_hardware():
         assert ports[0].device in proc.stdout
     else:
         assert "no serial ports found" in proc.stderr
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # pyserial's rfc2217 uses setDaemon
+def test_rfc2217_url_through_a_local_telnet_server():
+    """rfc2217:// against pyserial's own RFC 2217 PortManager on a local socket."""
+    import serial.rfc2217
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    go, done = threading.Event(), threading.Event()
+    blob = b"".join(lsm6_line(i) for i in range(200))
+
+    def serve():
+        conn, _ = srv.accept()
+        conn.settimeout(0.05)
+        lock = threading.Lock()
+
+        class Out:
+            def write(self, data):
+                with lock:
+                    conn.sendall(data)
+
+        out = Out()
+        manager = serial.rfc2217.PortManager(serial.serial_for_url("loop://"), out)
+        sent = False
+        while not done.is_set():
+            try:
+                data = conn.recv(1024)
+            except TimeoutError:
+                data = None
+            if data == b"":
+                break
+            if data:
+                for _ in manager.filter(data):  # negotiation; the client sends no data
+                    pass
+            if go.is_set() and not sent:
+                out.write(b"".join(manager.escape(blob)))
+                sent = True
+        conn.close()
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    src = SerialSource(f"rfc2217://127.0.0.1:{srv.getsockname()[1]}", baud=9600)
+    try:
+        src.start()  # returns once the port is open (negotiated, input purged)
+        go.set()
+        batches = collect(src, 200)
+    finally:
+        src.stop()
+        done.set()
+        thread.join(timeout=10)
+        srv.close()
+    np.testing.assert_array_equal(concat(batches, "accel_raw")[:, 0], np.arange(200))
+    assert src.stats.parse_errors == 0
