@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from imu_tui.estimation import FilterConfig, init_state, step
+from imu_tui.estimation import FilterBank, FilterConfig, ModelError, ModelSpec, init_state, step
 
 
 def random_model(rng: np.random.Generator, n: int, m: int, c: int = 0):
@@ -89,3 +89,33 @@ def test_nis_matches_filterpy_mahalanobis():
         kf.update(y.reshape(2, 1))
         state, diag = step(state, y, Phi, G, Q, H, R, FilterConfig("kf"))
         assert diag.nis == pytest.approx(kf.mahalanobis**2, rel=1e-9)
+
+
+@pytest.mark.parametrize("policy, alpha", [("kf", 1.0), ("ffkf", 1.05)])
+@pytest.mark.parametrize("model", ["velocity", "joint"])
+def test_filter_bank_equals_filterpy_per_axis(policy, alpha, model):
+    """The bank (fast kernel, varying Δt, a model error) against FilterPy, axis by axis."""
+    rng = np.random.default_rng(31)
+    n = 500
+    dt = rng.uniform(0.008, 0.012, n)
+    y = np.cumsum(rng.normal(scale=0.03, size=(n, 2)), axis=0)
+    spec = ModelSpec(model, n_axes=2, q=0.8, r=2e-4, p0=0.5, error=ModelError(phi=0.95, q=3.0))
+    cfg = FilterConfig(policy, fading=alpha * alpha)
+    out = FilterBank(spec, [cfg]).process(dt, y)[policy]
+    nis = np.empty((n, 2))
+    for a in range(2):
+        kf = KalmanFilter(dim_x=1, dim_z=1)
+        kf.F[:] = 0.95
+        kf.H[:] = 1.0
+        kf.R[:] = 2e-4
+        kf.P[:] = 0.5
+        kf.alpha = alpha
+        for k in range(n):
+            kf.predict(Q=np.array([[dt[k] * (0.8 * 3.0) * dt[k]]]))
+            kf.update(y[k, a])
+            assert out.x[k, a] == pytest.approx(kf.x[0, 0], rel=1e-10, abs=1e-12)
+            assert out.gain[k, a] == pytest.approx(kf.K[0, 0], rel=1e-10)
+            nis[k, a] = kf.mahalanobis**2
+    # joint: one NIS zᵀ S⁻¹ z over both axes = the sum of the per-axis ones
+    want = nis if model == "velocity" else np.repeat(nis.sum(axis=1, keepdims=True), 2, axis=1)
+    np.testing.assert_allclose(out.nis, want, rtol=1e-9, atol=1e-12)

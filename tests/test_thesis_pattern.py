@@ -43,8 +43,8 @@ def simulator_run(seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
 SOURCES = {"numpy": numpy_run, "simulator": simulator_run}
 
 
-def run_filters(v_meas: np.ndarray, error: ModelError) -> dict:
-    spec = ModelSpec("velocity", n_axes=2, q=SIGMA_A**2, r=1e-4, error=error)
+def run_filters(v_meas: np.ndarray, error: ModelError, model: str = "velocity") -> dict:
+    spec = ModelSpec(model, n_axes=2, q=SIGMA_A**2, r=1e-4, error=error)
     bank = FilterBank(spec, FilterConfig.parse_list("kf,afkf1"))
     return bank.process(np.full(len(v_meas), DT), v_meas)
 
@@ -64,10 +64,11 @@ def test_wrong_model_afkf_follows_the_measurement(source, error):
     assert rmse["afkf1"] <= 1.05 * rmse["kf"], rmse
 
 
+@pytest.mark.parametrize("model", ["velocity", "joint"])
 @pytest.mark.parametrize("source", SOURCES)
-def test_right_model_afkf_costs_at_most_five_percent(source):
+def test_right_model_afkf_costs_at_most_five_percent(source, model):
     v_true, v_meas = SOURCES[source](seed=22, n=30_000)
-    out = run_filters(v_meas, ModelError())
+    out = run_filters(v_meas, ModelError(), model)
     rmse = {k: float(np.sqrt(np.mean((o.x - v_true) ** 2))) for k, o in out.items()}
     assert rmse["afkf1"] <= 1.05 * rmse["kf"], rmse
     assert np.mean(out["afkf1"].lam > 1.0) < 0.1  # λ > 1 only on a few percent of steps
