@@ -220,3 +220,42 @@ def test_device_messages_are_shown_not_recorded(tmp_path):
     np.testing.assert_allclose(a[:, 2], 9.80665)  # 256 counts per g (minimu9-ahrs)
     meta = json.loads(out.with_name("m.csv.meta.json").read_text())
     assert meta["sensor"] == "minimu9-ahrs" and meta["line_format"] == "ahrs"
+
+
+def test_live_status_line_on_a_terminal(tmp_path):
+    emu, url = start_emulator("--listen", "127.0.0.1:0", "--rate", "200")
+    master, slave = os.openpty()
+    rec = subprocess.Popen(
+        [*CMD, "--record", str(tmp_path / "st.csv"), "--port", url], stderr=slave
+    )
+    os.close(slave)
+    seen = b""
+    try:
+        deadline = time.monotonic() + 30
+        while b"lines/s" not in seen and time.monotonic() < deadline:
+            ready, _, _ = select.select([master], [], [], 0.1)
+            if ready:
+                seen += os.read(master, 4096)
+        rec.send_signal(signal.SIGTERM)
+        rec.wait(timeout=30)
+    finally:
+        if rec.poll() is None:
+            rec.kill()
+        os.close(master)
+        finish(emu)
+    assert b"\rrecording " in seen and b"samples" in seen and b"streaming" in seen
+    assert rec.returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("extra", "what"),
+    [(["--sensor", "minimu9v7"], "unknown sensor profile"), (["--baud", "0"], "baud")],
+)
+def test_bad_record_options_exit_2(tmp_path, extra, what):
+    proc = subprocess.run(
+        [*CMD, "--record", str(tmp_path / "x.csv"), "--port", "loop://", *extra],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and what in proc.stderr and "Traceback" not in proc.stderr
