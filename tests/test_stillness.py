@@ -1,0 +1,109 @@
+"""Stillness detector: truth on the bench simulation, the vector test, streaming, warnings."""
+
+import numpy as np
+import pytest
+
+from imu_tui.estimation.stillness import StillnessConfig, StillnessDetector
+from imu_tui.simulation import SensorModel, simulate
+
+G = 9.80665
+
+
+def rest(n: int, rate: float = 100.0, seed: int = 0, noise: float = 0.01):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate
+    a = np.array([0.05, -0.03, G]) + rng.normal(scale=noise, size=(n, 3))
+    return t, a
+
+
+def test_bench_simulation_still_mask_matches_the_truth():
+    sensor = SensorModel(bias_mps2=(0.05, 0.05, 0.0), misalignment_rad=0.0)
+    rec = simulate("bench", duration_s=60, rate_hz=100, seed=3, sensor=sensor)
+    det = StillnessDetector()
+    still = det.process(rec.t_s, rec.accel_mps2, rec.gyro_radps)
+    false_still = still & ~rec.still
+    # wrongly marked still only at the very start of a stroke (true speed < 1 cm/s)
+    assert np.abs(rec.vel_true_mps[false_still]).max(initial=0.0) < 0.01
+    assert false_still.mean() < 0.02
+    # most of the true rest is found (minus one window after each stop begins)
+    assert still[rec.still].mean() > 0.75
+    assert det.periods >= 8 and det.warnings() == []
+
+
+def test_a_steady_sideways_push_is_not_still_though_the_magnitude_barely_changes():
+    t, a = rest(700)
+    a[300:460, 0] += 0.5  # 1.6 s of a push: |a| changes by 0.013 m/s^2 only
+    still = StillnessDetector().process(t, a)
+    assert still[100:300].all()
+    assert not still[300 : 460 + 24].any()  # the push, and windows that overlap it
+    assert still[460 + 24 :].all()
+    # held for longer than rearm_s (1.5 s after a whole window), a new pose is accepted
+    t2, a2 = rest(1000)
+    a2[300:, 0] += 0.5
+    still2 = StillnessDetector().process(t2, a2)
+    assert not still2[300:470].any() and still2[500:].all()
+
+
+def test_motion_variance_and_gyro_rate_break_stillness():
+    t, a = rest(600)
+    a[200:300, 1] += 0.3 * np.sin(np.arange(100) / 3.0)
+    gyro = np.zeros((600, 3))
+    gyro[400:450, 2] = 0.5  # turning at 0.5 rad/s
+    still = StillnessDetector().process(t, a, gyro)
+    assert not still[205:300].any() and not still[400:450].any()
+    assert still[150:200].all() and still[560:].all()
+    # NaN gyro (a board without one) is ignored
+    still_nan = StillnessDetector().process(t, a, np.full((600, 3), np.nan))
+    assert still_nan[400:450].all()
+
+
+def test_magnitude_far_from_g_is_not_still():
+    t, a = rest(300)
+    a[:, 2] = 8.0  # a quiet board that does not read 1 g: not at rest (or wrong --gravity)
+    det = StillnessDetector()
+    assert not det.process(t, a).any()
+    assert "no still period" in det.warnings()[0]
+
+
+@pytest.mark.parametrize("cuts", [[1], [7, 8, 200], list(range(1, 600, 37))])
+def test_chunked_stream_gives_the_same_mask(cuts):
+    t, a = rest(600, seed=5)
+    a[250:350, 0] += np.linspace(0, 1, 100)
+    whole = StillnessDetector().process(t, a)
+    det = StillnessDetector()
+    parts = [det.process(t[s], a[s]) for s in np.split(np.arange(600), cuts)]
+    np.testing.assert_array_equal(np.concatenate(parts), whole)
+
+
+def test_no_still_sample_before_a_whole_window_and_irregular_time():
+    rng = np.random.default_rng(1)
+    t = np.cumsum(rng.uniform(0.005, 0.015, 400))
+    _, a = rest(400)
+    still = StillnessDetector(StillnessConfig(window_s=0.5)).process(t, a)
+    assert not still[t - t[0] < 0.5 - 1e-9].any()
+    assert still[t - t[0] >= 0.5].all()
+
+
+def test_warnings_short_stops_and_everything_still():
+    t, a = rest(2000)
+    rng = np.random.default_rng(2)
+    # moving all the time except stops of 0.1 s, shorter than the 0.25 s window
+    moving = (np.arange(2000) % 40) >= 10
+    a[moving, 0] += rng.normal(scale=0.5, size=moving.sum())
+    det = StillnessDetector()
+    assert not det.process(t, a).any()
+    assert "shorter than the 0.25 s window" in det.warnings()[0]
+    det = StillnessDetector(StillnessConfig(accel_std_mps2=10.0, accel_tol_mps2=10.0))
+    t, a = rest(2000)
+    det.process(t, a)
+    assert det.fraction > 0.98 and "too loose" in det.warnings()[0]
+    det = StillnessDetector()
+    det.process(t, np.column_stack([a[:, :2], np.full(2000, np.nan)]))
+    assert "x, y and z" in det.warnings()[0]
+
+
+@pytest.mark.parametrize("key", ["window_s", "accel_std_mps2", "gyro_radps", "rearm_s"])
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), "x"])
+def test_config_refuses_bad_thresholds(key, value):
+    with pytest.raises(ValueError, match=key):
+        StillnessConfig(**{key: value})
