@@ -158,6 +158,74 @@ def build_parser() -> argparse.ArgumentParser:
         help="gravity magnitude, m/s^2 (default 9.80665, standard)",
     )
 
+    zupt = p.add_argument_group(
+        "zero-velocity updates (--model zupt)",
+        "x = [v, bias] per axis, acceleration as input, v = 0 updates (noise --r, (m/s)^2) "
+        "while still. Sensor frame: holds while the board translates without turning.",
+    )
+    zupt.add_argument(
+        "--noise-from",
+        metavar="ALLAN.json",
+        help="qa, qb from an 'imu-tui --allan FILE --json' summary (qa = N^2, qb = K^2, "
+        "the noisiest filtered axis)",
+    )
+    zupt.add_argument(
+        "--qa",
+        type=float,
+        metavar="Q",
+        help="accelerometer white-noise density^2, (m/s^2)^2/Hz "
+        "(default 9.6e-7 = (100 ug/sqrt(Hz))^2)",
+    )
+    zupt.add_argument(
+        "--qb",
+        type=float,
+        metavar="Q",
+        help="bias random-walk density^2, (m/s^3)^2/Hz (default 1e-8)",
+    )
+    zupt.add_argument(
+        "--zupt-window",
+        type=float,
+        default=0.25,
+        metavar="S",
+        help="still test window, s (default 0.25)",
+    )
+    zupt.add_argument(
+        "--zupt-std",
+        type=float,
+        default=0.03,
+        metavar="MPS2",
+        help="still when each accelerometer axis's window std is below this, m/s^2 (default 0.03)",
+    )
+    zupt.add_argument(
+        "--zupt-gtol",
+        type=float,
+        default=0.5,
+        metavar="MPS2",
+        help="and | |mean a| - g | is below this, m/s^2 (default 0.5)",
+    )
+    zupt.add_argument(
+        "--zupt-atol",
+        type=float,
+        default=0.1,
+        metavar="MPS2",
+        help="and the mean acceleration vector is this close to the last rest's, m/s^2 "
+        "(default 0.1)",
+    )
+    zupt.add_argument(
+        "--zupt-gyro",
+        type=float,
+        default=0.35,
+        metavar="RADPS",
+        help="and every gyro rate in the window is below this, rad/s "
+        "(default 0.35; no gyro: unused)",
+    )
+    zupt.add_argument(
+        "--smooth",
+        action="store_true",
+        help="--batch: Rauch-Tung-Striebel smoothing over the whole forward pass "
+        "(velocity between stops corrected from both ends; keeps the pass in memory)",
+    )
+
     cal = p.add_argument_group("calibration (--calibrate, --allan)")
     cal.add_argument(
         "--fit",
