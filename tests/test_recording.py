@@ -85,7 +85,7 @@ def test_round_trip_through_the_reader(tmp_path_factory, n, a, g, raw, steps, tr
     n = len(t)
     with RecordingWriter(path, {"sensor": "si"}, truth=True, flush_interval_s=None) as w:
         w.write(t, np.arange(n), raw[:n, :3], raw[:n, 3:], a[:n], g[:n], truth[:n])
-    data = open_table(path, chunk_rows=16).read_all()
+    data = open_table(path, chunk_rows=16, extras=True).read_all()
     np.testing.assert_allclose(data.t_s, t, rtol=1e-12, atol=1e-9)
     np.testing.assert_array_equal(data.seq, np.arange(n))
     np.testing.assert_array_equal(data.accel_raw, raw[:n, :3])  # counts exactly
@@ -111,7 +111,7 @@ def test_float_raw_values_for_the_si_profile(tmp_path):
     t, seq, _, _, a, g = rows(4)
     with RecordingWriter(path, {"sensor": "si"}, flush_interval_s=None) as w:
         w.write(t, seq, a, g, a, g)
-    data = open_table(path).read_all()
+    data = open_table(path, extras=True).read_all()
     np.testing.assert_allclose(data.accel_raw, a, rtol=5e-9)
 
 
@@ -207,8 +207,7 @@ def test_kill_9_loses_at_most_half_a_second(tmp_path, wait_s):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    reader = open_table(path)
-    data = reader.read_all()
+    data = open_table(path, extras=True).read_all()
     assert data.t_s[-1] >= last - 0.5, (data.t_s[-1], last)  # at most 0.5 s lost
     if wait_s:
         assert data.t_s[-1] == pytest.approx(last, abs=1e-6)  # all of it, after a flush

@@ -338,7 +338,7 @@ def test_simulate_command_writes_a_recording_with_truth(tmp_path):
     assert meta["simulated"]["scenario"] == "bench" and meta["simulated"]["seed"] == 3
     assert meta["sensor"].startswith("minimu9v5") and meta["calibration"] is None
     assert meta["samples"] == 1000
-    data = open_table(out).read_all()
+    data = open_table(out, extras=True).read_all()
     ref = simulate("bench", duration_s=20, rate_hz=50, seed=3)
     np.testing.assert_array_equal(data.accel_raw, ref.accel_raw)
     np.testing.assert_allclose(data.t_s, ref.t_s, atol=5e-7)
@@ -390,8 +390,8 @@ def test_shipped_recordings_come_from_the_readme_commands(tmp_path, command, cap
     argv[argv.index("--out") + 1] = str(tmp_path / shipped.name)
     assert main(argv) == 0
     assert shipped.stat().st_size < 1_100_000
-    new = open_table(tmp_path / shipped.name).read_all()
-    old = open_table(shipped).read_all()
+    new = open_table(tmp_path / shipped.name, extras=True).read_all()
+    old = open_table(shipped, extras=True).read_all()
     assert len(new) == len(old)
     assert np.abs(new.accel_raw - old.accel_raw).max() <= 1  # same numbers (1 count: libm)
     np.testing.assert_allclose(new.vel_true_mps, old.vel_true_mps, rtol=1e-9, atol=1e-12)

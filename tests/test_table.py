@@ -193,7 +193,7 @@ def test_recording_round_trip_and_sidecar(tmp_path):
                 rec.gyro_radps[s],
                 truth[s],
             )
-    r = open_table(path, chunk_rows=200)
+    r = open_table(path, chunk_rows=200, extras=True)
     data = r.read_all()
     assert r.meta["port"] == "loop://" and r.meta["format_version"] == 1
     np.testing.assert_array_equal(data.seq, rec.seq)
@@ -330,3 +330,12 @@ def test_speed_uses_loadtxt_on_blocks(tmp_path, monkeypatch):
     np.testing.assert_array_equal(data.accel_mps2, ref[:, 1:])
     assert len(calls) >= 4 and min(calls[:-1]) > 500
     assert math.isclose(sum(calls), 5000)
+
+
+def test_extras_are_off_by_default(tmp_path):
+    path = write(tmp_path / "a.csv", "t_s,seq,ax_raw,ax_mps2,gx_raw,gx_radps\n0,0,5,0.5,1,0.1\n")
+    plain = open_table(path).read_all()
+    assert plain.seq is None and plain.accel_raw is None and plain.gyro_raw is None
+    full = open_table(path, extras=True).read_all()
+    assert full.seq.tolist() == [0] and full.accel_raw[0, 0] == 5 and full.gyro_raw[0, 0] == 1
+    np.testing.assert_array_equal(full.accel_mps2, plain.accel_mps2)

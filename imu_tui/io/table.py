@@ -80,9 +80,10 @@ class TableChunk:
         t_s: (n,) time, s.
         accel_mps2: (n, 3) specific force, m/s^2 (NaN for an axis the file lacks).
         gyro_radps: (n, 3) angular rate, rad/s (all NaN without gyro columns).
-        accel_raw: (n, 3) raw counts as float, or None without ``a?_raw`` columns.
-        gyro_raw: (n, 3) raw gyro counts as float, or None.
-        seq: (n,) the ``seq`` column, or None.
+        accel_raw: (n, 3) raw counts as float when the acceleration is read from
+            ``a?_raw`` columns (or with ``extras=True``), else None.
+        gyro_raw: (n, 3) raw gyro counts likewise, or None.
+        seq: (n,) the ``seq`` column with ``extras=True``, else None.
         vel_true_mps: (n, 3) true velocity, m/s, or None without truth columns.
         accel_true_mps2: (n, 3) true specific force, m/s^2, or None.
         first_line: 1-based file line of row 0 (the header is line 1).
@@ -233,8 +234,10 @@ class TableReader:
         rate_hz: float | None = None,
         sensor: str | SensorProfile | None = None,
         chunk_rows: int = 65536,
+        extras: bool = False,
     ):
         self.path = Path(path)
+        self.extras = bool(extras)
         self._where = str(path)
         if rate_hz is not None and not (rate_hz > 0 and math.isfinite(rate_hz)):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -323,7 +326,7 @@ class TableReader:
             self.warnings.append(
                 f"{self._where}: --rate ignored, the file has a time column {found['time']}"
             )
-        if "seq" in names:
+        if "seq" in names and self.extras:
             cols.append(_Col(names["seq"], "seq", "seq"))
         self.sensor: SensorProfile | None = None
         need_profile = False
@@ -354,7 +357,7 @@ class TableReader:
                 break
         # raw counts alongside SI columns are returned too (not converted)
         for p, kind in (("a", "accel"), ("g", "gyro")):
-            if found[kind] != "raw":
+            if found[kind] != "raw" and self.extras:
                 for a in _AXES:
                     n = f"{p}{a}_raw"
                     if n in names:
@@ -426,7 +429,8 @@ class TableReader:
                 break
         block_bytes = self.chunk_rows * max(self._first_len, 8)
         self._t_last: float | None = None
-        self._fast_mode = "all" if len(self._usecols) * 2 >= self._ncells else "used"
+        # parsing every column costs more than counting separators once a fifth is unused
+        self._fast_mode = "all" if len(self._usecols) >= 0.8 * self._ncells else "used"
         while True:
             data = stream.block(block_bytes)
             self.bytes_read = stream.raw.tell()
@@ -656,6 +660,7 @@ def open_table(
     rate_hz: float | None = None,
     sensor: str | SensorProfile | None = None,
     chunk_rows: int = 65536,
+    extras: bool = False,
 ) -> TableReader:
     """Open a CSV table for chunked reading; DataError ``file:line: what`` on bad input.
 
@@ -665,5 +670,8 @@ def open_table(
         sensor: profile spec (``"minimu9v5"``) or profile for ``*_raw`` columns;
             default: the sidecar's ``sensor``.
         chunk_rows: about this many rows per chunk.
+        extras: also parse ``seq`` and the raw-count columns of a file that has SI
+            columns (``chunk.seq``, ``chunk.accel_raw``, ``chunk.gyro_raw``); off by
+            default because the pipeline needs neither and parsing them costs time.
     """
-    return TableReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows)
+    return TableReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows, extras=extras)
