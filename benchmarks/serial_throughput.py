@@ -120,7 +120,7 @@ def main() -> int:
     if rec.returncode != 0:
         print(rec.stderr, file=sys.stderr)
         return 1
-    chunks = list(open_table(str(out)))
+    chunks = list(open_table(str(out), extras=True))
     raw = np.concatenate([c.accel_raw for c in chunks])
     t = np.concatenate([c.t_s for c in chunks])
     meta_rows = len(raw)

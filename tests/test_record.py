@@ -48,7 +48,7 @@ def rows_in(path, n: int, timeout: float = 30.0) -> None:
 
 
 def read_all(path):
-    reader = open_table(str(path))
+    reader = open_table(str(path), extras=True)  # also the raw counts
     chunks = list(reader)
     raw = np.concatenate([c.accel_raw for c in chunks])
     t = np.concatenate([c.t_s for c in chunks])
