@@ -4,9 +4,10 @@ Prints, for a 1,000,000-row and a 4,000,000-row recording (100 Hz, the contract'
 14 columns, board flat with strokes on x and y, seeded):
 
 - the wall time of ``imu-tui --batch FILE -q`` (default filters kf,afkf1,afkf2,
-  axes x,y) run as a subprocess, and its peak RSS (``os.wait4`` rusage of that child);
+  axes x,y) run as a subprocess, and its peak RSS (the child's VmHWM);
 - the same with ``--out`` (estimates CSV written);
-- the time ``numpy.loadtxt`` takes just to read the same file (the I/O floor);
+- the time ``numpy.loadtxt`` takes just to read the same file (the I/O floor), and
+  the time the project's table reader takes alone (to show where the time goes);
 - FilterPy's ``KalmanFilter`` doing the same filtering (3 filters × 2 axes, one
   predict+update per sample), timed on a subset and scaled to the full length,
   against the run's wall time and against our filter bank alone.
@@ -20,7 +21,6 @@ peak RSS of the 4M run ≤ 1.2 × that of the 1M run and < 300 MB.
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -60,19 +60,48 @@ def generate(path: Path, rows: int, seed: int = 0, chunk: int = 200_000) -> None
             fh.write((fmt * n) % tuple(table.ravel().tolist()))
 
 
-def run_child(cmd: list[str]) -> tuple[float, float, int]:
-    """(wall s, peak RSS MB, exit code) of one subprocess."""
+# Runs imu-tui's main in the child and reports the child's own peak RSS (VmHWM of
+# its address space). getrusage's ru_maxrss would also count the image of this
+# (large) parent process that the child was forked from before its exec.
+_CHILD = (
+    "import sys\n"
+    "from imu_tui.cli import main\n"
+    "rc = main(sys.argv[1:])\n"
+    "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
+    "sys.stderr.write(f'VmHWM {hwm}\\n')\n"
+    "sys.exit(rc)\n"
+)
+
+_READ_ONLY = (
+    "import sys, time\n"
+    "from imu_tui.io.table import open_table\n"
+    "s = time.perf_counter()\n"
+    "n = sum(len(c.t_s) for c in open_table(sys.argv[1]))\n"
+    "print(time.perf_counter() - s)\n"
+)
+
+
+def run_child(args: list[str]) -> tuple[float, float, int]:
+    """(wall s, peak RSS MB, exit code) of ``imu-tui ARGS`` in a fresh interpreter."""
     start = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     wall = time.perf_counter() - start
-    proc.returncode = os.waitstatus_to_exitcode(status)
+    err = proc.stderr.decode()
+    lines = [x for x in err.splitlines() if x.startswith("VmHWM")]
+    peak = float(lines[-1].split()[1]) / 1024.0 if lines else float("nan")
     if proc.returncode != 0:
-        err = proc.stderr.read().decode() if proc.stderr else ""
-        print(f"  command failed ({proc.returncode}): {' '.join(cmd)}\n{err}", file=sys.stderr)
-    if proc.stderr:
-        proc.stderr.close()
-    return wall, usage.ru_maxrss / 1024.0, proc.returncode
+        print(f"  imu-tui {' '.join(args)} failed ({proc.returncode}):\n{err}", file=sys.stderr)
+    return wall, peak, proc.returncode
+
+
+def time_reader(path: Path) -> float:
+    """Seconds the project's table reader takes to read the file (no filtering)."""
+    out = subprocess.run(
+        [sys.executable, "-c", _READ_ONLY, str(path)], capture_output=True, text=True, check=True
+    )
+    return float(out.stdout.strip())
 
 
 def time_loadtxt(path: Path) -> float:
@@ -133,7 +162,6 @@ def main() -> int:
     opts = ap.parse_args()
     workdir = opts.dir or Path(tempfile.mkdtemp(prefix="imu-bench-"))
     workdir.mkdir(parents=True, exist_ok=True)
-    exe = [sys.executable, "-m", "imu_tui"]
     per_step_fp = filterpy_seconds_per_step()
     print(f"FilterPy KalmanFilter: {per_step_fp * 1e6:.1f} µs per predict+update")
     rss = {}
@@ -148,15 +176,18 @@ def main() -> int:
             )
         print(f"\n== {rows:,} rows ==")
         t_load = time_loadtxt(path)
-        wall, peak, rc = run_child([*exe, "--batch", str(path), "-q"])
+        t_reader = time_reader(path)
+        wall, peak, rc = run_child(["--batch", str(path), "-q"])
         out = workdir / f"est_{rows}.csv"
-        wall_out, peak_out, rc_out = run_child(
-            [*exe, "--batch", str(path), "-q", "--out", str(out)]
-        )
+        wall_out, peak_out, rc_out = run_child(["--batch", str(path), "-q", "--out", str(out)])
         t_filter = ours_filter_seconds(rows)
         t_fp = per_step_fp * rows * 6  # 3 filters × 2 axes
         rss[rows] = peak
         print(f"numpy.loadtxt (read only)      {t_load:8.2f} s")
+        print(
+            f"table reader alone             {t_reader:8.2f} s  = "
+            f"{t_reader / t_load:5.2f} × loadtxt"
+        )
         print(
             f"imu-tui --batch                {wall:8.2f} s  = {wall / t_load:5.2f} × loadtxt "
             f"(target ≤ 2)  peak RSS {peak:6.0f} MB  rc={rc}"
