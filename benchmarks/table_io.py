@@ -1,0 +1,134 @@
+"""Recording write and read speed, beside numpy's own savetxt / loadtxt.
+
+Prints (best of ``--repeat`` runs, wall and CPU seconds):
+
+- writing N simulated rows with truth through ``RecordingWriter`` vs
+  ``numpy.savetxt`` of the same numbers (on a subset, scaled to N rows);
+- reading them back with ``open_table`` (every chunk, SI + truth columns) vs
+  ``numpy.loadtxt`` of the whole file (the I/O floor), as a ratio;
+- peak RSS of a process that only reads the file with ``open_table``, for N
+  and 4 N rows (memory must not grow with the file).
+
+Usage: ``python benchmarks/table_io.py [--rows 1000000] [--repeat 3] [--no-rss]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from imu_tui.io.recording import RecordingWriter
+from imu_tui.io.table import open_table
+from imu_tui.simulation import Simulator
+
+
+def timed(fn, repeat: int) -> tuple[float, float]:
+    """(best wall s, best CPU s) of ``fn()`` over ``repeat`` runs."""
+    walls, cpus = [], []
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+    return min(walls), min(cpus)
+
+
+def write_recording(path: Path, rows: int, chunk: int = 65536) -> None:
+    sim = Simulator("bench", rate_hz=100.0, seed=0)
+    with RecordingWriter(path, {"sensor": "minimu9v5"}, truth=True, flush_interval_s=None) as w:
+        done = 0
+        while done < rows:
+            c = sim.next(min(chunk, rows - done))
+            truth = np.hstack([c.accel_true_mps2, c.vel_true_mps])
+            w.write(c.t_s, c.seq, c.accel_raw, c.gyro_raw, c.accel_mps2, c.gyro_radps, truth)
+            done += len(c)
+
+
+def read_all(path: Path) -> int:
+    n = 0
+    for chunk in open_table(path):
+        n += len(chunk)
+    return n
+
+
+RSS_CHILD = """
+import sys
+from imu_tui.io.table import open_table
+n = sum(len(c) for c in open_table(sys.argv[1]))
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM")][0].split()[1]
+print(n, hwm)
+"""  # VmHWM: this process's peak RSS in kB (ru_maxrss would carry the parent's over exec)
+
+
+def peak_rss_mb(path: Path) -> tuple[int, float]:
+    out = subprocess.run(
+        [sys.executable, "-c", RSS_CHILD, str(path)], capture_output=True, text=True, check=True
+    ).stdout.split()
+    return int(out[0]), int(out[1]) / 1024.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-rss", action="store_true", help="skip the peak-memory runs")
+    opts = ap.parse_args()
+    n = opts.rows
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "rec.csv"
+        w_wall, w_cpu = timed(lambda: write_recording(path, n), 1)
+        size_mb = path.stat().st_size / 1e6
+        # the peer: numpy.savetxt on the same 20 columns (subset, scaled)
+        sub = min(n, 100_000)
+        c = Simulator("bench", rate_hz=100.0, seed=0).next(sub)
+        block = np.hstack(
+            [
+                c.t_s[:, None],
+                c.seq[:, None],
+                c.accel_raw,
+                c.gyro_raw,
+                c.accel_mps2,
+                c.gyro_radps,
+                c.accel_true_mps2,
+                c.vel_true_mps,
+            ]
+        )
+        fmt = ["%.6f", "%d"] + ["%d"] * 6 + ["%.9g"] * 12
+        s_wall, _ = timed(lambda: np.savetxt(Path(tmp) / "s.csv", block, fmt=fmt, delimiter=","), 1)
+        s_wall *= n / sub
+        print(f"write {n} rows ({size_mb:.0f} MB, 20 columns):")
+        rate_w, rate_s = n / w_wall / 1e3, n / s_wall / 1e3
+        print(f"  RecordingWriter {w_wall:7.2f} s {rate_w:7.0f} krows/s (incl. simulation)")
+        print(f"  numpy.savetxt   {s_wall:7.2f} s {rate_s:7.0f} krows/s (scaled from {sub})")
+        print(f"  ratio           {s_wall / w_wall:7.2f} x faster than savetxt")
+
+        r_wall, r_cpu = timed(lambda: read_all(path), opts.repeat)
+        l_wall, l_cpu = timed(lambda: np.loadtxt(path, delimiter=",", skiprows=1), opts.repeat)
+        print(f"read {n} rows (best of {opts.repeat}):")
+        print(f"  open_table      {r_wall:7.2f} s wall {r_cpu:7.2f} s CPU")
+        print(f"  numpy.loadtxt   {l_wall:7.2f} s wall {l_cpu:7.2f} s CPU")
+        print(
+            f"  ratio           {r_wall / l_wall:7.2f} x loadtxt (wall), "
+            f"{r_cpu / l_cpu:.2f} x (CPU)"
+        )
+        if not opts.no_rss:
+            rows1, rss1 = peak_rss_mb(path)
+            big = Path(tmp) / "rec4.csv"
+            write_recording(big, 4 * n)
+            rows4, rss4 = peak_rss_mb(big)
+            print("peak RSS of a reading process:")
+            print(f"  {rows1:>9} rows  {rss1:7.1f} MB")
+            print(f"  {rows4:>9} rows  {rss4:7.1f} MB   ratio {rss4 / rss1:.2f}")
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"(this process: peak RSS {own:.0f} MB)")
+
+
+if __name__ == "__main__":
+    main()
