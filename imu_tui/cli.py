@@ -199,9 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
     zupt.add_argument(
         "--zupt-gtol",
         type=float,
-        default=0.5,
+        default=1.0,
         metavar="MPS2",
-        help="and | |mean a| - g | is below this, m/s^2 (default 0.5)",
+        help="and | |mean a| - g | is below this, m/s^2 (default 1.0)",
     )
     zupt.add_argument(
         "--zupt-atol",

@@ -61,7 +61,7 @@ class StillnessConfig:
 
     window_s: float = 0.25
     accel_std_mps2: float = 0.03
-    gravity_tol_mps2: float = 0.5
+    gravity_tol_mps2: float = 1.0
     gyro_radps: float = 0.35
     accel_tol_mps2: float = 0.1
     rearm_s: float = 1.5

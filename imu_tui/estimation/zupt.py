@@ -126,3 +126,64 @@ def _number(ax: dict, key: str, axis: str) -> float | None:
     if value < 0:
         raise ValueError(f'axis "{axis}": {key} must be >= 0, got {value}')
     return float(value)
+
+
+def zupt_options(
+    args: Any, axes: tuple[str, ...], gravity_mps2: float
+) -> tuple[float | None, float | None, Any, tuple[str, ...]]:
+    """(qa, qb, StillnessConfig, notes) from the command line (``--model zupt``).
+
+    ``--noise-from ALLAN.json`` gives qa, qb (``noise_from_allan``); ``--qa`` /
+    ``--qb`` given directly win over it; unset ones stay None (the defaults). A
+    bad option raises ``UsageError`` naming it; an unusable Allan file a
+    ``DataError`` naming the file.
+    """
+    from imu_tui.errors import DataError, UsageError
+
+    from .stillness import StillnessConfig
+
+    qa = qb = None
+    notes: list[str] = []
+    source = getattr(args, "noise_from", None)
+    if source:
+        try:
+            qa, qb, extra = noise_from_allan(source, axes)
+        except ValueError as exc:
+            raise DataError.at(source, None, str(exc)) from None
+        notes += extra
+    for key in ("qa", "qb"):
+        value = getattr(args, key, None)
+        if value is None:
+            continue
+        if not (math.isfinite(value) and value >= 0):
+            raise UsageError(f"--{key} must be a finite number >= 0, got {value}")
+        if key == "qa":
+            qa = float(value)
+        else:
+            qb = float(value)
+    qa_used = DEFAULT_QA if qa is None else qa
+    qb_used = DEFAULT_QB if qb is None else qb
+    origin = f"from {Path(source).name}" if source else "given"
+    if qa is None and qb is None:
+        origin = "defaults"
+    notes.append(
+        f"zupt noise ({origin}): qa = {qa_used:.3g} (m/s^2)^2/Hz, qb = {qb_used:.3g} (m/s^3)^2/Hz"
+    )
+    options = {
+        "window_s": ("--zupt-window", "zupt_window"),
+        "accel_std_mps2": ("--zupt-std", "zupt_std"),
+        "gravity_tol_mps2": ("--zupt-gtol", "zupt_gtol"),
+        "accel_tol_mps2": ("--zupt-atol", "zupt_atol"),
+        "gyro_radps": ("--zupt-gyro", "zupt_gyro"),
+    }
+    values: dict[str, float] = {"gravity_mps2": gravity_mps2}
+    for field, (flag, attr) in options.items():
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        try:
+            StillnessConfig(**{field: value})
+        except ValueError:
+            raise UsageError(f"{flag} must be a finite number > 0, got {value}") from None
+        values[field] = float(value)
+    return qa, qb, StillnessConfig(**values), tuple(notes)
