@@ -82,6 +82,8 @@ class PipelineConfig:
         calibration: a ``Calibration`` applied to the SI acceleration, or None.
         gravity_mps2: gravity magnitude subtracted on the vertical axis, m/s^2.
         gravity_window_s: seconds at the start used to find the vertical axis.
+        stillness: ``StillnessConfig`` of the zero-velocity detector (``zupt`` only).
+        notes: lines for the summary about how the run was set up (``zupt``: noise source).
     """
 
     axes: tuple[str, ...]
@@ -90,6 +92,8 @@ class PipelineConfig:
     calibration: Any = None
     gravity_mps2: float = STANDARD_GRAVITY
     gravity_window_s: float = GRAVITY_WINDOW_S
+    stillness: Any = None
+    notes: tuple[str, ...] = ()
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -117,15 +121,28 @@ class PipelineConfig:
         r = _positive("--r", args.r)
         p0 = _positive("--p0", args.p0)
         gravity = _positive("--gravity", args.gravity)
+        qa, qb, stillness, notes = None, None, None, ()
+        if args.model == "zupt":  # zero-velocity engineer's hook (issue 7)
+            from imu_tui.estimation.zupt import zupt_options
+
+            qa, qb, stillness, notes = zupt_options(args, axes, gravity)
         try:
-            model = ModelSpec(name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error)
+            model = ModelSpec(
+                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb
+            )
         except ValueError as exc:
             raise UsageError(f"--model {args.model}: {exc}") from None
         calibration = None
         if getattr(args, "calibration", None):
             calibration = load_calibration(args.calibration)
         return cls(
-            axes=axes, model=model, filters=filters, calibration=calibration, gravity_mps2=gravity
+            axes=axes,
+            model=model,
+            filters=filters,
+            calibration=calibration,
+            gravity_mps2=gravity,
+            stillness=stillness,
+            notes=notes,
         )
 
 
@@ -315,13 +332,26 @@ class Pipeline:
         self.config = config
         self.bank = FilterBank(config.model, config.filters)
         self._cols = np.array([AXES.index(a) for a in config.axes])
-        self.warnings: list[str] = []
+        self._warnings: list[str] = []
+        self.detector: Any = None  # the stillness detector (zupt only)
+        if config.model.name == "zupt":
+            from imu_tui.estimation.stillness import StillnessDetector
+
+            self.detector = StillnessDetector(config.stillness)
         self.reset()
+
+    @property
+    def warnings(self) -> list[str]:
+        """Warnings so far (gravity, stillness); the summary prints them."""
+        extra = self.detector.warnings() if self.detector is not None else []
+        return self._warnings + extra
 
     # -- state -----------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything: filters, integrator, vertical axis (TUI "reset")."""
         self.bank.reset()
+        if self.detector is not None:
+            self.detector.reset()
         self.integrator = VelocityIntegrator(len(self.config.axes))
         self._held = _Held()
         self._decided = False
@@ -381,7 +411,7 @@ class Pipeline:
         window = t < t[0] + self.config.gravity_window_s
         self.vertical = find_vertical_axis(a[window], self.config.gravity_mps2)
         if self.vertical is None:
-            self.warnings.append(
+            self._warnings.append(
                 f"no axis reads about ±{self.config.gravity_mps2:g} m/s^2 over the first "
                 f"{self.config.gravity_window_s:g} s: gravity not removed"
             )
@@ -415,9 +445,10 @@ class Pipeline:
                 raise DataError("a single sample: at least two are needed to take time steps")
             dt = dt.copy()
             dt[0] = dt[1]
-        still = self._stillness(t, a, gyro)
-        u = a if self.config.model.name == "zupt" else None
-        outputs = self.bank.process(dt, v, u=u, has_meas=still)
+        still = self._stillness(t, a_full, gyro)
+        zupt = self.config.model.name == "zupt"
+        u = a if zupt else None  # zupt: the acceleration is the input, y = 0 while still
+        outputs = self.bank.process(dt, np.zeros_like(v) if zupt else v, u=u, has_meas=still)
         vt = None if v_true is None else np.asarray(v_true, dtype=float)[:, self._cols]
         return EstimateChunk(
             t_s=t, dt_s=dt, a_mps2=a, v_meas=v, filters=outputs, v_true=vt, still=still
@@ -428,9 +459,11 @@ class Pipeline:
     ) -> np.ndarray | None:
         """Stillness mask (n,) for the zero-velocity model; None for the other models.
 
-        The zero-velocity engineer plugs the detector in here (``--model zupt``).
+        ``a`` is the calibrated specific force (n, 3), gravity *not* removed.
         """
-        return None
+        if self.detector is None:
+            return None
+        return self.detector.process(t, a, gyro)
 
     def _empty(self) -> EstimateChunk:
         k = len(self.config.axes)
