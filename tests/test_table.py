@@ -339,3 +339,11 @@ def test_extras_are_off_by_default(tmp_path):
     full = open_table(path, extras=True).read_all()
     assert full.seq.tolist() == [0] and full.accel_raw[0, 0] == 5 and full.gyro_raw[0, 0] == 1
     np.testing.assert_array_equal(full.accel_mps2, plain.accel_mps2)
+
+
+def test_ragged_rows_that_balance_each_other_are_still_caught(tmp_path):
+    # one row a cell short, another a cell long: the block's separator total is right
+    path = write(tmp_path / "a.csv", "t_s,ax_mps2,ay_mps2\n0,1,2\n1,2\n2,3,4,5\n3,1,1\n")
+    assert error_of(path) == f"{path}:3: ragged row: 2 cells, the header has 3"
+    path = write(tmp_path / "b.csv", "t_s,ax_mps2,ay_mps2\n0,1,2\n1,2,3,4\n2,3\n3,1,1\n")
+    assert error_of(path) == f"{path}:3: ragged row: 4 cells, the header has 3"

@@ -429,8 +429,8 @@ class TableReader:
                 break
         block_bytes = self.chunk_rows * max(self._first_len, 8)
         self._t_last: float | None = None
-        # parsing every column costs more than counting separators once a fifth is unused
-        self._fast_mode = "all" if len(self._usecols) >= 0.8 * self._ncells else "used"
+        self._fast_mode = "lean"
+        self._lean_cols = self._usecols + (self._ncells - 1,)
         while True:
             data = stream.block(block_bytes)
             self.bytes_read = stream.raw.tell()
@@ -450,7 +450,7 @@ class TableReader:
         if not data.endswith(b"\n"):  # only at the end of the file
             cut = data.rfind(b"\n") + 1
             data, tail = data[:cut], data[cut:]
-        n_lines = data.count(b"\n")
+        n_lines = int(np.count_nonzero(np.frombuffer(data, dtype=np.uint8) == 10))
         values = self._fast(data, n_lines)
         if values is None:
             values, lines = self._slow(data, first_line)
@@ -469,25 +469,33 @@ class TableReader:
     def _fast(self, data: bytes, n_lines: int) -> np.ndarray | None:
         """loadtxt on a block; None when anything looks off (then the slow path).
 
-        Mode "all" parses every column (loadtxt itself then refuses a ragged
-        row); after a block with text in an unused column, mode "used" parses
-        the used columns only and counts the separators of every line with
-        vectorised byte operations instead.
+        Every line must have exactly ``ncells`` cells. Mode "lean" parses the
+        used columns plus the last one (so every line has at least ``ncells``
+        cells) and checks that the block holds ``n_lines·(ncells−1)``
+        separators in all (so none has more). When the last column is not
+        numeric, mode "counted" parses the used columns only and counts the
+        separators of every line with vectorised byte operations instead.
         """
         if n_lines == 0 or b"\x00" in data:
             return None
-        if self._fast_mode == "used":
+        sep = self.delimiter.encode()
+        if self._fast_mode == "lean":
+            buf = np.frombuffer(data, dtype=np.uint8)
+            if np.count_nonzero(buf == sep[0]) != n_lines * (self._ncells - 1):
+                return None
+            usecols = self._lean_cols
+        else:
             buf = np.frombuffer(data, dtype=np.uint8)
             ends = np.flatnonzero(buf == 10)
-            seps = np.flatnonzero(buf == ord(self.delimiter))
+            seps = np.flatnonzero(buf == sep[0])
             per_line = np.diff(np.searchsorted(seps, ends), prepend=0)
             if np.any(per_line != self._ncells - 1):
                 return None
+            usecols = self._usecols
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError:
             return None
-        usecols = None if self._fast_mode == "all" else self._usecols
         try:
             values = np.loadtxt(
                 text.split("\n")[:-1],  # the block ends with a newline
@@ -499,16 +507,14 @@ class TableReader:
                 quotechar='"',
             )
         except ValueError:
-            if self._fast_mode == "all":
-                self._fast_mode = "used"  # maybe text in an unused column: retry
+            if self._fast_mode == "lean":
+                self._fast_mode = "counted"  # maybe text in the last column: retry
                 return self._fast(data, n_lines)
             return None
         if values.shape[0] != n_lines:  # blank lines: loadtxt skips them silently
             return None
-        if usecols is None:
-            if values.shape[1] != self._ncells:
-                return None
-            values = values[:, self._usecols]
+        if usecols is not self._usecols:
+            values = values[:, : len(self._usecols)]
         return values
 
     def _parse_line(self, text: str, line_no: int) -> np.ndarray:
