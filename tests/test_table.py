@@ -347,3 +347,17 @@ def test_ragged_rows_that_balance_each_other_are_still_caught(tmp_path):
     assert error_of(path) == f"{path}:3: ragged row: 2 cells, the header has 3"
     path = write(tmp_path / "b.csv", "t_s,ax_mps2,ay_mps2\n0,1,2\n1,2,3,4\n2,3\n3,1,1\n")
     assert error_of(path) == f"{path}:3: ragged row: 4 cells, the header has 3"
+
+
+@pytest.mark.parametrize(
+    "first",
+    [
+        "A:  16445    -75   1491    G:    296   -415   -340",
+        "!ANG:1.0,2.0,3.0",
+        " 16445 -75 1491 296",
+    ],
+)
+def test_raw_serial_logs_get_a_clear_message(tmp_path, first):
+    path = write(tmp_path / "log.txt", first + "\n" + first + "\n")
+    msg = error_of(path)
+    assert msg.startswith(f"{path}:1: looks like a raw serial log")

@@ -190,6 +190,17 @@ def _looks_numeric(text: str) -> bool:
         return False
 
 
+_RAW_LOG_STARTS = ("A:", "G:", "G X:", "!ANG", "M:")
+
+
+def _looks_like_raw_log(text: str) -> bool:
+    """A device line (``A: 1 2 3  G: ...``, ``!ANG:...``) or whitespace-separated numbers."""
+    if text.startswith(_RAW_LOG_STARTS):
+        return True
+    tokens = text.replace(",", " ").split()
+    return len(tokens) >= 3 and "," not in text and all(_looks_numeric(t) for t in tokens)
+
+
 def _binary(data: bytes) -> bool:
     if b"\x00" in data:
         return True
@@ -279,12 +290,12 @@ class TableReader:
         if _binary(line) or (len(line) >= _HEADER_MAX and not line.endswith(b"\n")):
             raise DataError.at(self._where, 1, "binary data, not a CSV text file")
         text = line.decode("utf-8").lstrip("\ufeff").strip()
-        self._header_line = 1  # blank leading lines are counted below
-        self._skip_lines = 0
         self.delimiter = (
             "," if "," in text else "\t" if "\t" in text else ";" if ";" in text else ","
         )
         self.header = [c.strip().strip('"').strip("'").strip() for c in text.split(self.delimiter)]
+        if _looks_like_raw_log(text):
+            self._raw_log_hook()
         if all(_looks_numeric(c) for c in self.header if c):
             raise DataError.at(
                 self._where,
@@ -292,15 +303,19 @@ class TableReader:
                 "no header row (the first line is numbers); "
                 "add one, e.g. t_s,ax_mps2,ay_mps2,az_mps2",
             )
-        if text[:2] in ("A:", "G ") or text.startswith("!ANG"):
-            # TODO(device engineer): raw serial logs (lines as a board printed them) go
-            # through imu_tui.io.parsers.LineParser with --rate and --sensor; hook here.
-            raise DataError.at(
-                self._where,
-                1,
-                "looks like a raw serial log; reading those is not supported yet "
-                "(record with imu-tui --record to get a CSV)",
-            )
+
+    def _raw_log_hook(self) -> None:
+        """TODO hook (device engineer): a raw serial log — the lines as a board
+        printed them, e.g. ``cat /dev/ttyACM0 > log.txt`` — is to be read through
+        ``imu_tui.io.parsers.LineParser`` with ``--rate`` (no time column) and
+        ``--sensor`` (or the profile of the detected line format), yielding the
+        same TableChunk fields. Until then: a clear message."""
+        raise DataError.at(
+            self._where,
+            1,
+            "looks like a raw serial log (lines as a board prints them); reading those "
+            "is not supported yet: capture with imu-tui --record to get a CSV",
+        )
 
     def _peek_first_row(self, stream: _Stream) -> int:
         for _ in range(1000):
