@@ -85,6 +85,8 @@ def estimate_table(
 class EstimatesWriter:
     """Writes the estimates CSV to ``.NAME.partial-PID`` and renames it on ``commit``."""
 
+    BLOCK_ROWS = 16384
+
     def __init__(self, path: str, axes: tuple[str, ...], labels: tuple[str, ...], model: str):
         self.path = Path(path)
         self.axes, self.labels, self.model = axes, labels, model
@@ -101,7 +103,10 @@ class EstimatesWriter:
             return
         table = estimate_table(est, self.axes, self.labels, self.model)
         table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
-        self._fh.write((self._row_fmt * n) % tuple(table.ravel().tolist()))
+        # blocks of rows bound the Python floats alive at once (~25 MB per block)
+        for lo in range(0, n, self.BLOCK_ROWS):
+            block = table[lo : lo + self.BLOCK_ROWS]
+            self._fh.write((self._row_fmt * block.shape[0]) % tuple(block.ravel().tolist()))
 
     def commit(self) -> None:
         """Flush, close and rename to the final name."""
@@ -183,6 +188,7 @@ def run(args: argparse.Namespace) -> int:
     """The ``--batch`` mode; returns the exit code (errors are raised for cli.py)."""
     config = PipelineConfig.from_args(args)
     _check_out(args)
+    smoother = _smoother(args, config)  # --smooth (zupt): hold, smooth, then consume
     from imu_tui.io.table import open_table
 
     path = args.batch
@@ -205,12 +211,24 @@ def run(args: argparse.Namespace) -> int:
         if plot is not None:
             plot.update(est)
 
+    def take(est: EstimateChunk) -> None:
+        if smoother is None:
+            consume(est)
+            return
+        try:
+            smoother.add(est)
+        except ValueError as exc:
+            raise DataError.at(path, None, str(exc)) from None
+
     try:
         for chunk in reader:
-            consume(_named(path, pipe.process, chunk))
+            take(_named(path, pipe.process, chunk))
             if progress is not None:
                 progress.advance(len(chunk.t_s))
-        consume(_named(path, pipe.flush))
+        take(_named(path, pipe.flush))
+        if smoother is not None:
+            for est in smoother.release():
+                consume(est)
         if metrics.samples == 0:
             raise DataError.at(path, None, "no samples")
         if writer is not None:
@@ -243,15 +261,38 @@ def _named(path: str, func: Any, *args: Any) -> EstimateChunk:
         raise DataError.at(path, None, str(exc)) from None
 
 
+def _smoother(args: argparse.Namespace, config: PipelineConfig) -> Any:
+    """The ``--smooth`` collector (zupt only), or None."""
+    if not getattr(args, "smooth", False):
+        return None
+    if config.model.name != "zupt":
+        raise UsageError("--smooth needs --model zupt (it smooths the [v, bias] model)")
+    from imu_tui.estimation.smoother import SmoothedRun
+
+    return SmoothedRun(config.model, config.labels)
+
+
 def _notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:
+    notes = _zupt_notes(pipe, config)
     if pipe.vertical is None:
-        return ["gravity: not removed (no axis read ±g over the first second)"]
+        return ["gravity: not removed (no axis read ±g over the first second)", *notes]
     axis, sign = pipe.vertical
     where = AXES[axis]
     used = "filtered" if where in config.axes else "not filtered"
     return [
         f"gravity: {sign * config.gravity_mps2:+g} m/s^2 removed from {where} "
-        f"(vertical axis, {used})"
+        f"(vertical axis, {used})",
+        *notes,
+    ]
+
+
+def _zupt_notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:
+    det = getattr(pipe, "detector", None)
+    if det is None:
+        return []
+    return [
+        *config.notes,
+        f"zupt: {100 * det.fraction:.1f} % of the samples still ({det.periods} still periods)",
     ]
 
 

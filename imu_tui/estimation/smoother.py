@@ -27,7 +27,9 @@ naming the limit when a stream passes it (before allocating).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -271,3 +273,64 @@ class ZuptSmoother:
             xs[:, a] = xa
             Ps[:, a] = Pa
         return xs[:, :, 0].copy(), xs[:, :, 1].copy(), Ps
+
+
+#: memory --smooth may use for the held forward pass (estimates + smoother), bytes
+SMOOTH_MEMORY_BYTES = 1 << 30
+
+
+class SmoothedRun:
+    """``--batch --smooth``: holds the pipeline's estimate chunks, smooths, releases them.
+
+    ``add(est)`` takes an estimate chunk (fields ``dt_s``, ``a_mps2``, ``still``,
+    ``filters`` of ``FilterOutput`` with ``x``, ``bias``, ``lam``) and records it;
+    ``release()`` yields the same chunks with ``x`` and ``bias`` of every filter
+    replaced by the smoothed ones (λ, gain and NIS stay the forward pass's).
+    Memory is bounded by ``SMOOTH_MEMORY_BYTES``: see ``max_samples``.
+    """
+
+    def __init__(self, spec: ModelSpec, labels: tuple[str, ...]) -> None:
+        self.spec = spec
+        self.labels = labels
+        self.max_samples = SMOOTH_MEMORY_BYTES // self.bytes_per_sample(spec.n_axes, len(labels))
+        self._smoothers = {f: ZuptSmoother(spec, self.max_samples) for f in labels}
+        self._held: list = []
+
+    @staticmethod
+    def bytes_per_sample(n_axes: int, n_filters: int) -> int:
+        """Bytes held per sample: the estimates (t, Δt, still; a, v_meas, v_true per axis;
+        x, λ, K, NIS, b per axis and filter) plus the smoother's records."""
+        held = 8 * (2 + 3 * n_axes + 5 * n_axes * n_filters) + 1
+        return held + n_filters * ZuptSmoother.bytes_per_sample(n_axes)
+
+    def add(self, est: Any) -> None:
+        """Record one chunk (``ValueError`` past ``max_samples``)."""
+        if len(est) == 0:
+            return
+        for f in self.labels:
+            out = est.filters[f]
+            self._smoothers[f].add(
+                est.dt_s,
+                est.a_mps2,
+                est.still,
+                out.x,
+                out.bias,
+                out.lam,
+            )
+        self._held.append(est)
+
+    def release(self) -> Iterator[Any]:
+        """The held chunks, in order, with smoothed velocity and bias."""
+        smoothed = {f: self._smoothers[f].smooth() for f in self.labels}
+        start = 0
+        held, self._held = self._held, []
+        for est in held:
+            n = len(est)
+            filters = dict(est.filters)
+            for f in self.labels:
+                vs, bs, _ = smoothed[f]
+                filters[f] = replace(
+                    filters[f], x=vs[start : start + n], bias=bs[start : start + n]
+                )
+            start += n
+            yield replace(est, filters=filters)
