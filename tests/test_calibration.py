@@ -4,6 +4,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imu_tui.calibration import Calibration, fit_bias_only, fit_full, fit_six_position
 from imu_tui.calibration.fit import (
@@ -332,3 +334,20 @@ def test_a_slowly_tilting_board_shows_as_drift_and_motion_as_no_segment():
     assert detect_static_segments(t, shaking, threshold_mps2=0.05) == []
     with pytest.raises(ValueError, match="window_s"):
         detect_static_segments(t, a, window_s=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    bias=st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3),
+    scale=st.lists(st.floats(0.93, 1.07), min_size=3, max_size=3),
+    mis=st.lists(st.floats(-0.03, 0.03), min_size=6, max_size=6),
+)
+def test_full_fit_recovers_any_moderate_distortion(bias, scale, mis):
+    T = np.diag(scale) + np.array([[0, mis[0], mis[1]], [mis[2], 0, mis[3]], [mis[4], mis[5], 0]])
+    raw = distort(directions() * G, T, np.array(bias))
+    cal = fit_full(raw, G)
+    np.testing.assert_allclose(cal.bias_array, bias, atol=1e-8)
+    np.testing.assert_allclose(cal.matrix_array, triangular_equivalent(T), atol=1e-8)
+    back = Calibration.from_dict(json.loads(cal.to_json()))
+    assert back == cal
+    np.testing.assert_allclose(back.invert(back.apply(raw)), raw, atol=1e-9)

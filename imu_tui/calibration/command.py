@@ -86,6 +86,8 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
         lines.append(chunk.lines)
     for w in reader.warnings:
         _warn(w)
+    if reader.meta.get("calibration") and reader.columns.get("accel") == "mps2":
+        _warn(f"{path}: recorded with a calibration applied (sidecar); results are relative to it")
     if not ts:
         raise DataError.at(path, None, "no data rows")
     t = np.concatenate(ts)
