@@ -263,3 +263,22 @@ def test_calibrate_a_simulated_six_position_recording(tmp_path):
     np.testing.assert_allclose(
         np.diag(cal.matrix_array) * (1 + np.array(model["scale_error"])), 1, atol=1e-3
     )
+
+
+def test_raw_counts_need_and_use_the_sensor_profile(tmp_path):
+    t, a = capture(np.random.default_rng(11), axes_dirs())
+    counts = np.round(a / (0.061e-3 * G))  # minimu9v5 at ±2 g: 0.061 mg per count
+    f = tmp_path / "raw.csv"
+    np.savetxt(
+        f,
+        np.column_stack([t, counts]),
+        delimiter=",",
+        header="t_s,ax_raw,ay_raw,az_raw",
+        comments="",
+        fmt=["%.4f", "%d", "%d", "%d"],
+    )
+    out = tmp_path / "cal.json"
+    assert_fails(run("--calibrate", f, "--out", out), "--sensor", out=out)
+    proc = run("--calibrate", f, "--out", out, "--sensor", "minimu9v5")
+    assert proc.returncode == 0, proc.stderr
+    assert np.max(np.abs(Calibration.load(out).bias_array - BIAS)) < 1 * MG
