@@ -13,6 +13,7 @@ Data flow (one direction, threads talk only through messages)::
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -45,6 +46,22 @@ from imu_tui.tui.widgets.status import StatusBar, link_text
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
 
 
+def _while_mounted(method: Any) -> Any:
+    """Skip a timer tick or a late message that arrives while the app shuts down
+    (its widgets are gone then)."""
+
+    @functools.wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except NoMatches:
+            if self._main.query("#plots"):  # the layout is there: a real bug
+                raise
+            return None
+
+    return wrapper
+
+
 class ImuApp(App[int]):
     """The TUI.
 
@@ -59,20 +76,20 @@ class ImuApp(App[int]):
     CSS_PATH = "app.tcss"
     TITLE = "imu-tui"
     HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (60, "-normal"), (110, "-wide")]
-    VERTICAL_BREAKPOINTS = [(0, "-short"), (18, "-tall")]
+    VERTICAL_BREAKPOINTS = [(0, "-short"), (18, "-medium"), (30, "-tall")]
     BINDINGS = [
+        Binding("question_mark,f1", "help", "help", key_display="?"),
         Binding("c", "connect", "connect"),
-        Binding("r", "record", "record"),
-        Binding("b", "capture", "capture"),
+        Binding("r", "record", "rec"),
+        Binding("b", "capture", "bias"),
         Binding("w", "wizard", "wizard"),
         Binding("f", "filters", "filters"),
         Binding("e", "model_error", "model err"),
         Binding("a", "axis", "axis"),
-        Binding("t", "window", "window", show=False),
         Binding("z", "reset", "reset"),
         Binding("p", "pause", "pause"),
-        Binding("question_mark,f1", "help", "help", key_display="?"),
         Binding("q", "quit", "quit"),
+        Binding("t", "window", "window", show=False),
         Binding("escape", "unfocus", "leave field", show=False),
         Binding("1", "tab('tab-link')", "link tab", show=False),
         Binding("2", "tab('tab-cal')", "calib tab", show=False),
@@ -109,7 +126,10 @@ class ImuApp(App[int]):
         self._dirty = False
         self._list_ports = list_ports
         self._wizard: WizardScreen | None = None
+        self._main: Any = self
         self._last_state = ""
+        self._problem_kind = ""
+        self.wizard_capture_s = 2.0  # s per pose in the six-position wizard
 
     # -- layout --------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -129,14 +149,16 @@ class ImuApp(App[int]):
                         yield FilterPanel(self.settings, self.engine.axes, id="filters")
             yield LivePlots(id="plots")
         yield StatusBar(id="status")
-        yield Footer()
+        yield Footer(compact=True)
 
     def on_mount(self) -> None:
+        self._main = self.screen  # the panels live here, under any modal screen
         self.set_interval(1.0 / self.redraw_hz, self._tick)
         self._refresh_ports()
-        self.query_one(CalibrationPanel).show(self.engine.calibration)
+        self._main.query_one(CalibrationPanel).show(self.engine.calibration)
         if self.engine.calibration is not None:
-            self.query_one("#cal-apply", Checkbox).value = self.engine.apply_calibration
+            self._main.query_one("#cal-apply", Checkbox).value = self.engine.apply_calibration
+        self._status(link="disconnected")
         if self.engine.error:
             self._problem(self.engine.error)
         if self._connect_at_start and (a := self.args) and (a.port or a.demo or a.replay):
@@ -153,7 +175,7 @@ class ImuApp(App[int]):
         self.engine.configure(self.settings)
         self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
         self.feeder.start()
-        self.query_one(ConnectionPanel).set_connected(True)
+        self._main.query_one(ConnectionPanel).set_connected(True)
         self._status(link=f"connecting {getattr(source, 'label', '')}".strip())
 
     def _stop(self) -> None:
@@ -164,7 +186,7 @@ class ImuApp(App[int]):
 
     def _set_connected(self, connected: bool) -> None:
         try:
-            self.query_one(ConnectionPanel).set_connected(connected)
+            self._main.query_one(ConnectionPanel).set_connected(connected)
         except NoMatches:  # shutting down
             pass
 
@@ -172,6 +194,7 @@ class ImuApp(App[int]):
     def connected(self) -> bool:
         return self.feeder is not None and self.feeder.alive
 
+    @_while_mounted
     def on_data_batch(self, msg: DataBatch) -> None:
         n = int(msg.batch.t_s.shape[0])
         self.samples_seen += n
@@ -185,34 +208,44 @@ class ImuApp(App[int]):
         if self._wizard is not None:
             self._wizard.feed(msg.batch.t_s, msg.batch.accel_mps2)
 
+    @_while_mounted
     def on_source_status(self, msg: SourceStatus) -> None:
         self.stats = msg.stats
         state = getattr(msg.stats, "state", "")
         label = getattr(self.source, "label", "")
         text = link_text(msg.stats)
-        panel = self.query_one(ConnectionPanel)
+        panel = self._main.query_one(ConnectionPanel)
         panel.show_state(f"{label}\n{text}".strip())
         panel.show_raw(msg.raw_lines)
-        rec = (
-            f"● REC {Path(msg.recording[0]).name} {msg.recording[1]} rows" if msg.recording else ""
-        )
-        if self._last_state == "lost" and state == "streaming":
-            self._problem("")
-        if state == "lost" and getattr(msg.stats, "last_error", None):
-            self._problem(f"link lost: {msg.stats.last_error}")
+        if state == "lost":
+            err = getattr(msg.stats, "last_error", None) or "no data"
+            self._problem(f"link lost: {err}", kind="link")
+        elif self._problem_kind == "link" and state == "streaming":
+            self._problem("", kind="")
+            n = getattr(msg.stats, "reconnects", 0)
+            self._status(extra=f"link back (reconnects: {n})")
+        warning = getattr(msg.stats, "warning", None)
+        if warning and state != "lost":
+            self._problem(warning, kind="warning")
+        elif not warning and self._problem_kind == "warning":
+            self._problem("", kind="")
         self._last_state = state
         for m in msg.messages[-1:]:
             self._status(extra=f"device: {m}")
-        self._status(link=text, recording=rec if msg.recording else self._saved_text())
+        rec = msg.recording
+        rec_text = f"● REC {Path(rec[0]).name} {rec[1]} rows" if rec else self._saved_text()
+        self._status(link=text, recording=rec_text)
         if self.feeder is not None and not self.feeder.alive:
             self._set_connected(False)
 
+    @_while_mounted
     def on_source_problem(self, msg: SourceProblem) -> None:
         self._problem(msg.text)
         if msg.fatal:
             self._set_connected(False)
 
     # -- drawing -------------------------------------------------------------------
+    @_while_mounted
     def _tick(self) -> None:
         if self._dirty and not self.paused:
             self._redraw()
@@ -222,12 +255,14 @@ class ImuApp(App[int]):
         self.redraws += 1
         s = self.settings
         note = "" if s.error == "none" else f"[{MODEL_ERRORS[s.error]}]"
-        self.query_one(LivePlots).redraw(self.table, s.axis, s.filters, self.window_s, note)
+        self._main.query_one(LivePlots).redraw(self.table, s.axis, s.filters, self.window_s, note)
 
     def _status(self, **parts: str) -> None:
-        self.query_one(StatusBar).set(**parts)
+        self._main.query_one(StatusBar).set(**parts)
 
-    def _problem(self, text: str) -> None:
+    def _problem(self, text: str, kind: str = "error") -> None:
+        """Show (or with "" clear) the problem line; ``kind`` says who may clear it."""
+        self._problem_kind = kind if text else ""
         self._status(problem=text)
 
     def _saved_text(self) -> str:
@@ -246,11 +281,11 @@ class ImuApp(App[int]):
                 self.engine.configure(new)
             except USER_ERRORS as exc:
                 self._problem(str(exc))
-                self.query_one(FilterPanel).show(old)
+                self._main.query_one(FilterPanel).show(old)
                 return False
             self.table.clear()
         self.settings = new
-        self.query_one(FilterPanel).show(new)
+        self._main.query_one(FilterPanel).show(new)
         self._redraw()
         return True
 
@@ -258,7 +293,7 @@ class ImuApp(App[int]):
     @on(Select.Changed, "#filters Select")
     @on(Input.Submitted, "#filters Input")
     def _filters_changed(self, event: Any) -> None:
-        panel = self.query_one(FilterPanel)
+        panel = self._main.query_one(FilterPanel)
         if getattr(event, "control", None) is not None and event.control.id == "window":
             self.window_s = panel.window_s
             self._redraw()
@@ -277,9 +312,9 @@ class ImuApp(App[int]):
             self._stop()
             self._status(link="disconnected")
             return
-        panel = self.query_one(ConnectionPanel)
+        panel = self._main.query_one(ConnectionPanel)
         url = panel.url or (
-            str(v) if (v := self.query_one("#ports", Select).value) != Select.BLANK else ""
+            str(v) if (v := self._main.query_one("#ports", Select).value) != Select.BLANK else ""
         )
         if not url and not (self.args.demo or self.args.replay):
             self._problem("no port: type a URL or pick a port in the Link tab")
@@ -318,20 +353,20 @@ class ImuApp(App[int]):
 
     def action_capture(self) -> None:
         """Static bias capture (board still, seconds from the Calib tab)."""
-        seconds = self.query_one(CalibrationPanel).seconds
+        seconds = self._main.query_one(CalibrationPanel).seconds
         try:
             self.capture = StaticCapture(seconds)
         except ValueError as exc:
             self._problem(str(exc))
             return
-        self.query_one(CalibrationPanel).set_progress(0.0)
+        self._main.query_one(CalibrationPanel).set_progress(0.0)
         self._status(extra=f"capturing {seconds:g} s for the bias…")
 
     def _feed_capture(self, batch: Any) -> None:
         cap = self.capture
         assert cap is not None
         cap.feed(batch.t_s, batch.accel_mps2)
-        panel = self.query_one(CalibrationPanel)
+        panel = self._main.query_one(CalibrationPanel)
         panel.set_progress(cap.progress)
         if not cap.done:
             return
@@ -348,16 +383,16 @@ class ImuApp(App[int]):
     def _use_calibration(self, cal: Any, how: str) -> None:
         self.engine.configure(self.settings, calibration=cal, apply_calibration=True)
         self.table.clear()
-        self.query_one(CalibrationPanel).show(cal)
+        self._main.query_one(CalibrationPanel).show(cal)
         with self.prevent(Checkbox.Changed):
-            self.query_one("#cal-apply", Checkbox).value = True
+            self._main.query_one("#cal-apply", Checkbox).value = True
         self._status(extra=f"calibration: {how}")
 
     def action_wizard(self) -> None:
         """Open the six-position wizard."""
         if self._wizard is not None:
             return
-        self._wizard = WizardScreen(gravity=self.args.gravity)
+        self._wizard = WizardScreen(gravity=self.args.gravity, capture_s=self.wizard_capture_s)
 
         def done(cal: Any) -> None:
             self._wizard = None
@@ -369,10 +404,10 @@ class ImuApp(App[int]):
     def action_filters(self) -> None:
         """Go to the filter panel."""
         self.action_tab("tab-filter")
-        self.query_one("#use-kf", Checkbox).focus()
+        self._main.query_one("#use-kf", Checkbox).focus()
 
     def action_tab(self, tab: str) -> None:
-        self.query_one(TabbedContent).active = tab
+        self._main.query_one(TabbedContent).active = tab
 
     def action_model_error(self) -> None:
         """Cycle the model error: none -> wrong Φ -> Q too small."""
@@ -391,7 +426,7 @@ class ImuApp(App[int]):
         i = WINDOWS_S.index(int(self.window_s)) if int(self.window_s) in WINDOWS_S else -1
         self.window_s = float(WINDOWS_S[(i + 1) % len(WINDOWS_S)])
         with self.prevent(Select.Changed):
-            self.query_one("#window", Select).value = int(self.window_s)
+            self._main.query_one("#window", Select).value = int(self.window_s)
         self._redraw()
 
     def action_reset(self) -> None:
@@ -446,7 +481,7 @@ class ImuApp(App[int]):
         except (ImportError, OSError) as exc:
             self._problem(f"cannot list ports: {exc}")
             return
-        self.query_one(ConnectionPanel).set_ports(list(ports))
+        self._main.query_one(ConnectionPanel).set_ports(list(ports))
 
     @on(Button.Pressed, "#capture")
     def _b_capture(self) -> None:
@@ -463,7 +498,7 @@ class ImuApp(App[int]):
     @on(Button.Pressed, "#cal-save")
     def _b_save(self) -> None:
         cal = self.engine.calibration
-        path = self.query_one(CalibrationPanel).path
+        path = self._main.query_one(CalibrationPanel).path
         if cal is None:
             self._problem("no calibration to save yet (capture, wizard or load)")
             return
@@ -478,7 +513,7 @@ class ImuApp(App[int]):
     def _b_load(self) -> None:
         from imu_tui.pipeline import load_calibration
 
-        path = self.query_one(CalibrationPanel).path
+        path = self._main.query_one(CalibrationPanel).path
         try:
             cal = load_calibration(path)
         except USER_ERRORS as exc:

@@ -110,6 +110,9 @@ class Feeder:
         except (ValueError, FloatingPointError, DataError) as exc:
             self.post(SourceProblem(f"pipeline: {_one_line(exc)}"))
             est, gen = None, self.engine.generation
+        except Exception as exc:  # a bug below must not stop the data (recording, counts)
+            self.post(SourceProblem(f"pipeline failed: {type(exc).__name__}: {_one_line(exc)}"))
+            est, gen = None, self.engine.generation
         if self.recorder is not None:
             err = self.recorder.write(batch)
             if err:

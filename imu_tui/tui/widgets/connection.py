@@ -20,9 +20,8 @@ def port_options(ports: list[Any]) -> list[tuple[str, str]]:
         device = getattr(p, "device", str(p))
         desc = getattr(p, "description", "") or ""
         by_id = getattr(p, "by_id", None) or device
-        vid, pid = getattr(p, "vid", None), getattr(p, "pid", None)
-        ids = f" {vid:04x}:{pid:04x}" if isinstance(vid, int) and isinstance(pid, int) else ""
-        label = f"{device} {desc}{ids}".strip()
+        ids = getattr(p, "vid_pid", None)
+        label = " ".join(x for x in (device, desc, f"[{ids}]" if ids else "") if x)
         options.append((label, by_id))
     return options
 

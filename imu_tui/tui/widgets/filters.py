@@ -23,9 +23,10 @@ class FilterPanel(VerticalScroll):
 
     def compose(self) -> ComposeResult:
         s = self._settings
-        with Horizontal(classes="row filters"):
-            for f in FILTERS:
-                yield Checkbox(f, f in s.filters, id=f"use-{f}", compact=True)
+        for pair in (FILTERS[:2], FILTERS[2:]):
+            with Horizontal(classes="row filters"):
+                for f in pair:
+                    yield Checkbox(f, f in s.filters, id=f"use-{f}", compact=True)
         with Horizontal(classes="row"):
             yield Label("model", classes="key")
             yield Select(

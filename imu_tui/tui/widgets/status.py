@@ -26,6 +26,9 @@ def link_text(stats: Any, label: str = "") -> str:
     msgs = getattr(stats, "device_messages", 0)
     if msgs:
         parts.append(f"{msgs} device msgs")
+    dropped = getattr(stats, "dropped", 0)
+    if dropped:
+        parts.append(f"{dropped} DROPPED")
     return " · ".join(parts)
 
 

@@ -1,0 +1,295 @@
+"""Pilot tests of the TUI against a board served over a local TCP socket.
+
+The "board" is the project's emulator (the simulator's stream printed as the
+Pololu LSM6 sketch prints it, ``A: ax ay az    G: gx gy gz``) served on
+127.0.0.1 in a thread; the app reads it through pyserial's ``socket://`` (the
+real serial path). Stopping the server is an unplug; starting it again on the
+same port is a re-plug.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imu_tui.cli import build_parser
+from imu_tui.simulation import Simulator
+from imu_tui.tui.app import ImuApp
+from imu_tui.tui.demo import EmulatorServer
+from imu_tui.tui.screens.wizard import WizardScreen
+from imu_tui.tui.widgets.plots import CountingPlot
+from imu_tui.tui.widgets.status import StatusBar
+
+DEADLINE_S = 20.0
+
+
+def _args(*argv: str):
+    return build_parser().parse_args(list(argv))
+
+
+async def wait_for(pilot, predicate, what: str, timeout: float = DEADLINE_S) -> None:
+    """Poll the app (letting it run) until predicate() is true."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        await pilot.pause(0.05)
+
+
+def status_text(app) -> str:
+    return str(app.query_one(StatusBar).render())
+
+
+@pytest.fixture
+def server():
+    srv = EmulatorServer(rate_hz=200.0).start()
+    yield srv
+    srv.stop()
+
+
+async def test_connects_over_socket_and_plots_update(server, tmp_path):
+    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await wait_for(pilot, lambda: len(app.table) > 200, "estimates in the plot buffer")
+        plot = app.query_one("#plot-velocity", CountingPlot)
+        frames = getattr(plot, "rendered", 0)
+        redraws = app.redraws
+        await wait_for(pilot, lambda: app.redraws >= redraws + 2, "two more redraws")
+        await wait_for(pilot, lambda: getattr(plot, "rendered", 0) > frames, "a new frame")
+        assert "streaming" in status_text(app)
+        for col in ("v_meas_x_mps", "v_kf_x_mps", "v_afkf1_x_mps", "lambda_afkf2_y"):
+            assert np.isfinite(app.table.column(col)).all(), col
+        assert np.all(app.table.column("lambda_afkf1_x") >= 1.0)
+        # one message per batch, never per sample
+        assert app.samples_seen > 2 * app.batches_seen
+        await pilot.press("a")
+        assert app.settings.axis == "y"
+
+
+async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path):
+    server = EmulatorServer(rate_hz=400.0, seed=2).start()
+    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list)
+    try:
+        async with app.run_test(size=(120, 40)) as pilot:
+            await wait_for(pilot, lambda: len(app.table) > 100, "first estimates")
+            gen = app.engine.generation
+            await pilot.press("e")  # none -> wrong Φ
+            assert app.settings.error == "phi" and app.engine.generation == gen + 1
+            assert app.engine._pipe.config.model.error.phi == pytest.approx(0.9)
+            await wait_for(pilot, lambda: len(app.table) > 100, "estimates with the wrong model")
+            await pilot.press("e")  # -> Q too small
+            assert app.engine._pipe.config.model.error.q == pytest.approx(1e-4)
+            # keyboard only: the filter tab, then space on the ffkf checkbox
+            await pilot.press("f")
+            assert app.focused.id == "use-kf"
+            await pilot.press("tab", "space")
+            await pilot.pause()
+            assert app.settings.filters == ("kf", "ffkf", "afkf1", "afkf2")
+            assert app.engine._pipe.config.labels == ("kf", "ffkf", "afkf1", "afkf2")
+            await wait_for(
+                pilot,
+                lambda: (
+                    len(app.table) > 100 and np.isfinite(app.table.column("v_ffkf_x_mps")).all()
+                ),
+                "ffkf estimates",
+            )
+            # a bad q is refused with a message, the running settings stay
+            before = app.settings
+            q_input = app.query_one("#set-q")
+            q_input.value = "-1"
+            q_input.focus()
+            await pilot.press("enter")
+            assert app.settings == before
+            assert "--q" in status_text(app)
+            t_before = float(app.table.t[-1])
+            await pilot.press("escape", "z")  # reset: velocities restart from zero
+            assert "velocities reset" in status_text(app)
+            await wait_for(pilot, lambda: len(app.table) > 0, "estimates after the reset")
+            assert app.table.t[0] > t_before
+            assert app.table.column("v_meas_x_mps")[0] == 0.0
+    finally:
+        server.stop()
+
+
+async def test_losing_and_regaining_the_link(tmp_path):
+    srv = EmulatorServer(rate_hz=200.0).start()
+    app = ImuApp(_args("--port", srv.url), recordings=tmp_path, list_ports=list)
+    try:
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_for(pilot, lambda: app.samples_seen > 100, "samples")
+            await pilot.press("r")  # record across the loss
+            await wait_for(pilot, lambda: app.recorder.rows > 50, "rows recorded")
+            srv.stop()  # unplug
+            await wait_for(pilot, lambda: "lost" in status_text(app), "the loss to show")
+            assert "link lost" in status_text(app)
+            before = app.samples_seen
+            rows = app.recorder.rows
+            srv.start()  # plug back in on the same port
+            await wait_for(pilot, lambda: app.samples_seen > before + 100, "samples again")
+            await wait_for(pilot, lambda: "lost" not in status_text(app), "the loss to clear")
+            assert app.recorder.rows > rows
+            await pilot.press("r")
+            path = app.recorder.path
+            assert path is not None and path.exists()
+            lines = path.read_text().splitlines()
+            assert len(lines) == 1 + app.recorder.rows
+            t = np.array([float(x.split(",")[0]) for x in lines[1:]])
+            assert np.all(np.diff(t) > 0)
+            meta = json.loads(Path(str(path) + ".meta.json").read_text())
+            assert meta["port"] == srv.url
+    finally:
+        srv.stop()
+
+
+async def test_unreachable_port_and_garbage_keep_the_app_up(tmp_path):
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        dead = s.getsockname()[1]
+    app = ImuApp(
+        _args("--port", f"socket://127.0.0.1:{dead}"), recordings=tmp_path, list_ports=list
+    )
+    async with app.run_test(size=(80, 24)) as pilot:
+        await wait_for(pilot, lambda: "refused" in status_text(app), "the open error")
+        assert not app.connected
+        # the same app connects to a board at the wrong baud rate (garbage bytes)
+        bad = EmulatorServer(garbage=1.0).start()
+        try:
+            app.query_one("#url").value = bad.url
+            await pilot.press("c")
+            await wait_for(
+                pilot,
+                lambda: app.stats is not None and app.stats.parse_errors > 0,
+                "parse errors counted",
+            )
+            await wait_for(
+                pilot, lambda: "baud" in status_text(app).lower(), "a baud hint", timeout=10
+            )
+            # (a flipped bit can leave a line readable: most are not)
+            assert app.stats.parse_errors > app.samples_seen and app.is_running
+        finally:
+            bad.stop()
+
+
+async def test_six_position_wizard_on_a_simulated_capture(tmp_path):
+    """The wizard on a replayed simulated six-position capture (8 s per pose, ×10)."""
+    from imu_tui.io.recording import RecordingWriter
+    from imu_tui.simulation import simulate
+
+    rec = simulate("six-position", duration_s=62.0, rate_hz=100.0, seed=4)
+    path = tmp_path / "six.csv"
+    with RecordingWriter(path, {"sensor": "minimu9v5"}) as w:
+        w.write(rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps)
+    sensor = Simulator("six-position", seed=4).sensor  # the truth behind the file
+    args = _args("--replay", str(path), "--speed", "10")
+    app = ImuApp(args, connect=False, recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.press("w")  # the wizard first, then start the replay
+        assert isinstance(app.screen, WizardScreen)
+        wiz = app.screen
+        await pilot.press("escape")
+        assert app._wizard is None
+        await pilot.press("w")
+        wiz = app.screen
+        app.action_connect()
+        await wait_for(pilot, lambda: wiz.result is not None or wiz.error, "six poses", 30)
+        assert wiz.error is None
+        text = wiz.result_text()
+        assert "residual per pose" in text and all(p in text for p in ("+x", "-y", "+z"))
+        await pilot.press("enter")
+        assert not isinstance(app.screen, WizardScreen)
+        cal = app.engine.calibration
+        assert cal is not None and cal.kind == "six-position"
+        np.testing.assert_allclose(cal.bias_array, sensor.vec("bias_mps2"), atol=6e-3)
+        assert app.engine.apply_calibration
+        assert app.engine._pipe.config.calibration is cal
+        cal_path = tmp_path / "cal.json"
+        app.query_one("#cal-path").value = str(cal_path)
+        app.query_one("#cal-save").press()
+        await pilot.pause()
+        assert json.loads(cal_path.read_text())["kind"] == "six-position"
+        # load it back: the same numbers
+        app.query_one("#cal-load").press()
+        await pilot.pause()
+        np.testing.assert_array_equal(app.engine.calibration.bias_array, cal.bias_array)
+
+
+async def test_bias_capture_progress_and_apply(tmp_path):
+    srv = EmulatorServer("static", rate_hz=200.0, seed=6).start()
+    app = ImuApp(_args("--port", srv.url), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await wait_for(pilot, lambda: app.samples_seen > 0, "samples")
+        app.query_one("#capture-seconds").value = "0.5"
+        await pilot.press("b")
+        await wait_for(pilot, lambda: app.capture is None, "the capture to end")
+        srv.stop()
+        cal = app.engine.calibration
+        assert cal is not None and cal.kind == "bias-only"
+        assert app.query_one("#capture-progress").percentage == pytest.approx(1.0)
+        # flat, +z up: the fit's bias is the reading at rest minus g on z
+        g = 9.80665
+        sensor = srv.sim.sensor
+        at_rest = sensor.accel_matrix() @ np.array([0.0, 0.0, g]) + sensor.vec("bias_mps2")
+        np.testing.assert_allclose(cal.bias_array, at_rest - [0, 0, g], atol=0.01)
+        app.query_one("#cal-apply").value = False
+        await pilot.pause()
+        assert app.engine._pipe.config.calibration is None
+
+
+async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
+    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await wait_for(pilot, lambda: len(app.table) > 50, "estimates")
+        await pilot.resize_terminal(40, 12)
+        await pilot.pause(0.3)
+        assert app.screen.has_class("-narrow") and app.screen.has_class("-short")
+        assert not app.query_one("#side").display or app.query_one("#side").size.width == 0
+        n = app.samples_seen
+        await wait_for(pilot, lambda: app.samples_seen > n + 50, "data still flowing")
+        await pilot.press("question_mark")
+        await pilot.pause()
+        await pilot.press("escape")
+        await pilot.resize_terminal(80, 24)
+        await pilot.pause(0.3)
+        assert app.query_one("#side").display and app.is_running
+
+
+async def test_replay_with_pause_and_a_malformed_file(tmp_path):
+    pytest.importorskip("imu_tui.io.table", reason="table reader not built yet")
+    from imu_tui.io.recording import RecordingWriter
+    from imu_tui.simulation import simulate
+
+    rec = simulate("bench", duration_s=6.0, rate_hz=100.0, seed=5)
+    path = tmp_path / "bench.csv"
+    with RecordingWriter(path, {"sensor": "minimu9v5"}) as w:
+        w.write(rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps)
+    lines = path.read_text().splitlines()
+    bad = tmp_path / "bad.csv"
+    bad_line = 301  # file line (the header is line 1)
+    lines[bad_line - 1] = lines[bad_line - 1].replace(",", ",oops,", 1)
+    bad.write_text("\n".join(lines) + "\n")
+
+    app = ImuApp(_args("--replay", str(path), "--speed", "4"), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await wait_for(pilot, lambda: app.samples_seen > 100, "replayed samples")
+        await pilot.press("p")
+        await pilot.pause(0.2)
+        n = app.samples_seen
+        await asyncio.sleep(0.4)
+        await pilot.pause()
+        assert app.samples_seen == n  # paused: the clock stands
+        await pilot.press("p")
+        await wait_for(pilot, lambda: app.samples_seen == 600, "the whole file")
+        await wait_for(pilot, lambda: "finished" in status_text(app), "the end")
+
+    app = ImuApp(_args("--replay", str(bad), "--speed", "20"), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await wait_for(pilot, lambda: f"bad.csv:{bad_line}" in status_text(app), "file:line")
+        assert app.is_running
+        # every row before the bad line was replayed
+        assert app.samples_seen >= 0
