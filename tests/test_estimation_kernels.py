@@ -13,6 +13,7 @@ from imu_tui.estimation import (
     kernels,
     matrices,
     run_steps,
+    step,
 )
 
 POLICIES = ["kf", "ffkf", "afkf1", "afkf2"]
@@ -133,4 +134,106 @@ def test_bank_fast_and_generic_paths_agree(model, axes):
                     rtol=1e-12, atol=1e-13, err_msg=f"{label}.{field}",
                 )  # fmt: skip
             assert f_out[label].bias is None and s_out[label].bias is None
+    assert fast.skipped == slow.skipped > 0
+
+
+def random_tables(rng: np.random.Generator, n: int, U: int):
+    """U random well-conditioned models of an n-state, scalar measurement, one input:
+    Φ = 0.97 × a random rotation, Q diagonal, so rounding is not amplified."""
+    Phi = np.empty((U, n, n))
+    for j in range(U):
+        q_, r_ = np.linalg.qr(rng.normal(size=(n, n)))
+        Phi[j] = 0.97 * q_ * np.sign(np.diag(r_))
+    Q = np.stack([np.diag(rng.uniform(0.01, 0.1, n)) for _ in range(U)])
+    B = rng.normal(size=(U, n, 1))
+    R = rng.uniform(0.05, 0.2, U)
+    h = rng.normal(size=n)
+    h /= np.linalg.norm(h)
+    return Phi, Q, B, R, h
+
+
+@pytest.mark.parametrize("policy", POLICIES)
+@pytest.mark.parametrize("c0", C0S)
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_scalar_measurement_kernel_agrees_with_step(policy, c0, n):
+    """kernels.scalar_meas_loop (fast and plain) against step() with the same matrices."""
+    rng = np.random.default_rng(100 + n)
+    N, U = 300, 7
+    Phi, Q, B, R, h = random_tables(rng, n, U)
+    idx = rng.integers(0, U, N).astype(np.int64)
+    u = rng.normal(size=(N, 2))
+    y = np.cumsum(rng.normal(scale=0.3, size=(N, 2)), axis=0)
+    y[N // 2 :] += 2.0
+    y[rng.random((N, 2)) < 0.03] = np.nan
+    hm = rng.random(N) > 0.2
+    cfg = FilterConfig(policy, fading=1.2, c0=c0, warmup=3, beta=1.2)
+    P0 = np.eye(n) * 0.7
+    results = []
+    for fn in (kernels.scalar_meas_kernel(), kernels.scalar_meas_loop):
+        st = np.array([1.0, 0, 0, 0, 0, 0, 0])
+        x, P, wbuf = np.zeros(n), P0.copy(), np.zeros(cfg.c0_spec.window)
+        outs = [np.empty((N, n)), np.empty(N), np.empty((N, n)), np.empty(N)]
+        skipped = fn(
+            idx, Phi, Q, B[:, :, 0].copy(), R, h, u, y, hm, 1, cfg.beta, cfg.policy_code,
+            cfg.fading, cfg.lambda_max, cfg.c0_spec.code, cfg.c0_spec.b, cfg.warmup,
+            st, x, P, wbuf, *outs,
+        )  # fmt: skip
+        results.append((outs, x, P, skipped))
+    state = init_state(np.zeros(n), P0, 1, cfg)
+    ref = [np.empty((N, n)), np.empty(N), np.empty((N, n)), np.empty(N)]
+    skipped = 0
+    H, eye = h[None, :], np.eye(n)
+    for k in range(N):
+        j = idx[k]
+        state, d = step(
+            state, y[k, 1:2], Phi[j], eye, Q[j], H, R[j : j + 1, None], cfg,
+            B=B[j], u=u[k, 1:2], has_meas=bool(hm[k]),
+        )  # fmt: skip
+        ref[0][k], ref[1][k], ref[2][k], ref[3][k] = d.x, d.lam, d.K[:, 0], d.nis
+        skipped += d.skipped
+    assert skipped > 0
+    # With λ fed back from the innovations (afkf: λ jumps between 1 and ~100 from
+    # step to step on these random models), a 1-ulp change of the input already
+    # moves step()'s own output by ~1e-10, so the adaptive policies agree to
+    # 1e-9; with λ fixed (kf, ffkf) the paths agree to 1e-12.
+    rtol = 1e-9 if cfg.adaptive else 1e-12
+    for outs, x, P, sk in results:
+        assert sk == skipped
+        for got, want in zip(outs, ref, strict=True):
+            np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+            np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol)
+        np.testing.assert_allclose(x, state.x, rtol=rtol, atol=rtol)
+        np.testing.assert_allclose(P, state.P, rtol=rtol, atol=rtol)
+    if policy.startswith("afkf"):
+        assert np.nanmax(ref[1]) > 1.0
+
+
+def test_scalar_kernel_is_numba_compiled():
+    fast = kernels.scalar_meas_kernel()
+    assert fast is not kernels.scalar_meas_loop and fast.py_func is kernels.scalar_meas_loop
+
+
+@pytest.mark.parametrize("jitter", [False, True])
+def test_bank_zupt_fast_path_equals_generic_step(jitter):
+    """The bank's zupt path (tables per distinct Δt + scalar kernel) == step() per sample."""
+    rng = np.random.default_rng(41)
+    N = 400
+    dt = rng.uniform(0.009, 0.011, N) if jitter else np.full(N, 0.01)
+    u = rng.normal(scale=0.2, size=(N, 2)) + 0.05
+    y = np.zeros((N, 2))
+    y[rng.random((N, 2)) < 0.02] = np.nan
+    hm = (np.arange(N) // 50) % 2 == 0  # still / moving in turns
+    spec = ModelSpec("zupt", n_axes=2, r=1e-4, error=ModelError(phi=0.99, q=5.0))
+    cfgs = [FilterConfig(p, c0=c, fading=1.1, name=f"{p}-{c}") for p in POLICIES for c in C0S]
+    fast, slow = FilterBank(spec, cfgs), FilterBank(spec, cfgs, fast=False)
+    assert fast._path == "scalar"
+    for a, b in ((0, 170), (170, 400)):
+        f_out = fast.process(dt[a:b], y[a:b], u=u[a:b], has_meas=hm[a:b])
+        s_out = slow.process(dt[a:b], y[a:b], u=u[a:b], has_meas=hm[a:b])
+        for label in f_out:
+            for field in ("x", "lam", "gain", "nis", "bias"):
+                np.testing.assert_allclose(
+                    getattr(f_out[label], field), getattr(s_out[label], field),
+                    rtol=1e-11, atol=1e-13, err_msg=f"{label}.{field}",
+                )  # fmt: skip
     assert fast.skipped == slow.skipped > 0

@@ -4,8 +4,11 @@
 chunk and keeps the state, so ``process(a)`` then ``process(b)`` gives exactly the
 numbers of ``process(concat(a, b))``. The ``velocity`` model runs through the
 fast kernel (``kernels.velocity_kernel``, one call per axis), and so does
-``joint`` (one call for all axes, one λ); other models run the generic
-``kalman.step`` per sample with matrices built from each Δt.
+``joint`` (one call for all axes, one λ). Other per-axis models with a scalar
+measurement and at most one control input (``zupt``) run the compiled
+``kernels.scalar_meas_kernel`` over tables of Φ, G Q Gᵀ, B, R built once per
+distinct Δt of the chunk; anything else runs the generic ``kalman.step`` per
+sample. ``FilterBank(..., fast=False)`` forces the generic path (the reference).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import numpy as np
 
 from . import kernels
 from .kalman import FilterState, init_state, step
-from .models import ModelSpec, check_observable, initial_covariance, matrices
+from .models import ModelSpec, check_observable, initial_covariance, matrices, matrices_many
 from .policies import FilterConfig, unique_labels
 
 #: Δt used for the observability check when a bank is built (s); the models'
@@ -68,8 +71,18 @@ class FilterBank:
         for f in filters:
             if f.fades:
                 check_observable(mats.Phi, mats.H, f.policy, model.name)
-        self._fast = bool(fast) and model.name in ("velocity", "joint")
+        scalar_ok = (
+            model.per_axis and mats.H.shape[0] == 1 and (mats.B is None or mats.B.shape[1] == 1)
+        )
+        if not fast:
+            self._path = "generic"
+        elif model.name in ("velocity", "joint"):
+            self._path = "velocity"
+        else:
+            self._path = "scalar" if scalar_ok else "generic"
+        self._fast = self._path == "velocity"
         self._kernel = kernels.velocity_kernel() if self._fast else None
+        self._scalar = kernels.scalar_meas_kernel() if self._path == "scalar" else None
         self.reset()
 
     @property
@@ -83,8 +96,21 @@ class FilterBank:
         self.skipped = 0
         self._vel: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._gen: dict[str, list[FilterState]] = {}
+        self._sca: dict[str, list[tuple[np.ndarray, ...]]] = {}
         for f in self.filters:
-            if not self._fast:
+            if self._path == "scalar":
+                n = spec.state_dim
+                P0 = initial_covariance(spec)
+                self._sca[f.label] = [
+                    (
+                        np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),  # λ(0) = 1, D1 = D2 = 0
+                        np.zeros(n),
+                        np.array(P0, dtype=np.float64),
+                        np.zeros(f.c0_spec.window),
+                    )
+                    for _ in range(spec.n_axes)
+                ]
+            elif not self._fast:
                 n, m = spec.state_dim, spec.meas_dim
                 P0 = initial_covariance(spec)
                 count = spec.n_axes if spec.per_axis else 1
@@ -164,9 +190,16 @@ class FilterBank:
         N = dt.shape[0]
         self.skipped += int(np.count_nonzero(np.isnan(y[hm]).any(axis=1)))
         out: dict[str, FilterOutput] = {}
+        tables = self._tables(dt) if self._path == "scalar" and N else None
         for f in self.filters:
-            if self._fast:
+            if N == 0:
+                e = np.empty((0, self.model.n_axes))
+                b = e.copy() if self.model.name == "zupt" else None
+                out[f.label] = FilterOutput(x=e, lam=e.copy(), gain=e.copy(), nis=e.copy(), bias=b)
+            elif self._fast:
                 out[f.label] = self._run_fast(f, dt, y, hm)
+            elif tables is not None:
+                out[f.label] = self._run_scalar(f, tables, y, u, hm, N)
             else:
                 out[f.label] = self._run_generic(f, dt, y, u, hm, N)
         return out
@@ -186,6 +219,52 @@ class FilterBank:
                 f.warmup, st, wbuf, x, lam, gain, nis,
             )  # fmt: skip
         return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
+
+    def _tables(self, dt: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n), R (U,), h (n,)) over the U
+        distinct Δt of the chunk; sample k uses model idx[k]."""
+        uniq, idx = np.unique(dt, return_inverse=True)
+        mm = matrices_many(self.model, uniq)
+        Phi = np.ascontiguousarray(mm.Phi, dtype=np.float64)
+        GQG = np.ascontiguousarray(mm.G @ mm.Q @ np.swapaxes(mm.G, 1, 2), dtype=np.float64)
+        if mm.B is None:
+            B = np.zeros((len(uniq), self.model.state_dim))
+        else:
+            B = np.ascontiguousarray(mm.B[:, :, 0], dtype=np.float64)
+        R = np.ascontiguousarray(mm.R[:, 0, 0], dtype=np.float64)
+        h = np.ascontiguousarray(mm.H[0, 0], dtype=np.float64)
+        return idx.astype(np.int64).reshape(-1), Phi, GQG, B, R, h
+
+    def _run_scalar(
+        self,
+        f: FilterConfig,
+        tables: tuple[np.ndarray, ...],
+        y: np.ndarray,
+        u: np.ndarray | None,
+        hm: np.ndarray,
+        N: int,
+    ) -> FilterOutput:
+        spec = self.model
+        n_axes, n = spec.n_axes, spec.state_dim
+        idx, Phi, GQG, B, R, h = tables
+        uu = np.zeros((N, n_axes)) if u is None else np.ascontiguousarray(u, dtype=np.float64)
+        x, lam, gain, nis = (np.empty((N, n_axes)) for _ in range(4))
+        bias = np.empty((N, n_axes)) if spec.name == "zupt" else None
+        xs, ks = np.empty((N, n)), np.empty((N, n))
+        lam_a, nis_a = np.empty(N), np.empty(N)
+        for a, (st, xv, P, wbuf) in enumerate(self._sca[f.label]):
+            self._scalar(
+                idx, Phi, GQG, B, R, h, uu, y, hm, a, f.beta, f.policy_code, f.fading,
+                f.lambda_max, f.c0_spec.code, f.c0_spec.b, f.warmup, st, xv, P, wbuf,
+                xs, lam_a, ks, nis_a,
+            )  # fmt: skip
+            x[:, a] = xs[:, 0]
+            gain[:, a] = ks[:, 0]
+            lam[:, a] = lam_a
+            nis[:, a] = nis_a
+            if bias is not None:
+                bias[:, a] = xs[:, 1]
+        return FilterOutput(x=x, lam=lam, gain=gain, nis=nis, bias=bias)
 
     def _run_generic(
         self,

@@ -214,3 +214,205 @@ def velocity_kernel() -> Callable:
 
     _FAST = numba.njit(cache=True, nogil=True)(velocity_loop)
     return _FAST
+
+
+def scalar_meas_loop(
+    idx: np.ndarray,
+    Phi: np.ndarray,
+    GQG: np.ndarray,
+    B: np.ndarray,
+    R: np.ndarray,
+    h: np.ndarray,
+    u: np.ndarray,
+    y: np.ndarray,
+    has_meas: np.ndarray,
+    a: int,
+    beta: float,
+    policy: int,
+    fading: float,
+    lambda_max: float,
+    c0_kind: int,
+    c0_b: float,
+    warmup: int,
+    st: np.ndarray,
+    x: np.ndarray,
+    P: np.ndarray,
+    wbuf: np.ndarray,
+    x_out: np.ndarray,
+    lam_out: np.ndarray,
+    gain_out: np.ndarray,
+    nis_out: np.ndarray,
+) -> int:
+    """Any model with an n-state and a scalar measurement (m = 1), e.g. ``zupt``.
+
+    The model of sample k is number ``idx[k]`` of the tables Φ (U, n, n),
+    G Q Gᵀ (U, n, n), B (U, n) (one control input) and R (U,); h (n,) is the
+    measurement row H. u (N, A) and y (N, A) are read in column ``a`` (y NaN:
+    skipped, state held); has_meas (N,) bool (False: predict only). ``st`` =
+    ``[λ(k−1), D1, D2, n_updates, wpos, wcount, wsum]``, x (n,) and P (n, n) are
+    updated in place. Writes x (N, n), λ (N,), K (N, n), NIS (N,); returns the
+    number of NaN measurements skipped. The same steps as ``kalman.step``.
+    """
+    nan = np.nan
+    n = x.shape[0]
+    lam_prev = st[0]
+    D1 = st[1]
+    D2 = st[2]
+    n_upd = int(st[3])
+    wpos = int(st[4])
+    wcount = int(st[5])
+    wsum = st[6]
+    W = wbuf.shape[0]
+    xp = np.zeros(n)  # x⁻
+    A = np.zeros((n, n))  # Φ P Φᵀ, then P⁻
+    T = np.zeros((n, n))  # scratch
+    PHt = np.zeros(n)
+    skipped = 0
+    for k in range(idx.shape[0]):
+        j = idx[k]
+        yk = y[k, a]
+        if has_meas[k] and yk != yk:  # NaN measurement: skipped, state held
+            skipped += 1
+            for i in range(n):
+                x_out[k, i] = x[i]
+                gain_out[k, i] = nan
+            lam_out[k] = nan
+            nis_out[k] = nan
+            continue
+        for i in range(n):  # (1) x⁻ = Φ x + B u
+            s = 0.0
+            for l in range(n):
+                s += Phi[j, i, l] * x[l]
+            xp[i] = s + B[j, i] * u[k, a]
+        for i in range(n):  # T = Φ P
+            for l in range(n):
+                s = 0.0
+                for q in range(n):
+                    s += Phi[j, i, q] * P[q, l]
+                T[i, l] = s
+        for i in range(n):  # A = Φ P Φᵀ
+            for l in range(n):
+                s = 0.0
+                for q in range(n):
+                    s += T[i, q] * Phi[j, l, q]
+                A[i, l] = s
+        if not has_meas[k]:  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ (symmetrised)
+            for i in range(n):
+                for l in range(n):
+                    T[i, l] = A[i, l] + GQG[j, i, l]
+            for i in range(n):
+                x[i] = xp[i]
+                x_out[k, i] = x[i]
+                gain_out[k, i] = nan
+                for l in range(n):
+                    P[i, l] = (T[i, l] + T[l, i]) / 2.0
+            lam_out[k] = nan
+            nis_out[k] = nan
+            continue
+        Hx = 0.0
+        for i in range(n):
+            Hx += h[i] * xp[i]
+        z = yk - Hx  # (8) z = y − H x⁻
+        zz = z * z
+        if c0_kind == C0_WINDOW:
+            if wcount == W:
+                wsum = wsum - wbuf[wpos]
+            wbuf[wpos] = zz
+            wsum = wsum + zz
+            wcount = min(wcount + 1, W)
+            wpos = (wpos + 1) % W
+            if wpos == 0:
+                wsum = wbuf[0]
+                for i in range(1, wcount):
+                    wsum = wsum + wbuf[i]
+            C0 = wsum / wcount
+        else:
+            if c0_kind == C0_FORGET:
+                D1 = c0_b * D1 + zz
+                D2 = c0_b * D2 + 1.0
+            else:
+                if c0_kind == C0_THESIS:
+                    d = lam_prev
+                else:
+                    d = max(lam_prev, 1.0 / c0_b)
+                D1 = D1 / d + zz  # (12)
+                D2 = D2 / d + 1.0  # (13)
+            C0 = D1 / D2  # (11)
+        M = 0.0  # (16) M = H Φ P Φᵀ Hᵀ
+        HGQGH = 0.0
+        for i in range(n):
+            for l in range(n):
+                M += h[i] * A[i, l] * h[l]
+                HGQGH += h[i] * GQG[j, i, l] * h[l]
+        r = R[j]
+        N = C0 - HGQGH - beta * r  # (17) N = C0 − H G Q Gᵀ Hᵀ − β R
+        if policy == POLICY_KF:
+            lam = 1.0
+        elif policy == POLICY_FFKF:
+            lam = fading
+        elif n_upd < warmup:
+            lam = 1.0
+        elif M <= M_EPS * r:
+            lam = lam_prev  # trace(M) guard: hold λ(k−1)
+        else:
+            lam = max(1.0, N / M)  # (15) = (18) for m = 1
+        lam = min(lam, lambda_max)
+        for i in range(n):  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
+            for l in range(n):
+                A[i, l] = lam * A[i, l] + GQG[j, i, l]
+        S = r  # (9) S = H P⁻ Hᵀ + R
+        for i in range(n):
+            s = 0.0
+            for l in range(n):
+                s += A[i, l] * h[l]
+            PHt[i] = s
+            S += h[i] * s
+        for i in range(n):
+            K = PHt[i] / S  # K = P⁻ Hᵀ S⁻¹
+            gain_out[k, i] = K
+            x[i] = xp[i] + K * z  # x = x⁻ + K z
+            x_out[k, i] = x[i]
+        # Joseph form: P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ, with K = PHt / S
+        for i in range(n):  # T = (I − K H) P⁻
+            for l in range(n):
+                s = A[i, l]
+                for q in range(n):
+                    s -= (PHt[i] / S) * h[q] * A[q, l]
+                T[i, l] = s
+        for i in range(n):
+            for l in range(n):
+                s = T[i, l]
+                for q in range(n):
+                    s -= T[i, q] * h[q] * (PHt[l] / S)
+                A[i, l] = s + (PHt[i] / S) * r * (PHt[l] / S)
+        for i in range(n):  # symmetrise
+            for l in range(n):
+                P[i, l] = (A[i, l] + A[l, i]) / 2.0
+        lam_out[k] = lam
+        nis_out[k] = zz / S  # NIS = z² / S
+        lam_prev = lam
+        n_upd += 1
+    st[0] = lam_prev
+    st[1] = D1
+    st[2] = D2
+    st[3] = n_upd
+    st[4] = wpos
+    st[5] = wcount
+    st[6] = wsum
+    return skipped
+
+
+_FAST_SCALAR: Callable | None = None
+
+
+def scalar_meas_kernel() -> Callable:
+    """The compiled ``scalar_meas_loop`` (numba) if available, else the plain one."""
+    global _FAST_SCALAR
+    if _FAST_SCALAR is not None:
+        return _FAST_SCALAR
+    if not numba_available():
+        return scalar_meas_loop
+    import numba
+
+    _FAST_SCALAR = numba.njit(cache=True, nogil=True)(scalar_meas_loop)
+    return _FAST_SCALAR

@@ -209,6 +209,34 @@ def matrices(spec: ModelSpec, dt: float) -> ModelMatrices:
     return zupt_matrices(spec, dt)
 
 
+def matrices_many(spec: ModelSpec, dt: np.ndarray) -> ModelMatrices:
+    """``matrices`` for many Δt at once: every field gets a leading axis of len(dt).
+
+    Φ (U,n,n), G (U,n,p), Q (U,p,p), H (U,m,n), R (U,m,m), B (U,n,c) or None.
+    A model module may provide a vectorised ``<name>_matrices_many(spec, dt)``;
+    otherwise ``matrices`` is called once per value (same numbers, slower).
+    """
+    dt = np.asarray(dt, dtype=float).reshape(-1)
+    for value in dt[~(np.isfinite(dt) & (dt > 0))][:1]:
+        check_dt(value)  # raises, naming dt
+    if spec.name == "zupt":
+        from . import zupt
+
+        many = getattr(zupt, "zupt_matrices_many", None)
+        if many is not None:
+            return many(spec, dt)
+    built = [matrices(spec, d) for d in dt]
+    has_b = built[0].B is not None if built else False
+    return ModelMatrices(
+        Phi=np.stack([m.Phi for m in built]),
+        G=np.stack([m.G for m in built]),
+        Q=np.stack([m.Q for m in built]),
+        H=np.stack([m.H for m in built]),
+        R=np.stack([m.R for m in built]),
+        B=np.stack([m.B for m in built]) if has_b else None,
+    )
+
+
 def initial_covariance(spec: ModelSpec) -> np.ndarray:
     """P0 (n,n) of one filter instance: p0 on each velocity state."""
     return spec.p0 * np.eye(spec.state_dim)
