@@ -354,3 +354,26 @@ def test_rfc2217_url_through_a_local_telnet_server():
         srv.close()
     np.testing.assert_array_equal(concat(batches, "accel_raw")[:, 0], np.arange(200))
     assert src.stats.parse_errors == 0
+
+
+def test_start_with_retry_waits_for_the_device():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    src = SerialSource(f"socket://127.0.0.1:{port}")
+    src.start(retry=True)  # nothing listens yet: no exception, keeps trying
+    server = None
+    try:
+        st = src.stats
+        assert st.state == "connecting" and "connection refused" in st.last_error
+        server = LineServer(port)
+        wait_until(lambda: src.stats.state == "streaming", what="first connect")
+        server.send(b"".join(lsm6_line(i) for i in range(50)))
+        batches = collect(src, 50)
+        st = src.stats
+    finally:
+        src.stop()
+        if server is not None:
+            server.stop()
+    assert st.samples == 50 and st.reconnects == 0
+    np.testing.assert_array_equal(concat(batches, "accel_raw")[:, 0], np.arange(50))
