@@ -26,6 +26,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io.serial_source import SampleBatch, SerialSource, SourceStats
 
@@ -108,6 +110,11 @@ class Recorder:
             self._print(f"device: {m}")
         if not len(batch):
             return
+        if self.writer is None and bool(np.all(np.isnan(batch.accel_raw))):
+            self._print(
+                f"note: the {self.src.stats.fmt} lines carry no accelerometer values: "
+                "the acceleration columns are nan (gyro only)"
+            )
         self._ensure_writer(batch.sensor)
         self.writer.write(
             batch.t_s,
