@@ -202,6 +202,10 @@ class Engine:
                 out.series[f"lambda_{label}_{a}"] = np.asarray(fo.lam)[:, j]
                 out.series[f"gain_{label}_{a}"] = np.asarray(fo.gain)[:, j]
                 out.series[f"nis_{label}_{a}"] = np.asarray(fo.nis)[:, j]
+                if getattr(fo, "bias", None) is not None:  # zupt: bias estimate, m/s^2
+                    out.series[f"bias_{label}_{a}_mps2"] = np.asarray(fo.bias)[:, j]
+        if getattr(est, "still", None) is not None:  # zupt: stillness mask as 0/1
+            out.series["still"] = np.asarray(est.still, dtype=float)
         return out
 
 
