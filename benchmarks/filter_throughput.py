@@ -157,6 +157,29 @@ def main() -> None:
             f"= {steps * t_fp / t_bank:.0f}× longer"
         )
 
+    # zupt (x = [v, b] per axis, acceleration input, updates on still rows): the
+    # compiled scalar-measurement kernel over per-Δt tables, vs the generic step()
+    u = np.column_stack([y, y[::-1]]) * 0.1
+    still = (np.arange(args.samples) // 200) % 2 == 0
+    zspec = ModelSpec("zupt", n_axes=2, r=1e-4)
+    n_gen = min(2000, args.samples)
+    for label, zdt in (("constant Δt", np.full(args.samples, DT)), ("jittered Δt", dt)):
+        zbank = FilterBank(zspec, bank_filters)
+
+        def zupt_run(zbank: FilterBank = zbank, zdt: np.ndarray = zdt) -> None:
+            zbank.reset()
+            zbank.process(zdt, np.zeros_like(u), u=u, has_meas=still)
+
+        t_z = best_of(zupt_run, 1)
+        gbank = FilterBank(zspec, bank_filters, fast=False)
+        t0 = time.perf_counter()
+        gbank.process(zdt[:n_gen], np.zeros((n_gen, 2)), u=u[:n_gen], has_meas=still[:n_gen])
+        t_g = (time.perf_counter() - t0) * args.samples / n_gen
+        print(
+            f"FilterBank zupt    , {args.samples:,} samples × 2 axes × kf,afkf1,afkf2 ({label}): "
+            f"{t_z:.3f} s; generic step() (scaled) {t_g:.1f} s = {t_g / t_z:.0f}× longer"
+        )
+
 
 if __name__ == "__main__":
     main()
