@@ -350,3 +350,92 @@ def test_calibration_in_other_units_is_refused(tmp_path):
     out = tmp_path / "est.csv"
     proc = run_batch(str(tmp_path / "rec.csv"), "--calibration", str(cal), "--out", str(out))
     assert_clean_failure(proc, "cal.json", None, out)
+
+
+def _run_with_stderr_on_a_pty(*args: str) -> tuple[int, str, str]:
+    import os
+    import threading
+
+    master, slave = os.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "imu_tui", "--batch", *args],
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        text=True,
+    )
+    os.close(slave)
+    chunks: list[bytes] = []
+
+    def drain() -> None:
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # EIO once the child's end is closed
+                return
+            if not data:
+                return
+            chunks.append(data)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    stdout, _ = proc.communicate(timeout=120)
+    reader.join(timeout=10)
+    os.close(master)
+    return proc.returncode, stdout, b"".join(chunks).decode(errors="replace")
+
+
+def test_progress_bar_on_a_terminal_stderr_only_and_not_with_quiet(tmp_path):
+    make_recording(tmp_path / "rec.csv", n=3000)
+    rc, stdout, tty = _run_with_stderr_on_a_pty(str(tmp_path / "rec.csv"))
+    assert rc == 0
+    assert "rec.csv" in tty and "rows" in tty  # the bar, drawn on the terminal
+    assert "\x1b[" not in stdout and "mse_meas" in stdout  # the table still plain in a pipe
+    rc, stdout, tty = _run_with_stderr_on_a_pty(str(tmp_path / "rec.csv"), "-q")
+    assert rc == 0 and tty == "" and "mse_meas" in stdout
+
+
+def test_g_raw_and_gzip_variants_give_the_same_numbers(tmp_path):
+    import gzip
+
+    rng = np.random.default_rng(6)
+    n = 400
+    t = np.arange(n) * 0.01
+    raw = np.rint((rng.normal(0, 0.2, (n, 3)) + [0, 0, G0]) / (0.061e-3 * G0)).astype(int)
+    a = raw * (0.061e-3 * G0)  # what the minimu9v5 profile (±2 g) makes of the counts
+    files = {
+        "mps2.csv": ("t_s,ax_mps2,ay_mps2,az_mps2", np.column_stack([t, a]), "%.12g"),
+        "g.csv": ("time,ax_g,ay_g,az_g", np.column_stack([t, a / G0]), "%.15g"),
+        "raw.csv": ("t,ax_raw,ay_raw,az_raw", np.column_stack([t, raw]), "%.12g"),
+    }
+    results = {}
+    for name, (header, table, fmt) in files.items():
+        np.savetxt(tmp_path / name, table, fmt=fmt, delimiter=",", header=header, comments="")
+    with open(tmp_path / "mps2.csv", "rb") as src, gzip.open(tmp_path / "gz.csv.gz", "wb") as dst:
+        dst.write(src.read())
+    for name in ("mps2.csv", "g.csv", "raw.csv", "gz.csv.gz"):
+        extra = ["--sensor", "minimu9v5"] if name == "raw.csv" else []
+        proc = run_batch(str(tmp_path / name), "--json", "--filter", "kf,afkf1", *extra)
+        assert proc.returncode == 0, (name, proc.stderr)
+        results[name] = json.loads(proc.stdout)["results"]
+    for name in ("g.csv", "raw.csv", "gz.csv.gz"):
+        for axis in ("x", "y"):
+            for f in ("kf", "afkf1"):
+                for key in ("mse_meas", "nis_mean", "lambda_mean"):
+                    assert results[name][axis][f][key] == pytest.approx(
+                        results["mps2.csv"][axis][f][key], rel=1e-6
+                    ), (name, axis, f, key)
+
+
+def test_warnings_reach_the_summary(tmp_path):
+    # no axis reads ±g (gravity already removed by another tool), and the last line
+    # was cut mid-write: both are warnings, and the run still succeeds
+    lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{k * 0.01:.2f},0.1,-0.1,0.0" for k in range(300)]
+    (tmp_path / "lin.csv").write_text("\n".join(lines) + "\n3.00,0.1")
+    proc = run_batch(str(tmp_path / "lin.csv"), "--json", "--filter", "kf")
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert s["samples"] == 300
+    assert any("gravity not removed" in w for w in s["warnings"]), s["warnings"]
+    assert len(s["warnings"]) == 2, s["warnings"]
+    proc = run_batch(str(tmp_path / "lin.csv"), "--filter", "kf")
+    assert proc.returncode == 0 and "warning: " in proc.stdout
