@@ -74,6 +74,7 @@ class ImuApp(App[int]):
     """
 
     CSS_PATH = "app.tcss"
+    AUTO_FOCUS = None  # no field focused at start: the single-letter keys work at once
     TITLE = "imu-tui"
     HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (60, "-normal"), (110, "-wide")]
     VERTICAL_BREAKPOINTS = [(0, "-short"), (18, "-medium"), (30, "-tall")]

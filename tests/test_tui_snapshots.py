@@ -1,0 +1,93 @@
+"""Snapshot tests of the main screens (pytest-textual-snapshot) with seeded data.
+
+The data is a seeded simulated bench run pushed through the app's own engine
+and message handlers (no thread, no serial, no clock), and the status comes
+from fixed counters, so the screens are the same on every run. Update after a
+deliberate change of the layout with ``pytest --snapshot-update`` and look at
+the SVGs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imu_tui.cli import build_parser
+from imu_tui.simulation import simulate
+from imu_tui.tui.app import ImuApp
+from imu_tui.tui.messages import DataBatch, SourceStatus
+from imu_tui.tui.sources import Batch, Stats
+
+pytest.importorskip("imu_tui.estimation.bank", reason="estimation core not built yet")
+
+
+def _app(*argv: str) -> ImuApp:
+    args = build_parser().parse_args(list(argv))
+    return ImuApp(args, connect=False, list_ports=list, recordings="/nonexistent")
+
+
+def feed(app: ImuApp, seconds: float = 14.0, seed: int = 0) -> None:
+    """Push a seeded bench run through the app as 50 ms batches, then fixed status."""
+    rec = simulate("bench", duration_s=seconds, rate_hz=100.0, seed=seed)
+    n = len(rec.t_s)
+    for part in np.array_split(np.arange(n), n // 5):
+        b = Batch(
+            rec.t_s[part],
+            rec.seq[part],
+            rec.accel_raw[part],
+            rec.gyro_raw[part],
+            rec.accel_mps2[part],
+            rec.gyro_radps[part],
+        )
+        est, gen = app.engine.process(b)
+        app.on_data_batch(DataBatch(b, est, gen))
+    stats = Stats(state="streaming", lines=n, samples=n, line_rate_hz=100.0)
+    app.on_source_status(SourceStatus(stats, [], ["A:   412   -301 16980    G: 12 -3 9"], None))
+    app._redraw()
+
+
+async def _fed(pilot) -> None:
+    feed(pilot.app)
+    await pilot.pause()
+
+
+def test_main_screen_120x40(snap_compare):
+    assert snap_compare(
+        _app("--filter", "kf,afkf1,afkf2"), terminal_size=(120, 40), run_before=_fed
+    )
+
+
+def test_main_screen_80x24_filter_tab_wrong_model(snap_compare):
+    async def before(pilot):
+        await pilot.press("3", "e")  # the filter tab; wrong Φ
+        await _fed(pilot)
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+def test_calibration_tab_80x24(snap_compare):
+    async def before(pilot):
+        await pilot.press("2")
+        await _fed(pilot)
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+def test_help_screen_80x24(snap_compare):
+    assert snap_compare(_app(), terminal_size=(80, 24), press=["question_mark"])
+
+
+def test_wizard_screen_80x24(snap_compare):
+    async def before(pilot):
+        await pilot.press("w")
+        wiz = pilot.app.screen
+        rng = np.random.default_rng(1)
+        t = np.arange(150) / 100.0  # 1.5 s of +z up, still: settles, then captures
+        wiz.feed(t, np.array([0.2, -0.1, 9.9]) + 0.003 * rng.standard_normal((150, 3)))
+        await pilot.pause()
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+def test_tiny_terminal_40x12(snap_compare):
+    assert snap_compare(_app(), terminal_size=(40, 12), run_before=_fed)
