@@ -115,3 +115,38 @@ def test_noise_from_allan_json(bench, tmp_path):
     doc = json.loads(allan.stdout)
     n = max(doc["axes"][a]["white_noise_density"] for a in ("x", "y"))
     assert f"qa = {n * n:.3g}" in proc.stdout
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def readme_table() -> dict[str, list[float]]:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Drift-bounded velocity (zupt)")[1].split("\n## ")[0]
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5 and cells[0].startswith("`"):
+            rows[cells[0].split("`")[1]] = [float(c) for c in cells[1:]]
+    return rows
+
+
+def test_readme_figures_are_what_the_commands_print(tmp_path):
+    rows = readme_table()
+    assert set(rows) == {"velocity", "zupt", "zupt --smooth --noise-from allan.json"}
+    allan = imu_tui("--allan", str(ROOT / "recordings" / "static.csv"), "--json")
+    (tmp_path / "allan.json").write_text(allan.stdout)
+    bench = str(ROOT / "recordings" / "bench.csv")
+    runs = {
+        "velocity": (),
+        "zupt": ("--model", "zupt"),
+        "zupt --smooth --noise-from allan.json": (
+            "--model", "zupt", "--smooth", "--noise-from", str(tmp_path / "allan.json"),
+        ),
+    }  # fmt: skip
+    for name, extra in runs.items():
+        proc = imu_tui("--batch", bench, "--filter", "kf,afkf1", "--json", *extra)
+        assert proc.returncode == 0, proc.stderr
+        res = json.loads(proc.stdout)["results"]
+        got = [res[a][f]["rmse_true"] for f in ("kf", "afkf1") for a in ("x", "y")]
+        np.testing.assert_allclose(got, rows[name], rtol=5e-3, err_msg=name)
