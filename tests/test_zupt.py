@@ -31,6 +31,18 @@ def test_q_is_the_exact_discretisation_of_the_continuous_model(dt):
     assert np.all(np.linalg.eigvalsh(mats.Q) > 0)
 
 
+def test_vectorised_matrices_equal_the_scalar_ones():
+    from imu_tui.estimation.zupt import zupt_matrices_many
+
+    spec = ModelSpec("zupt", n_axes=2, qa=2e-5, qb=3e-7, r=5e-4, error=ModelError(phi=0.95, q=2))
+    dts = np.random.default_rng(0).uniform(1e-3, 0.05, 7)
+    many = zupt_matrices_many(spec, dts)
+    for i, d in enumerate(dts):
+        one = zupt_matrices(spec, d)
+        for key in ("Phi", "G", "Q", "H", "R", "B"):
+            np.testing.assert_array_equal(getattr(many, key)[i], getattr(one, key), err_msg=key)
+
+
 def test_defaults_and_model_error_scale_phi_q_r():
     spec = ModelSpec("zupt", n_axes=2, r=1e-4)
     m = zupt_matrices(spec, 0.01)

@@ -72,6 +72,35 @@ def zupt_matrices(spec: ModelSpec, dt: float) -> ModelMatrices:
     return ModelMatrices(Phi=Phi, G=np.eye(2), Q=Q, H=H, R=R, B=B)
 
 
+def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray) -> ModelMatrices:
+    """``zupt_matrices`` for U values of Δt at once (vectorised; same numbers).
+
+    Φ (U,2,2), G (U,2,2), Q (U,2,2), H (U,1,2), R (U,1,1), B (U,2,1); ``dt`` (U,)
+    must already be checked (finite, > 0).
+    """
+    from .models import ModelMatrices
+
+    qa, qb = noise_densities(spec)
+    e = spec.error
+    d = np.asarray(dt, dtype=float).reshape(-1)
+    U = d.shape[0]
+    Phi = np.zeros((U, 2, 2))
+    Phi[:, 0, 0] = e.phi
+    Phi[:, 0, 1] = -d  # Φ = [[1, −Δt], [0, 1]]
+    Phi[:, 1, 1] = 1.0
+    B = np.zeros((U, 2, 1))
+    B[:, 0, 0] = d  # B = [Δt, 0]ᵀ
+    Q = np.empty((U, 2, 2))
+    Q[:, 0, 0] = e.q * (qa * d + qb * d**3 / 3.0)
+    Q[:, 0, 1] = Q[:, 1, 0] = e.q * (-qb * d**2 / 2.0)
+    Q[:, 1, 1] = e.q * (qb * d)
+    H = np.zeros((U, 1, 2))
+    H[:, 0, 0] = 1.0
+    R = np.full((U, 1, 1), spec.r * e.r)
+    G = np.broadcast_to(np.eye(2), (U, 2, 2)).copy()
+    return ModelMatrices(Phi=Phi, G=G, Q=Q, H=H, R=R, B=B)
+
+
 def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, float, list[str]]:
     """(qa, qb, notes) from an ``imu-tui --allan FILE --json`` summary.
 
