@@ -37,9 +37,12 @@ Scenarios (``SCENARIOS``; parameters in :class:`Motion`):
   repeating. A stroke of duration T = N/rate has
   a(t) = ±v_pk (π/T) sin(2π t/T), so v ≈ ±v_pk sin²(π t/T) and v returns to
   exactly 0 at the end (N whole samples, and v is set to 0.0 in every stop).
-- ``thesis-ramp``: a = j t on x and y (steadily increasing; v = j t²/2, a parabola).
-- ``white-accel``: a_k ~ N(0, σ_w²) per sample on x and y (σ_w = 1 m/s², which
-  is the default ``--q``: the "right model" of the thesis's comparison).
+- ``thesis-ramp``: a = j t on x and y (steadily increasing; v = j t²/2, a parabola;
+  with the default j = 0.02 m/s³ the ±2 g range clips the x axis after ~16 min).
+- ``white-accel``: a_k ~ N(0, σ_w²) per sample on x and y (σ_w = 1 m/s²). The
+  trapezoid makes the velocity steps ½ (a_{k-1} + a_k) Δt (MA(1)), whose
+  long-run variance is σ_w² Δt² per step: the default ``--q 1.0`` is the
+  "right model" of the thesis's comparison.
 - ``static``: rest in one orientation (``Motion.up``), for Allan deviation.
 - ``six-position``: rest with +z, +x, +y, −z, −x, −y up in turn (each a quarter
   turn from the last), turning smoothly between them (θ(τ) = (π/4)(1 − cos πτ)),
@@ -61,7 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imu_tui.errors import UsageError
+from imu_tui.errors import DataError, UsageError
 from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile, get_profile
 
 SCENARIOS: dict[str, str] = {
@@ -623,7 +626,11 @@ def run(args: argparse.Namespace) -> int:
     gravity = float(getattr(args, "gravity", STANDARD_GRAVITY))
     sim = Simulator(scenario, rate, args.seed, sensor=sensor, gravity=gravity)
     total = int(round(duration * rate))
+    if total < 1:
+        raise UsageError(f"--duration {duration:g} s at --rate {rate:g} Hz gives no samples")
     out = Path(args.out)
+    if not out.parent.is_dir():
+        raise DataError.at(str(out), None, f"cannot write: no directory {out.parent}")
     meta = sidecar_meta(sim, duration)
     with RecordingWriter(out, meta, truth=True, flush_interval_s=None, atomic=True) as w:
         done = 0

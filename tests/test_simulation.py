@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imu_tui.cli import main
 from imu_tui.io.profiles import STANDARD_GRAVITY, get_profile
@@ -399,3 +401,25 @@ def test_shipped_recordings_come_from_the_readme_commands(tmp_path, command, cap
     meta = json.loads((tmp_path / f"{shipped.name}.meta.json").read_text())
     old_meta = json.loads(shipped.with_name(shipped.name + ".meta.json").read_text())
     assert meta["simulated"] == old_meta["simulated"]
+
+
+def test_simulate_command_bad_output_and_no_samples(tmp_path):
+    proc = _cli("--simulate", "bench", "--out", str(tmp_path / "no" / "x.csv"), cwd=tmp_path)
+    assert proc.returncode == 1 and "no directory" in proc.stderr and "Traceback" not in proc.stderr
+    proc = _cli(
+        "--simulate", "bench", "--out", str(tmp_path / "x.csv"), "--duration", "0.001", cwd=tmp_path
+    )
+    assert proc.returncode == 2 and "no samples" in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@settings(max_examples=25, deadline=None)
+@given(sizes=st.lists(st.integers(0, 700), min_size=1, max_size=8), seed=st.integers(0, 2**32))
+def test_any_chunking_gives_the_same_stream(sizes, seed):
+    for scenario in ("bench", "white-accel"):
+        sim = Simulator(scenario, rate_hz=50.0, seed=seed)
+        joined = SimChunk.concat([sim.next(n) for n in sizes])
+        whole = Simulator(scenario, rate_hz=50.0, seed=seed).next(sum(sizes))
+        np.testing.assert_array_equal(joined.accel_raw, whole.accel_raw)
+        np.testing.assert_array_equal(joined.vel_true_mps, whole.vel_true_mps)
+        np.testing.assert_array_equal(joined.gyro_raw, whole.gyro_raw)
