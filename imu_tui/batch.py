@@ -9,6 +9,7 @@ through, so an interrupted or failed run never leaves a complete-looking file.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -193,6 +194,10 @@ def run(args: argparse.Namespace) -> int:
 
     path = args.batch
     reader = open_table(path, rate_hz=args.rate, sensor=args.sensor)
+    chunks = iter(reader)
+    # the first chunk before the filters are built: a bad file fails without
+    # paying for the compiled kernels' start-up
+    first = next(chunks, None)
     pipe = Pipeline(config)
     metrics = Metrics(config.axes, config.labels)
     plot = PlotData(config.axes, config.labels) if args.plot else None
@@ -221,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
             raise DataError.at(path, None, str(exc)) from None
 
     try:
-        for chunk in reader:
+        for chunk in itertools.chain([first] if first is not None else [], chunks):
             take(_named(path, pipe.process, chunk))
             if progress is not None:
                 progress.advance(len(chunk.t_s))

@@ -31,6 +31,19 @@ def run_batch(*args: str, cwd: Path | None = None) -> subprocess.CompletedProces
     )
 
 
+def run_main(*args: str) -> subprocess.CompletedProcess:
+    """The same command in this interpreter (cli.main; the compiled kernels load once)."""
+    import contextlib
+    import io
+
+    from imu_tui.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(["--batch", *args])
+    return subprocess.CompletedProcess(args, rc, out.getvalue(), err.getvalue())
+
+
 def make_recording(
     path: Path, n: int = 1000, rate: float = 100.0, seed: int = 0, truth: bool = False
 ) -> dict[str, np.ndarray]:
@@ -80,7 +93,7 @@ def trapezoid(t: np.ndarray, a: np.ndarray) -> np.ndarray:
 def test_out_has_the_contract_columns_and_the_measured_velocity(tmp_path):
     rec = make_recording(tmp_path / "rec.csv", n=800)
     out = tmp_path / "est.csv"
-    proc = run_batch(str(tmp_path / "rec.csv"), "--out", str(out), "-q")
+    proc = run_main(str(tmp_path / "rec.csv"), "--out", str(out), "-q")
     assert proc.returncode == 0, proc.stderr
     header, data = read_estimates(out)
     expected = ["t_s"]
@@ -100,7 +113,7 @@ def test_out_has_the_contract_columns_and_the_measured_velocity(tmp_path):
 def test_gravity_comes_off_the_vertical_axis_when_it_is_filtered(tmp_path):
     rec = make_recording(tmp_path / "rec.csv", n=500)
     out = tmp_path / "est.csv"
-    proc = run_batch(str(tmp_path / "rec.csv"), "--axes", "z", "--filter", "kf", "--out", str(out))
+    proc = run_main(str(tmp_path / "rec.csv"), "--axes", "z", "--filter", "kf", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     header, data = read_estimates(out)
     assert header[1] == "v_meas_z_mps"
@@ -115,7 +128,7 @@ def test_kf_estimate_equals_filterpy_on_the_same_measured_velocity(tmp_path):
     make_recording(tmp_path / "rec.csv", n=600, seed=3)
     out = tmp_path / "est.csv"
     args = ["--filter", "kf,ffkf", "--fading", "1.21", "--q", "0.5", "--r", "2e-4", "--p0", "3"]
-    proc = run_batch(str(tmp_path / "rec.csv"), *args, "--out", str(out), "-q")
+    proc = run_main(str(tmp_path / "rec.csv"), *args, "--out", str(out), "-q")
     assert proc.returncode == 0, proc.stderr
     header, data = read_estimates(out)
     col = {name: i for i, name in enumerate(header)}
@@ -143,7 +156,7 @@ def test_kf_estimate_equals_filterpy_on_the_same_measured_velocity(tmp_path):
 
 def test_json_summary_has_exactly_the_contract_keys(tmp_path):
     make_recording(tmp_path / "rec.csv", n=400, truth=True)
-    proc = run_batch(str(tmp_path / "rec.csv"), "--json", "--model-error", "phi=0.9")
+    proc = run_main(str(tmp_path / "rec.csv"), "--json", "--model-error", "phi=0.9")
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert set(s) == SUMMARY_KEYS
@@ -165,7 +178,7 @@ def test_json_summary_has_exactly_the_contract_keys(tmp_path):
 def test_rmse_true_is_the_error_against_the_truth_columns(tmp_path):
     rec = make_recording(tmp_path / "rec.csv", n=500, truth=True, seed=5)
     out = tmp_path / "est.csv"
-    proc = run_batch(str(tmp_path / "rec.csv"), "--json", "--filter", "kf", "--out", str(out))
+    proc = run_main(str(tmp_path / "rec.csv"), "--json", "--filter", "kf", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     header, data = read_estimates(out)
@@ -196,7 +209,7 @@ def test_time_from_rate_when_the_file_has_no_time_column(tmp_path):
     a = rng.normal(0, 0.1, (300, 3)) + [0, 0, G0]
     path = tmp_path / "other.csv"
     np.savetxt(path, a, fmt="%.6f", delimiter=",", header="ax_mps2,ay_mps2,az_mps2", comments="")
-    proc = run_batch(str(path), "--rate", "50", "--json", "--filter", "kf")
+    proc = run_main(str(path), "--rate", "50", "--json", "--filter", "kf")
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s["rate_hz"] == pytest.approx(50.0)
@@ -205,7 +218,7 @@ def test_time_from_rate_when_the_file_has_no_time_column(tmp_path):
 
 def test_plot_draws_velocity_and_lambda_per_axis(tmp_path):
     make_recording(tmp_path / "rec.csv", n=400)
-    proc = run_batch(str(tmp_path / "rec.csv"), "--plot", "--filter", "kf,afkf1")
+    proc = run_main(str(tmp_path / "rec.csv"), "--plot", "--filter", "kf,afkf1")
     assert proc.returncode == 0, proc.stderr
     for title in ("velocity x", "velocity y", "fading factor λ x", "fading factor λ y"):
         assert title in proc.stdout
@@ -414,7 +427,7 @@ def test_g_raw_and_gzip_variants_give_the_same_numbers(tmp_path):
         dst.write(src.read())
     for name in ("mps2.csv", "g.csv", "raw.csv", "gz.csv.gz"):
         extra = ["--sensor", "minimu9v5"] if name == "raw.csv" else []
-        proc = run_batch(str(tmp_path / name), "--json", "--filter", "kf,afkf1", *extra)
+        proc = run_main(str(tmp_path / name), "--json", "--filter", "kf,afkf1", *extra)
         assert proc.returncode == 0, (name, proc.stderr)
         results[name] = json.loads(proc.stdout)["results"]
     for name in ("g.csv", "raw.csv", "gz.csv.gz"):
@@ -431,11 +444,11 @@ def test_warnings_reach_the_summary(tmp_path):
     # was cut mid-write: both are warnings, and the run still succeeds
     lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{k * 0.01:.2f},0.1,-0.1,0.0" for k in range(300)]
     (tmp_path / "lin.csv").write_text("\n".join(lines) + "\n3.00,0.1")
-    proc = run_batch(str(tmp_path / "lin.csv"), "--json", "--filter", "kf")
+    proc = run_main(str(tmp_path / "lin.csv"), "--json", "--filter", "kf")
     assert proc.returncode == 0, proc.stderr
     s = json.loads(proc.stdout)
     assert s["samples"] == 300
     assert any("gravity not removed" in w for w in s["warnings"]), s["warnings"]
     assert len(s["warnings"]) == 2, s["warnings"]
-    proc = run_batch(str(tmp_path / "lin.csv"), "--filter", "kf")
+    proc = run_main(str(tmp_path / "lin.csv"), "--filter", "kf")
     assert proc.returncode == 0 and "warning: " in proc.stdout
