@@ -107,3 +107,22 @@ def test_warnings_short_stops_and_everything_still():
 def test_config_refuses_bad_thresholds(key, value):
     with pytest.raises(ValueError, match=key):
         StillnessConfig(**{key: value})
+
+
+def test_compiled_and_plain_anchor_loops_agree():
+    from imu_tui.estimation.stillness import _anchor_fn, anchor_loop
+
+    rng = np.random.default_rng(4)
+    n = 3000
+    t = np.cumsum(rng.uniform(0.005, 0.015, n))
+    base = (np.arange(n) // 97) % 3 != 0
+    mean = np.repeat(rng.normal(scale=0.2, size=(n // 50 + 1, 3)), 50, axis=0)[:n]
+    outs = []
+    for fn in (anchor_loop, _anchor_fn()):
+        st = np.array([0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
+        out = np.zeros(n, dtype=bool)
+        fn(t, base, mean, 0.1**2, 0.5, st, out)
+        outs.append((out, st))
+    np.testing.assert_array_equal(outs[0][0], outs[1][0])
+    np.testing.assert_array_equal(outs[0][1], outs[1][1])
+    assert 0 < outs[0][0].sum() < base.sum()  # some runs are refused, some accepted

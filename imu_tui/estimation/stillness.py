@@ -34,6 +34,7 @@ window), and thresholds that mark (nearly) everything still.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,6 +125,63 @@ class _Window:
         return t - self.t0 >= self.window_s * (1 - 1e-12)
 
 
+def anchor_loop(
+    t: np.ndarray,
+    base: np.ndarray,
+    mean: np.ndarray,
+    tol2: float,
+    rearm_s: float,
+    st: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Test 5 over one chunk: t (n,) s, base (n,) tests 1–4, mean (n, 3) window means,
+    tol2 = accel_tol² ((m/s²)²); ``st`` (6,) carries [have ref, ref (3), run start, last
+    still] between chunks (updated in place); writes the still mask into ``out`` (n,).
+    """
+    have, since, last = st[0] > 0.5, st[4], st[5] > 0.5
+    r0, r1, r2 = st[1], st[2], st[3]
+    for k in range(t.shape[0]):
+        if not base[k]:
+            since = np.nan  # tests 1–4 broke: the run restarts
+            last = False
+            out[k] = False
+            continue
+        if since != since:  # NaN: a new run of tests 1–4 starts here
+            since = t[k]
+        m0, m1, m2 = mean[k, 0], mean[k, 1], mean[k, 2]
+        if not have:
+            ok = True  # the first still window of the stream: take the reference
+        else:
+            d2 = (m0 - r0) ** 2 + (m1 - r1) ** 2 + (m2 - r2) ** 2
+            ok = d2 <= tol2 or ((not last) and t[k] - since >= rearm_s)
+        if ok and not last:
+            r0, r1, r2 = m0, m1, m2  # first still sample of a period: the new reference
+            have = True
+        out[k] = ok
+        last = ok
+    st[0] = 1.0 if have else 0.0
+    st[1], st[2], st[3] = r0, r1, r2
+    st[4] = since
+    st[5] = 1.0 if last else 0.0
+
+
+_ANCHOR: Callable | None = None
+
+
+def _anchor_fn() -> Callable:
+    """``anchor_loop``, compiled with numba when it is available."""
+    global _ANCHOR
+    if _ANCHOR is None:
+        from .kernels import numba_available
+
+        if not numba_available():
+            return anchor_loop
+        import numba
+
+        _ANCHOR = numba.njit(cache=True, nogil=True)(anchor_loop)
+    return _ANCHOR
+
+
 class StillnessDetector:
     """Streaming stillness mask (see the module doc); ``reset()`` starts over."""
 
@@ -143,8 +201,8 @@ class StillnessDetector:
         self.short_still_samples = 0
         self.periods = 0  # still periods started (rising edges)
         self._last = False  # the last sample was still
-        self._ref: list[float] | None = None  # rest reference: mean acceleration, m/s²
-        self._since: float | None = None  # start time of the current run of tests 1–4
+        # test 5's state: [have ref, ref x, ref y, ref z (m/s²), run start (s) or NaN, last still]
+        self._anchor_state = np.array([0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
         self.no_magnitude = False  # a missing axis: |a| test skipped
         self.t_first: float | None = None
         self.t_last: float | None = None
@@ -182,30 +240,18 @@ class StillnessDetector:
     def _anchor(self, t: np.ndarray, base: np.ndarray, mean: np.ndarray) -> np.ndarray:
         """Test 5 (stateful, per sample): the mean vector near the rest reference."""
         c = self.config
-        tol2 = c.accel_tol_mps2**2
-        n = base.shape[0]
-        out = [False] * n
-        m = np.nan_to_num(mean).tolist()
-        base_l, t_l = base.tolist(), t.tolist()
-        ref, since, last = self._ref, self._since, self._last
-        for k in range(n):
-            if not base_l[k]:
-                since, last = None, False  # 1–4 broke: the run restarts
-                continue
-            if since is None:
-                since = t_l[k]
-            mk = m[k]
-            if ref is None:
-                ok = True  # the first still window of the stream: take the reference
-            else:
-                near = sum((p - q) * (p - q) for p, q in zip(mk, ref, strict=True)) <= tol2
-                ok = near or (not last and t_l[k] - since >= c.rearm_s)
-            if ok and not last:
-                ref = mk  # the first still sample of a period: the new reference
-            out[k] = ok
-            last = ok
-        self._ref, self._since = ref, since
-        return np.array(out, dtype=bool)
+        out = np.zeros(base.shape[0], dtype=np.bool_)
+        st = self._anchor_state
+        _anchor_fn()(
+            np.ascontiguousarray(t, dtype=np.float64),
+            np.ascontiguousarray(base, dtype=np.bool_),
+            np.ascontiguousarray(np.nan_to_num(mean), dtype=np.float64),
+            c.accel_tol_mps2**2,
+            c.rearm_s,
+            st,
+            out,
+        )
+        return out
 
     def _mask(
         self, win: _Window, gwin: _Window, t: np.ndarray, a: np.ndarray, g: np.ndarray | None
