@@ -254,7 +254,7 @@ def run(args: argparse.Namespace) -> int:
         print_summary(summary, notes=_notes(pipe, config))
     if plot is not None:
         stream = sys.stderr if args.json else sys.stdout
-        stream.write(plot.render())
+        stream.write(plot.render(color=stream.isatty()))
     return 0
 
 

@@ -12,8 +12,8 @@ axis ``a`` and filter ``f`` (over the N samples, NaN estimates skipped):
 from __future__ import annotations
 
 import dataclasses
-import io
 import math
+import re
 import sys
 from typing import IO, Any
 
@@ -21,6 +21,7 @@ import numpy as np
 
 from imu_tui.pipeline import EstimateChunk
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")  # colour codes plotext leaves even in its "clear" theme
 METRIC_KEYS = ("mse_meas", "rmse_true", "nis_mean", "lambda_mean", "lambda_max")
 
 
@@ -272,8 +273,12 @@ class PlotData:
             cols += [np.asarray(est.filters[f].x), np.asarray(est.filters[f].lam)]
         self._dec.add(np.hstack(cols))
 
-    def render(self, width: int = 100, height: int = 18) -> str:
-        """Velocity (measured vs each filter) and λk per axis, as terminal text."""
+    def render(self, width: int = 100, height: int = 18, color: bool = False) -> str:
+        """Velocity (measured vs each filter) and λk (log scale) per axis, as text.
+
+        ``color`` keeps plotext's ANSI colours (for a terminal); without it the
+        plots are plain characters.
+        """
         import plotext as plt  # lazily: only --plot pays for it
 
         data = self._dec.array()
@@ -282,23 +287,30 @@ class PlotData:
         k = len(self.axes)
         t = data[:, 0].tolist()
         parts = []
-        for i, axis in enumerate(self.axes):
+
+        def figure(title: str, ylabel: str, series: list[tuple[str, np.ndarray]], log: bool):
             plt.clear_figure()
-            plt.subplots(2, 1)
-            plt.plot_size(width, 2 * height)
-            plt.subplot(1, 1)
-            plt.title(f"velocity {axis} (m/s)")
-            plt.plot(t, data[:, 1 + i].tolist(), label="measured")
-            for j, f in enumerate(self.labels):
-                plt.plot(t, data[:, 1 + k + 2 * k * j + i].tolist(), label=f)
-            plt.subplot(2, 1)
-            plt.title(f"fading factor λ {axis}")
+            plt.plot_size(width, height)
+            if not color:
+                plt.theme("clear")
+            plt.title(title)
             plt.xlabel("t (s)")
-            for j, f in enumerate(self.labels):
-                plt.plot(t, data[:, 1 + k + 2 * k * j + k + i].tolist(), label=f)
+            plt.ylabel(ylabel)
+            if log:
+                plt.yscale("log")
+            for label, y in series:
+                plt.plot(t, y.tolist(), label=label)
             parts.append(plt.build())
+
+        for i, axis in enumerate(self.axes):
+            vel = [("measured", data[:, 1 + i])]
+            lam = []
+            for j, f in enumerate(self.labels):
+                base = 1 + k + 2 * k * j
+                vel.append((f, data[:, base + i]))
+                lam.append((f, data[:, base + k + i]))
+            figure(f"velocity {axis}", "m/s", vel, log=False)
+            figure(f"fading factor λ {axis}", "λ (log)", lam, log=True)
         plt.clear_figure()
-        buf = io.StringIO()
-        for p in parts:
-            buf.write(p + "\n")
-        return buf.getvalue()
+        text = "\n".join(parts) + "\n"
+        return text if color else _ANSI.sub("", text)

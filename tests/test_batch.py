@@ -223,6 +223,7 @@ def test_plot_draws_velocity_and_lambda_per_axis(tmp_path):
     for title in ("velocity x", "velocity y", "fading factor λ x", "fading factor λ y"):
         assert title in proc.stdout
     assert "afkf1" in proc.stdout
+    assert "\x1b[" not in proc.stdout  # plain characters when stdout is not a terminal
 
 
 def test_batch_does_not_load_textual(tmp_path):
@@ -452,3 +453,23 @@ def test_warnings_reach_the_summary(tmp_path):
     assert len(s["warnings"]) == 2, s["warnings"]
     proc = run_main(str(tmp_path / "lin.csv"), "--filter", "kf")
     assert proc.returncode == 0 and "warning: " in proc.stdout
+
+
+def test_joint_model_writes_one_lambda_and_nis_per_filter(tmp_path):
+    make_recording(tmp_path / "rec.csv", n=300)
+    out = tmp_path / "est.csv"
+    proc = run_main(
+        str(tmp_path / "rec.csv"), "--model", "joint", "--filter", "kf,afkf2", "--out", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr
+    header, data = read_estimates(out)
+    expected = ["t_s"]
+    for a in ("x", "y"):
+        expected.append(f"v_meas_{a}_mps")
+        for f in ("kf", "afkf2"):
+            expected += [f"v_{f}_{a}_mps", f"gain_{f}_{a}"]
+    expected += ["lambda_kf", "nis_kf", "lambda_afkf2", "nis_afkf2"]
+    assert header == expected
+    assert data.shape == (300, len(expected))
+    assert np.all(data[:, header.index("lambda_kf")] == 1.0)
+    assert np.all(data[:, header.index("lambda_afkf2")] >= 1.0)
