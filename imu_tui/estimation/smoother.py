@@ -21,8 +21,10 @@ actually ran with.
 Memory: the backward pass needs the whole forward pass. Per sample it keeps
 Δt (8 bytes) and, per axis, x, x⁻ (2 floats each) and P, P⁻ (3 floats each:
 symmetric 2×2): ``BYTES_PER_SAMPLE_AXIS = 80`` bytes per axis and filter, all
-float64 arrays. ``max_samples`` bounds it: ``add`` raises a ``ValueError``
-naming the limit when a stream passes it (before allocating).
+float64 arrays (while smoothing, one record at a time is joined into one
+array: at most 24 more bytes per sample and axis). ``max_samples`` bounds it:
+``add`` raises a ``ValueError`` naming the limit when a stream passes it
+(before allocating).
 """
 
 from __future__ import annotations
@@ -253,10 +255,15 @@ class ZuptSmoother:
         Ps = np.empty((N, A, 3))
         if N == 0:
             return xs[:, :, 0], xs[:, :, 1], Ps
+        # one record at a time, freeing its chunks: the peak is one extra copy of it
         x = np.concatenate(self._x)
+        self._x = [x]
         xp = np.concatenate(self._xp)
+        self._xp = [xp]
         P = np.concatenate(self._P)
+        self._P = [P]
         Pp = np.concatenate(self._Pp)
+        self._Pp = [Pp]
         for a in range(A):
             xa = np.empty((N, 2))
             Pa = np.empty((N, 3))
