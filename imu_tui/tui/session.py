@@ -16,6 +16,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from imu_tui.errors import DataError
 from imu_tui.tui.engine import Engine
 from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
@@ -78,25 +80,35 @@ class Feeder:
             self._post_status(force=True)
             return
         last_status = 0.0
+        pending: list[Any] = []
+        last_post = time.monotonic()
         try:
             while not self._stop.is_set():
+                wait = max(0.005, self.period_s - (time.monotonic() - last_post))
                 try:
-                    batch = self.source.read_batch(timeout=self.period_s)
+                    batch = self.source.read_batch(timeout=wait)
                 except (OSError, DataError) as exc:  # a source that gives up
                     self.post(SourceProblem(_one_line(exc), fatal=True))
                     break
                 self._messages.extend(getattr(batch, "messages", []) or [])
                 self._raw.extend(getattr(batch, "raw_lines", []) or [])
-                n = int(batch.t_s.shape[0])
-                if n:
-                    self._handle(batch)
+                if int(batch.t_s.shape[0]):
+                    pending.append(batch)
                 now = time.monotonic()
+                state = getattr(self.source.stats, "state", "")
+                ending = state in ("finished", "error", "closed")
+                # one message per period (~50 ms) however the source delivers
+                if pending and (now - last_post >= self.period_s or ending):
+                    self._handle(merge_batches(pending))
+                    pending = []
+                    last_post = now
                 if now - last_status >= self.status_period_s:
                     last_status = now
                     self._post_status()
-                state = getattr(self.source.stats, "state", "")
-                if state in ("finished", "error", "closed"):
+                if ending:
                     break
+            if pending:
+                self._handle(merge_batches(pending))
         finally:
             try:
                 self.source.stop()
@@ -130,6 +142,16 @@ class Feeder:
         rec = self.recorder.status() if self.recorder is not None else None
         self.post(SourceStatus(stats, self._messages, list(self._raw), rec))
         self._messages = []
+
+
+def merge_batches(batches: list[Any]) -> Any:
+    """One batch of several (rows in order); a single batch comes back as is."""
+    if len(batches) == 1:
+        return batches[0]
+    from imu_tui.tui.sources import _ARRAY_FIELDS, Batch
+
+    cols = {f: np.concatenate([np.asarray(getattr(b, f)) for b in batches]) for f in _ARRAY_FIELDS}
+    return Batch(**cols)
 
 
 def _one_line(exc: object) -> str:

@@ -70,7 +70,13 @@ class LivePlots(Vertical):
             if col in table.columns and t.shape[0]:
                 tx, y = decimate(t, table.column(col)[sl], width)
                 if y.shape[0]:
-                    p.plot(tx, y, label=name, color=COLORS.get(name, "yellow"), marker="braille")
+                    p.plot(
+                        tx.tolist(),
+                        y.tolist(),
+                        label=name,
+                        color=COLORS.get(name, "yellow"),
+                        marker="braille",
+                    )
         p.xlim(x_lo, x_hi)
         p.xlabel("t [s]")
         vel.refresh()
@@ -85,7 +91,13 @@ class LivePlots(Vertical):
                 tx, y = decimate(t, table.column(col)[sl], width)
                 y = np.log10(np.maximum(y, 1e-12))
                 if y.shape[0]:
-                    q.plot(tx, y, label=f, color=COLORS.get(f, "yellow"), marker="braille")
+                    q.plot(
+                        tx.tolist(),
+                        y.tolist(),
+                        label=f,
+                        color=COLORS.get(f, "yellow"),
+                        marker="braille",
+                    )
                     drawn = True
         if not drawn:
             q.ylim(0, 1)
