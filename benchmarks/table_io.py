@@ -51,6 +51,15 @@ def write_recording(path: Path, rows: int, chunk: int = 65536) -> None:
             done += len(c)
 
 
+def simulate_only(rows: int, chunk: int = 65536) -> None:
+    sim = Simulator("bench", rate_hz=100.0, seed=0)
+    done = 0
+    while done < rows:
+        c = sim.next(min(chunk, rows - done))
+        np.hstack([c.accel_true_mps2, c.vel_true_mps])
+        done += len(c)
+
+
 def read_all(path: Path) -> int:
     n = 0
     for chunk in open_table(path):
@@ -84,6 +93,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "rec.csv"
         w_wall, w_cpu = timed(lambda: write_recording(path, n), 1)
+        sim_wall, _ = timed(lambda: simulate_only(n), 1)
+        w_wall -= sim_wall  # the writer's own share
         size_mb = path.stat().st_size / 1e6
         # the peer: numpy.savetxt on the same 20 columns (subset, scaled)
         sub = min(n, 100_000)
@@ -105,7 +116,7 @@ def main() -> None:
         s_wall *= n / sub
         print(f"write {n} rows ({size_mb:.0f} MB, 20 columns):")
         rate_w, rate_s = n / w_wall / 1e3, n / s_wall / 1e3
-        print(f"  RecordingWriter {w_wall:7.2f} s {rate_w:7.0f} krows/s (incl. simulation)")
+        print(f"  RecordingWriter {w_wall:7.2f} s {rate_w:7.0f} krows/s (+ sim {sim_wall:.1f} s)")
         print(f"  numpy.savetxt   {s_wall:7.2f} s {rate_s:7.0f} krows/s (scaled from {sub})")
         print(f"  ratio           {s_wall / w_wall:7.2f} x faster than savetxt")
 

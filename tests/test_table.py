@@ -135,6 +135,8 @@ def test_gzip_reads_the_same(tmp_path):
     b = open_table(gz, chunk_rows=100).read_all()
     np.testing.assert_array_equal(a.accel_mps2, b.accel_mps2)
     np.testing.assert_array_equal(a.lines, b.lines)
+    (tmp_path / "a.csv.meta.json").write_text(json.dumps({"sensor": "si"}))
+    assert open_table(gz).meta == {"sensor": "si"}  # a gzipped recording keeps its sidecar
 
 
 def test_truncated_gzip_reads_what_is_there_with_a_warning(tmp_path):

@@ -18,7 +18,8 @@ whole). Accepted (interfaces.md "Recordings"):
   without a gyro records NaN);
 - truth (optional): ``ax_true_mps2``..., ``vx_true_mps``...;
 - gzip-compressed files (detected by their magic bytes, e.g. ``FILE.csv.gz``);
-- a sidecar ``FILE.meta.json`` when present (``reader.meta``).
+- a sidecar ``FILE.meta.json`` when present (``reader.meta``; for ``FILE.gz``
+  also the uncompressed name's sidecar).
 
 Bad input raises ``DataError`` ``file:line: what``: missing or unreadable
 file, empty file, header only, no acceleration column, raw counts without a
@@ -272,6 +273,8 @@ class TableReader:
     # -- opening ------------------------------------------------------------
     def _load_meta(self) -> dict[str, Any]:
         side = sidecar_path(self.path)
+        if not side.is_file() and self.path.suffix == ".gz":
+            side = sidecar_path(self.path.with_suffix(""))  # rec.csv.gz -> rec.csv.meta.json
         if not side.is_file():
             return {}
         try:
