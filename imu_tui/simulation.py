@@ -50,8 +50,8 @@ Scenarios (``SCENARIOS``; parameters in :class:`Motion`):
   gyro truth is ω = −θ'(t) n with n = u_a × u_b.
 
 Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent
-generators for the motion plan, the motion noise, and each sensor noise, so
-each is drawn in stream order whatever the chunk sizes.
+generators for the motion (the bench plan, the white acceleration) and for
+each sensor noise, so each is drawn in stream order whatever the chunk sizes.
 """
 
 from __future__ import annotations
@@ -503,7 +503,7 @@ class Simulator:
         streams = np.random.SeedSequence(self.seed).spawn(6)
         rng = [np.random.default_rng(s) for s in streams]
         self._planner = _PLANNERS[scenario](self.rate_hz, self.motion, rng[0])
-        self._motion_rng = rng[1]  # reserved for future motion noise
+        # rng[1] is spare (kept so that the sensor streams stay where they are)
         self._accel_noise, self._accel_rw, self._gyro_noise, self._gyro_rw = rng[2:]
         s = self.sensor
         self._K = s.accel_matrix()
