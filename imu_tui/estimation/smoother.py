@@ -324,18 +324,23 @@ class SmoothedRun:
                 out.bias,
                 out.lam,
             )
-        self._held.append(est)
+        # own copy of t: a reader's t_s may be a view that keeps its whole table alive
+        self._held.append(replace(est, t_s=np.array(est.t_s, dtype=np.float64)))
 
     def release(self) -> Iterator[Any]:
         """The held chunks, in order, with smoothed velocity and bias."""
-        smoothed = {f: self._smoothers[f].smooth() for f in self.labels}
+        smoothed = {}
+        for f in self.labels:
+            vs, bs, _ = self._smoothers[f].smooth()
+            smoothed[f] = (vs, bs)
+            self._smoothers[f] = ZuptSmoother(self.spec, self.max_samples)  # free the records
         start = 0
         held, self._held = self._held, []
         for est in held:
             n = len(est)
             filters = dict(est.filters)
             for f in self.labels:
-                vs, bs, _ = smoothed[f]
+                vs, bs = smoothed[f]
                 filters[f] = replace(
                     filters[f], x=vs[start : start + n], bias=bs[start : start + n]
                 )
