@@ -423,3 +423,27 @@ def test_any_chunking_gives_the_same_stream(sizes, seed):
         np.testing.assert_array_equal(joined.accel_raw, whole.accel_raw)
         np.testing.assert_array_equal(joined.vel_true_mps, whole.vel_true_mps)
         np.testing.assert_array_equal(joined.gyro_raw, whole.gyro_raw)
+
+
+def test_pipeline_measured_velocity_of_an_ideal_sensor_is_the_truth(tmp_path):
+    """The truth convention (trapezoid) is the pipeline's: with an error-free sensor
+    ``--batch`` measures exactly ``vel_true_mps`` (up to the CSV's 9 digits)."""
+    rec = simulate("bench", duration_s=40, rate_hz=100, seed=2, sensor=SensorModel.ideal())
+    path = tmp_path / "ideal.csv"
+    from imu_tui.io.recording import RecordingWriter
+
+    with RecordingWriter(path, {"sensor": "si"}, truth=True, flush_interval_s=None) as w:
+        truth = np.hstack([rec.accel_true_mps2, rec.vel_true_mps])
+        w.write(
+            rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps, truth
+        )
+    out = tmp_path / "est.csv"
+    proc = _cli(
+        "--batch", str(path), "--out", str(out), "--filter", "kf", "-q", "--json", cwd=tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr
+    est = np.genfromtxt(out, delimiter=",", names=True)
+    for i, axis in enumerate("xy"):
+        v_meas = est[f"v_meas_{axis}_mps"]
+        np.testing.assert_allclose(v_meas, rec.vel_true_mps[:, i], rtol=0, atol=1e-8)
+    assert np.abs(rec.vel_true_mps[:, :2]).max() > 0.3  # there was motion to measure
