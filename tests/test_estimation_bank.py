@@ -151,3 +151,31 @@ def test_importing_the_estimation_package_loads_neither_textual_nor_serial():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_without_numba_the_plain_path_gives_the_same_numbers():
+    """IMU_TUI_NO_NUMBA=1: numba is never imported and the numbers do not change."""
+    import os
+
+    code = (
+        "import sys, numpy as np\n"
+        "from imu_tui.estimation import FilterBank, FilterConfig, ModelSpec\n"
+        "rng = np.random.default_rng(3)\n"
+        "dt = rng.uniform(0.009, 0.011, 300); y = np.cumsum(rng.normal(size=(300, 2)), axis=0)\n"
+        "out = FilterBank(ModelSpec(), FilterConfig.parse_list('kf,afkf1')).process(dt, y)\n"
+        "assert 'numba' not in sys.modules\n"
+        "print(repr(float(out['afkf1'].x.sum())), repr(float(out['afkf1'].lam.sum())))\n"
+    )
+    env = dict(os.environ, IMU_TUI_NO_NUMBA="1")
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    rng = np.random.default_rng(3)
+    dt = rng.uniform(0.009, 0.011, 300)
+    y = np.cumsum(rng.normal(size=(300, 2)), axis=0)
+    out = FilterBank(ModelSpec(), FilterConfig.parse_list("kf,afkf1")).process(dt, y)
+    x_sum, lam_sum = (float(v) for v in proc.stdout.split())
+    assert x_sum == pytest.approx(float(out["afkf1"].x.sum()), rel=1e-12)
+    assert lam_sum == pytest.approx(float(out["afkf1"].lam.sum()), rel=1e-12)
+    assert out["afkf1"].lam.max() > 1.0
