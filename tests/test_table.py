@@ -324,8 +324,9 @@ def test_speed_uses_loadtxt_on_blocks(tmp_path, monkeypatch):
     real = np.loadtxt
 
     def spy(*a, **kw):
-        calls.append(len(a[0]))
-        return real(*a, **kw)
+        out = real(*a, **kw)
+        calls.append(len(out))  # rows parsed by one call
+        return out
 
     monkeypatch.setattr(np, "loadtxt", spy)
     data = open_table(path, chunk_rows=1000).read_all()

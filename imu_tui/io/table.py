@@ -36,6 +36,7 @@ per-line parse runs only on a block that fails, to name the offending line.
 from __future__ import annotations
 
 import gzip
+import io
 import json
 import math
 import os
@@ -511,12 +512,8 @@ class TableReader:
                 return None
             usecols = self._usecols
         try:
-            text = data.decode("utf-8")
-        except UnicodeDecodeError:
-            return None
-        try:
             values = np.loadtxt(
-                text.split("\n")[:-1],  # the block ends with a newline
+                io.BytesIO(data),  # whole lines: the block ends with a newline
                 delimiter=self.delimiter,
                 usecols=usecols,
                 dtype=np.float64,
