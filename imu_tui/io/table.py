@@ -28,9 +28,11 @@ data, a ragged row, time going backwards or repeating. A last line without
 its newline that does not parse (a recording killed mid-write) is dropped
 with a warning in ``reader.warnings``.
 
-Speed: each block is checked with a few vectorised byte counts (cells per
-line, NUL bytes) and parsed by ``numpy.loadtxt`` on the used columns only; a
-per-line parse runs only on a block that fails, to name the offending line.
+Speed: each block (about ``chunk_rows`` whole lines of bytes) is checked with
+vectorised byte counts (separators, newlines, NUL bytes) and parsed by one
+``numpy.loadtxt`` call on the used columns (plus the last, which proves no row
+is short); a per-line parse runs only on a block that fails, to name the
+offending line. ``benchmarks/table_io.py`` measures it against ``loadtxt``.
 """
 
 from __future__ import annotations
