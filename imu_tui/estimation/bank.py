@@ -80,8 +80,9 @@ class FilterBank:
             self._path = "velocity"
         else:
             self._path = "scalar" if scalar_ok else "generic"
-        self._fast = self._path == "velocity"
-        self._kernel = kernels.velocity_kernel() if self._fast else None
+        # "velocity": kernels.velocity_loop (velocity per axis, joint); "scalar":
+        # kernels.scalar_meas_loop over per-Δt tables; "generic": kalman.step per sample
+        self._kernel = kernels.velocity_kernel() if self._path == "velocity" else None
         self._scalar = kernels.scalar_meas_kernel() if self._path == "scalar" else None
         self.reset()
 
@@ -110,7 +111,7 @@ class FilterBank:
                     )
                     for _ in range(spec.n_axes)
                 ]
-            elif not self._fast:
+            elif self._path == "generic":
                 n, m = spec.state_dim, spec.meas_dim
                 P0 = initial_covariance(spec)
                 count = spec.n_axes if spec.per_axis else 1
@@ -196,15 +197,15 @@ class FilterBank:
                 e = np.empty((0, self.model.n_axes))
                 b = e.copy() if self.model.name == "zupt" else None
                 out[f.label] = FilterOutput(x=e, lam=e.copy(), gain=e.copy(), nis=e.copy(), bias=b)
-            elif self._fast:
-                out[f.label] = self._run_fast(f, dt, y, hm)
+            elif self._path == "velocity":
+                out[f.label] = self._run_velocity(f, dt, y, hm)
             elif tables is not None:
                 out[f.label] = self._run_scalar(f, tables, y, u, hm, N)
             else:
                 out[f.label] = self._run_generic(f, dt, y, u, hm, N)
         return out
 
-    def _run_fast(
+    def _run_velocity(
         self, f: FilterConfig, dt: np.ndarray, y: np.ndarray, hm: np.ndarray
     ) -> FilterOutput:
         spec = self.model
