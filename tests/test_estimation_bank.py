@@ -179,3 +179,15 @@ def test_without_numba_the_plain_path_gives_the_same_numbers():
     assert x_sum == pytest.approx(float(out["afkf1"].x.sum()), rel=1e-12)
     assert lam_sum == pytest.approx(float(out["afkf1"].lam.sum()), rel=1e-12)
     assert out["afkf1"].lam.max() > 1.0
+
+
+def test_joint_with_equal_axes_gives_the_same_lambda_for_both_algorithms():
+    """Equal q, r, p0 on every axis keep P = p I, so tr(N M⁻¹)/m = tr N / tr M;
+    the generic step() (pseudo-inverse for algorithm 1) says the same."""
+    spec = ModelSpec("joint", n_axes=3, error=ModelError(q=1e-3))
+    dt, y, _ = data(8, 200, 3)
+    y = np.nan_to_num(y)
+    for fast in (True, False):
+        out = FilterBank(spec, FilterConfig.parse_list("afkf1,afkf2"), fast=fast).process(dt, y)
+        assert out["afkf1"].lam.max() > 1.0
+        np.testing.assert_allclose(out["afkf1"].lam, out["afkf2"].lam, rtol=1e-10)

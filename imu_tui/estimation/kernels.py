@@ -1,12 +1,18 @@
-"""Fast per-sample loop of the velocity models (``velocity`` per axis, ``joint``).
+"""Fast per-sample filter loops, proven equal to ``kalman.step``.
 
-``velocity_loop`` is plain Python over numpy arrays; ``velocity_kernel()`` returns
-the very same function compiled with ``numba.njit(cache=True)`` when numba is
-importable (the ``fast`` / ``test`` extras), else the plain function. Setting the
+Two loops, each plain Python over numpy arrays:
+
+- ``velocity_loop``: the velocity models (``velocity`` per axis, ``joint``);
+- ``scalar_meas_loop``: any model with a scalar measurement and at most one
+  control input, over tables of per-Δt matrices (``zupt``).
+
+``velocity_kernel()`` / ``scalar_meas_kernel()`` return the very same functions
+compiled with ``numba.njit(cache=True)`` when numba is importable (the ``fast`` /
+``test`` extras), else the plain functions. Setting the
 environment variable ``IMU_TUI_NO_NUMBA=1`` forces the plain path. Numba is only
 imported on first use, so importing the package stays cheap.
 
-It implements exactly ``kalman.step`` for the models of ``models.matrices``:
+``velocity_loop`` implements exactly ``kalman.step`` for the models of ``models.matrices``:
 Φ = φ I, G = Δt I, Q = q I, H = I, R = r I with m = 1 (``velocity``, one call per
 axis) or m = n_axes (``joint``, one λ). Starting from P0 = p0 I, every P, P⁻, S
 and K stays a scalar times I (each step maps c·I to c'·I), so the loop carries
