@@ -159,6 +159,9 @@ def main() -> int:
     ap.add_argument("--rows", type=int, nargs="+", default=[1_000_000, 4_000_000])
     ap.add_argument("--dir", type=Path, default=None, help="where to put the recordings")
     ap.add_argument("--keep", action="store_true", help="keep the generated files")
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="runs of each timing; the fastest is shown"
+    )
     opts = ap.parse_args()
     workdir = opts.dir or Path(tempfile.mkdtemp(prefix="imu-bench-"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -175,9 +178,10 @@ def main() -> int:
                 f"{time.perf_counter() - t0:.1f} s"
             )
         print(f"\n== {rows:,} rows ==")
-        t_load = time_loadtxt(path)
-        t_reader = time_reader(path)
-        wall, peak, rc = run_child(["--batch", str(path), "-q"])
+        reps = range(max(1, opts.repeat))
+        t_load = min(time_loadtxt(path) for _ in reps)
+        t_reader = min(time_reader(path) for _ in reps)
+        wall, peak, rc = min(run_child(["--batch", str(path), "-q"]) for _ in reps)
         out = workdir / f"est_{rows}.csv"
         wall_out, peak_out, rc_out = run_child(["--batch", str(path), "-q", "--out", str(out)])
         t_filter = ours_filter_seconds(rows)
