@@ -23,6 +23,7 @@ from imu_tui.simulation import Simulator
 from imu_tui.tui.app import ImuApp
 from imu_tui.tui.demo import EmulatorServer
 from imu_tui.tui.screens.wizard import WizardScreen
+from imu_tui.tui.sources import REPLAY_CHUNK_ROWS
 from imu_tui.tui.widgets.plots import CountingPlot
 from imu_tui.tui.widgets.status import StatusBar
 
@@ -42,13 +43,21 @@ async def wait_for(pilot, predicate, what: str, timeout: float = DEADLINE_S) -> 
         await pilot.pause(0.05)
 
 
+async def press(pilot, *keys: str) -> None:
+    """Press keys one by one (the app's own key path). Pilot.press waits for the
+    process to go idle, which a streaming app never is: up to 2 s per key."""
+    for key in keys:
+        pilot.app.simulate_key(key)
+        await pilot.pause(0.1)
+
+
 def status_text(app) -> str:
     return str(app.query_one(StatusBar).render())
 
 
 @pytest.fixture
 def server():
-    srv = EmulatorServer(rate_hz=200.0).start()
+    srv = EmulatorServer(rate_hz=100.0).start()
     yield srv
     srv.stop()
 
@@ -56,7 +65,7 @@ def server():
 async def test_connects_over_socket_and_plots_update(server, tmp_path):
     app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(120, 40)) as pilot:
-        await wait_for(pilot, lambda: len(app.table) > 200, "estimates in the plot buffer")
+        await wait_for(pilot, lambda: len(app.table) > 120, "estimates in the plot buffer")
         plot = app.query_one("#plot-velocity", CountingPlot)
         frames = getattr(plot, "rendered", 0)
         redraws = app.redraws
@@ -68,35 +77,34 @@ async def test_connects_over_socket_and_plots_update(server, tmp_path):
         assert np.all(app.table.column("lambda_afkf1_x") >= 1.0)
         # one message per batch, never per sample
         assert app.samples_seen > 2 * app.batches_seen
-        await pilot.press("a")
+        await press(pilot, "a")
         assert app.settings.axis == "y"
 
 
 async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path):
-    server = EmulatorServer(rate_hz=400.0, seed=2).start()
-    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list)
+    server = EmulatorServer(rate_hz=100.0, seed=2).start()
+    # plots at 2 Hz: less CPU, so the Pilot's key presses find the app idle sooner
+    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list, redraw_hz=2)
     try:
         async with app.run_test(size=(120, 40)) as pilot:
-            await wait_for(pilot, lambda: len(app.table) > 100, "first estimates")
+            await wait_for(pilot, lambda: len(app.table) > 50, "first estimates")
             gen = app.engine.generation
-            await pilot.press("e")  # none -> wrong Φ
+            await press(pilot, "e")  # none -> wrong Φ
             assert app.settings.error == "phi" and app.engine.generation == gen + 1
             assert app.engine._pipe.config.model.error.phi == pytest.approx(0.9)
-            await wait_for(pilot, lambda: len(app.table) > 100, "estimates with the wrong model")
-            await pilot.press("e")  # -> Q too small
+            await wait_for(pilot, lambda: len(app.table) > 50, "estimates with the wrong model")
+            await press(pilot, "e")  # -> Q too small
             assert app.engine._pipe.config.model.error.q == pytest.approx(1e-4)
             # keyboard only: the filter tab, then space on the ffkf checkbox
-            await pilot.press("f")
+            await press(pilot, "f")
             assert app.focused.id == "use-kf"
-            await pilot.press("tab", "space")
-            await pilot.pause()
+            await press(pilot, "tab", "space")
+            await pilot.pause(0.1)
             assert app.settings.filters == ("kf", "ffkf", "afkf1", "afkf2")
             assert app.engine._pipe.config.labels == ("kf", "ffkf", "afkf1", "afkf2")
             await wait_for(
                 pilot,
-                lambda: (
-                    len(app.table) > 100 and np.isfinite(app.table.column("v_ffkf_x_mps")).all()
-                ),
+                lambda: len(app.table) > 50 and np.isfinite(app.table.column("v_ffkf_x_mps")).all(),
                 "ffkf estimates",
             )
             # a bad q is refused with a message, the running settings stay
@@ -104,11 +112,11 @@ async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path)
             q_input = app.query_one("#set-q")
             q_input.value = "-1"
             q_input.focus()
-            await pilot.press("enter")
+            await press(pilot, "enter")
             assert app.settings == before
             assert "--q" in status_text(app)
             t_before = float(app.table.t[-1])
-            await pilot.press("escape", "z")  # reset: velocities restart from zero
+            await press(pilot, "escape", "z")  # reset: velocities restart from zero
             assert "velocities reset" in status_text(app)
             await wait_for(pilot, lambda: len(app.table) > 0, "estimates after the reset")
             assert app.table.t[0] > t_before
@@ -118,12 +126,12 @@ async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path)
 
 
 async def test_losing_and_regaining_the_link(tmp_path):
-    srv = EmulatorServer(rate_hz=200.0).start()
+    srv = EmulatorServer(rate_hz=100.0).start()
     app = ImuApp(_args("--port", srv.url), recordings=tmp_path, list_ports=list)
     try:
         async with app.run_test(size=(80, 24)) as pilot:
             await wait_for(pilot, lambda: app.samples_seen > 100, "samples")
-            await pilot.press("r")  # record across the loss
+            await press(pilot, "r")  # record across the loss
             await wait_for(pilot, lambda: app.recorder.rows > 50, "rows recorded")
             srv.stop()  # unplug
             await wait_for(pilot, lambda: "lost" in status_text(app), "the loss to show")
@@ -134,7 +142,7 @@ async def test_losing_and_regaining_the_link(tmp_path):
             await wait_for(pilot, lambda: app.samples_seen > before + 100, "samples again")
             await wait_for(pilot, lambda: "lost" not in status_text(app), "the loss to clear")
             assert app.recorder.rows > rows
-            await pilot.press("r")
+            await press(pilot, "r")
             path = app.recorder.path
             assert path is not None and path.exists()
             lines = path.read_text().splitlines()
@@ -161,7 +169,7 @@ async def test_unreachable_port_and_garbage_keep_the_app_up(tmp_path):
         bad = EmulatorServer(garbage=1.0).start()
         try:
             app.query_one("#url").value = bad.url
-            await pilot.press("c")
+            await press(pilot, "c")
             await wait_for(
                 pilot,
                 lambda: app.stats is not None and app.stats.parse_errors > 0,
@@ -177,7 +185,7 @@ async def test_unreachable_port_and_garbage_keep_the_app_up(tmp_path):
 
 
 async def test_six_position_wizard_on_a_simulated_capture(tmp_path):
-    """The wizard on a replayed simulated six-position capture (8 s per pose, ×10)."""
+    """The wizard on a replayed simulated six-position capture (8 s per pose, ×20)."""
     from imu_tui.io.recording import RecordingWriter
     from imu_tui.simulation import simulate
 
@@ -186,22 +194,22 @@ async def test_six_position_wizard_on_a_simulated_capture(tmp_path):
     with RecordingWriter(path, {"sensor": "minimu9v5"}) as w:
         w.write(rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps)
     sensor = Simulator("six-position", seed=4).sensor  # the truth behind the file
-    args = _args("--replay", str(path), "--speed", "10")
+    args = _args("--replay", str(path), "--speed", "20")
     app = ImuApp(args, connect=False, recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(80, 24)) as pilot:
-        await pilot.press("w")  # the wizard first, then start the replay
+        await press(pilot, "w")  # the wizard first, then start the replay
         assert isinstance(app.screen, WizardScreen)
         wiz = app.screen
-        await pilot.press("escape")
+        await press(pilot, "escape")
         assert app._wizard is None
-        await pilot.press("w")
+        await press(pilot, "w")
         wiz = app.screen
         app.action_connect()
         await wait_for(pilot, lambda: wiz.result is not None or wiz.error, "six poses", 30)
         assert wiz.error is None
         text = wiz.result_text()
         assert "residual per pose" in text and all(p in text for p in ("+x", "-y", "+z"))
-        await pilot.press("enter")
+        await press(pilot, "enter")
         assert not isinstance(app.screen, WizardScreen)
         cal = app.engine.calibration
         assert cal is not None and cal.kind == "six-position"
@@ -211,21 +219,21 @@ async def test_six_position_wizard_on_a_simulated_capture(tmp_path):
         cal_path = tmp_path / "cal.json"
         app.query_one("#cal-path").value = str(cal_path)
         app.query_one("#cal-save").press()
-        await pilot.pause()
+        await pilot.pause(0.1)
         assert json.loads(cal_path.read_text())["kind"] == "six-position"
         # load it back: the same numbers
         app.query_one("#cal-load").press()
-        await pilot.pause()
+        await pilot.pause(0.1)
         np.testing.assert_array_equal(app.engine.calibration.bias_array, cal.bias_array)
 
 
 async def test_bias_capture_progress_and_apply(tmp_path):
-    srv = EmulatorServer("static", rate_hz=200.0, seed=6).start()
+    srv = EmulatorServer("static", rate_hz=100.0, seed=6).start()
     app = ImuApp(_args("--port", srv.url), recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(120, 40)) as pilot:
         await wait_for(pilot, lambda: app.samples_seen > 0, "samples")
         app.query_one("#capture-seconds").value = "0.5"
-        await pilot.press("b")
+        await press(pilot, "b")
         await wait_for(pilot, lambda: app.capture is None, "the capture to end")
         srv.stop()
         cal = app.engine.calibration
@@ -237,12 +245,12 @@ async def test_bias_capture_progress_and_apply(tmp_path):
         at_rest = sensor.accel_matrix() @ np.array([0.0, 0.0, g]) + sensor.vec("bias_mps2")
         np.testing.assert_allclose(cal.bias_array, at_rest - [0, 0, g], atol=0.01)
         app.query_one("#cal-apply").value = False
-        await pilot.pause()
+        await pilot.pause(0.1)
         assert app.engine._pipe.config.calibration is None
 
 
 async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
-    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list)
+    app = ImuApp(_args("--port", server.url), recordings=tmp_path, list_ports=list, redraw_hz=2)
     async with app.run_test(size=(120, 40)) as pilot:
         await wait_for(pilot, lambda: len(app.table) > 50, "estimates")
         await pilot.resize_terminal(40, 12)
@@ -251,9 +259,9 @@ async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
         assert not app.query_one("#side").display or app.query_one("#side").size.width == 0
         n = app.samples_seen
         await wait_for(pilot, lambda: app.samples_seen > n + 50, "data still flowing")
-        await pilot.press("question_mark")
-        await pilot.pause()
-        await pilot.press("escape")
+        await press(pilot, "question_mark")
+        await pilot.pause(0.1)
+        await press(pilot, "escape")
         await pilot.resize_terminal(80, 24)
         await pilot.pause(0.3)
         assert app.query_one("#side").display and app.is_running
@@ -277,13 +285,13 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path):
     app = ImuApp(_args("--replay", str(path), "--speed", "4"), recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_for(pilot, lambda: app.samples_seen > 100, "replayed samples")
-        await pilot.press("p")
+        await press(pilot, "p")
         await pilot.pause(0.2)
         n = app.samples_seen
         await asyncio.sleep(0.4)
-        await pilot.pause()
+        await pilot.pause(0.1)
         assert app.samples_seen == n  # paused: the clock stands
-        await pilot.press("p")
+        await press(pilot, "p")
         await wait_for(pilot, lambda: app.samples_seen == 600, "the whole file")
         await wait_for(pilot, lambda: "finished" in status_text(app), "the end")
 
@@ -291,5 +299,6 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path):
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_for(pilot, lambda: f"bad.csv:{bad_line}" in status_text(app), "file:line")
         assert app.is_running
-        # every row before the bad line was replayed
-        assert app.samples_seen >= 0
+        # the rows before the bad line's chunk were replayed, none after it
+        good = bad_line - 2  # data rows before the bad line
+        assert good - REPLAY_CHUNK_ROWS < app.samples_seen <= good

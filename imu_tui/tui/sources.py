@@ -79,13 +79,17 @@ class Stats:
     last_error: str | None = None
 
 
+REPLAY_CHUNK_ROWS = 256  # a bad line loses at most the rows of its chunk before it
+
+
 class ReplaySource:
     """A recording released in (scaled) real time.
 
     Sample i is released when ``(t_s[i] − t_s[0]) / speed`` seconds of
-    un-paused wall time have passed. A malformed file releases every row before
-    the bad line, then sets ``stats.state = "error"`` and ``stats.last_error``
-    to ``file:line: what``; the end of the file sets ``state = "finished"``.
+    un-paused wall time have passed. A malformed file releases every chunk
+    (``REPLAY_CHUNK_ROWS`` rows) before the one with the bad line, then sets
+    ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
+    the end of the file sets ``state = "finished"``.
 
     Args:
         path: recording CSV (anything ``open_table`` reads).
@@ -127,7 +131,9 @@ class ReplaySource:
         """Open the file (DataError for a missing or unreadable one)."""
         from imu_tui.io.table import open_table
 
-        reader = open_table(self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=4096)
+        reader = open_table(
+            self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=REPLAY_CHUNK_ROWS
+        )
         self.meta = dict(getattr(reader, "meta", {}) or {})
         self._reader = reader
         self._chunks = iter(reader)
