@@ -56,3 +56,10 @@ def test_round_trip_within_one_count(spec):
 def test_bad_profile_names_the_fault(spec, words):
     with pytest.raises(ValueError, match=words):
         get_profile(spec)
+
+
+@pytest.mark.parametrize("spec, lo, hi", [("minimu9v5", -32768, 32767), ("analog", 0, 1023)])
+def test_counts_stay_inside_the_register(spec, lo, hi):
+    p = get_profile(spec)
+    counts = p.accel_from_si(np.array([-1e4, 1e4]))
+    assert counts.tolist() == [lo, hi]

@@ -267,6 +267,8 @@ def test_quantisation_clips_at_the_range():
     rec = simulate("static", duration_s=1, rate_hz=10, seed=0, sensor=sensor)
     prof = get_profile("minimu9v5")
     top = math.floor(prof.accel_range_mps2 / prof.accel_scale)  # the profile's full scale
+    top = min(top, prof.count_max)  # ... as far as the 16-bit register holds
+    assert top == 32767
     assert np.all(rec.accel_raw[:, 0] == top) and np.all(rec.accel_raw[:, 1] == -top - 1)
 
 

@@ -44,6 +44,8 @@ class SensorProfile:
         gyro_scale: rad/s per count, or None when the profile has no gyro.
         accel_range_mps2: full-scale range (±), m/s^2; None when unbounded (``si``).
         raw_is_float: True when the "counts" are already real numbers (``si``).
+        count_min, count_max: what the register or ADC can hold (after the shift),
+            e.g. -32768..32767 for a 16-bit register; None when unbounded.
     """
 
     name: str
@@ -53,6 +55,8 @@ class SensorProfile:
     gyro_scale: float | None = None
     accel_range_mps2: float | None = None
     raw_is_float: bool = False
+    count_min: int | None = None
+    count_max: int | None = None
 
     def accel_to_si(self, raw: np.ndarray) -> np.ndarray:
         """Printed accelerometer values (any shape) -> m/s^2 (float64, same shape)."""
@@ -77,6 +81,8 @@ class SensorProfile:
         if self.accel_range_mps2 is not None:
             top = math.floor((self.accel_range_mps2 - self.accel_offset) / self.accel_scale)
             counts = np.clip(counts, -top - 1, top)
+        if self.count_min is not None:
+            counts = np.clip(counts, self.count_min, self.count_max)
         return counts.astype(np.int64) * (1 << self.accel_shift)
 
     def gyro_from_si(self, w: np.ndarray) -> np.ndarray:
@@ -127,6 +133,8 @@ def get_profile(spec: str) -> SensorProfile:
             accel_shift=4,
             gyro_scale=mdps * _MDPS,
             accel_range_mps2=g * STANDARD_GRAVITY,
+            count_min=-2048,  # 12-bit two's complement, left-aligned in 16 bits
+            count_max=2047,
         )
     elif base == "minimu9v5":
         g, mg = _pick(spec, opts, "accel", "g", _LSM6_ACCEL_MG, 2)
@@ -136,6 +144,8 @@ def get_profile(spec: str) -> SensorProfile:
             accel_scale=mg * _MG,
             gyro_scale=mdps * _MDPS,
             accel_range_mps2=g * STANDARD_GRAVITY,
+            count_min=-32768,  # 16-bit register
+            count_max=32767,
         )
     elif base == "minimu9-ahrs":
         prof = SensorProfile(
@@ -158,6 +168,8 @@ def get_profile(spec: str) -> SensorProfile:
             name=f"analog:vref={vref:g},zero_g={zero_g:g},sens={sens:g}",
             accel_scale=vref / 1023.0 / sens * STANDARD_GRAVITY,
             accel_offset=-zero_g / sens * STANDARD_GRAVITY,
+            count_min=0,  # 10-bit ADC
+            count_max=1023,
         )
     elif base == "si":
         prof = SensorProfile(name="si", accel_scale=1.0, gyro_scale=1.0, raw_is_float=True)
