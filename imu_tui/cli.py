@@ -310,6 +310,8 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
         raise UsageError(f"--duration must be > 0 s, got {args.duration}")
     if not args.speed > 0:
         raise UsageError(f"--speed must be > 0, got {args.speed}")
+    if args.smooth and mode != "batch":
+        raise UsageError("--smooth works with --batch only (it needs the whole recording)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

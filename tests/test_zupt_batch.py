@@ -150,3 +150,8 @@ def test_readme_figures_are_what_the_commands_print(tmp_path):
         res = json.loads(proc.stdout)["results"]
         got = [res[a][f]["rmse_true"] for f in ("kf", "afkf1") for a in ("x", "y")]
         np.testing.assert_allclose(got, rows[name], rtol=5e-3, err_msg=name)
+
+
+def test_smooth_outside_batch_is_a_usage_error():
+    proc = imu_tui("--replay", "whatever.csv", "--smooth")
+    assert proc.returncode == 2 and "--smooth works with --batch only" in proc.stderr
