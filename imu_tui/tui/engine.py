@@ -116,7 +116,8 @@ def series_names(filters: tuple[str, ...], axes: tuple[str, ...]) -> list[str]:
     for f in filters:
         for a in axes:
             names += [f"v_{f}_{a}_mps", f"lambda_{f}_{a}", f"gain_{f}_{a}", f"nis_{f}_{a}"]
-    return names
+            names.append(f"bias_{f}_{a}_mps2")  # zupt only (NaN otherwise)
+    return names + ["still"]  # zupt only: 1 still, 0 moving
 
 
 class Engine:
