@@ -124,8 +124,8 @@ class Metrics:
 
 
 def model_summary(model: Any) -> dict[str, Any]:
-    """``{"name", "q", "r", "model_error"}``; model_error lists only the fields that
-    differ from the true model (e.g. ``{"phi": 0.9}``)."""
+    """``{"name", "q", "r", "model_error"}`` (zupt: also ``qa``, ``qb``); model_error lists
+    only the fields that differ from the true model (e.g. ``{"phi": 0.9}``)."""
     error = model.error
     default = type(error)()
     changed = {
@@ -133,7 +133,12 @@ def model_summary(model: Any) -> dict[str, Any]:
         for f in dataclasses.fields(error)
         if getattr(error, f.name) != getattr(default, f.name)
     }
-    return {"name": model.name, "q": model.q, "r": model.r, "model_error": changed}
+    out = {"name": model.name, "q": model.q, "r": model.r, "model_error": changed}
+    if model.name == "zupt":  # the noise densities the zupt filter used (issue 7)
+        from imu_tui.estimation.zupt import noise_densities
+
+        out["qa"], out["qb"] = noise_densities(model)
+    return out
 
 
 def build_summary(file: str, metrics: Metrics, model: Any, warnings: list[str]) -> dict[str, Any]:

@@ -115,6 +115,10 @@ def test_noise_from_allan_json(bench, tmp_path):
     doc = json.loads(allan.stdout)
     n = max(doc["axes"][a]["white_noise_density"] for a in ("x", "y"))
     assert f"qa = {n * n:.3g}" in proc.stdout
+    proc = imu_tui("--batch", str(bench), "--model", "zupt", "--filter", "kf", "--json",
+                   "--noise-from", str(path), "--qb", "2e-9")  # fmt: skip
+    model = json.loads(proc.stdout)["model"]
+    assert model["qa"] == pytest.approx(n * n) and model["qb"] == 2e-9  # --qb wins
 
 
 ROOT = Path(__file__).resolve().parents[1]
