@@ -48,14 +48,14 @@ def cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def child(url: str, seconds: float, out: Path, headless: bool) -> None:
+def child(url: str, seconds: float, out: Path, headless: bool, redraw_hz: float) -> None:
     """Run the TUI on ``url``; write phase1 (the measured run) and final (drained) JSON."""
     from imu_tui.cli import build_parser
     from imu_tui.tui.app import ImuApp
     from imu_tui.tui.widgets.plots import CountingPlot
 
     args = build_parser().parse_args(["--port", url])
-    app = ImuApp(args, recordings=out.parent)
+    app = ImuApp(args, recordings=out.parent, redraw_hz=redraw_hz)
     marks: dict = {}
 
     def poll() -> None:
@@ -108,22 +108,31 @@ def child(url: str, seconds: float, out: Path, headless: bool) -> None:
     app.run(headless=headless)
 
 
-def plot_build_ms(points: int, width: int = 100, height: int = 20, repeat: int = 5) -> float:
-    """Mean ms of one plotext build of 4 series of ``points`` points."""
+def plot_build_ms(
+    points: int, decimate_to: int | None = None, width: int = 110, height: int = 20, repeat: int = 5
+) -> tuple[float, int]:
+    """Median ms of one plotext build of 4 series of ``points`` samples, drawn
+    whole or (``decimate_to`` columns) through the TUI's own ``decimate``;
+    returns (ms, points drawn per series)."""
     from textual_plotext.plot import Plot
 
-    t = np.linspace(0, 10, points)
-    ys = [np.sin(t + k) for k in range(4)]
-    best = []
+    from imu_tui.tui.buffers import decimate
+
+    rng = np.random.default_rng(0)
+    t = np.arange(points) / 1000.0
+    ys = [np.cumsum(rng.standard_normal(points)) * 1e-2 for _ in range(4)]
+    times, drawn = [], points
     for _ in range(repeat):
         p = Plot()
         p.plotsize(width, height)
         t0 = time.perf_counter()
         for y in ys:
-            p.plot(t, y, marker="braille")
+            tx, yy = (t, y) if decimate_to is None else decimate(t, y, decimate_to)
+            drawn = len(tx)
+            p.plot(tx.tolist(), yy.tolist(), marker="braille")
         p.build()
-        best.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(best))
+        times.append(time.perf_counter() - t0)
+    return 1000.0 * float(np.median(times)), drawn
 
 
 def main() -> int:
@@ -131,11 +140,12 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--headless", action="store_true", help="no tmux terminal")
+    ap.add_argument("--redraw-hz", type=float, default=3.0, help="plot redraw rate (default 3)")
     ap.add_argument("--child", metavar="URL", help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
-        child(a.child, a.seconds, Path(a.out), a.headless)
+        child(a.child, a.seconds, Path(a.out), a.headless, a.redraw_hz)
         return 0
 
     tmux = shutil.which("tmux")
@@ -169,6 +179,8 @@ def main() -> int:
         f"{a.seconds:g}",
         "--out",
         str(out),
+        "--redraw-hz",
+        f"{a.redraw_hz:g}",
     ] + (["--headless"] if headless else [])
     sock = f"tui-load-{os.getpid()}"
     try:
@@ -206,7 +218,8 @@ def main() -> int:
     secs = r["seconds"]
     print(
         f"TUI load: emulator {a.rate:g} Hz -> imu-tui --port {url} "
-        f"({'headless' if headless else 'tmux 120x40'}), {secs:.1f} s measured"
+        f"({'headless' if headless else 'tmux 120x40'}, plots at {a.redraw_hz:g} Hz), "
+        f"{secs:.1f} s measured; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     )
     print(f"  CPU of the TUI process: {100 * r['cpu_s'] / secs:.1f} % of one core (target < 30 %)")
     print(
@@ -221,11 +234,11 @@ def main() -> int:
     )
     print(f"  RSS: {r['rss10_mb']:.1f} MB at 10 s, {r['rss_end_mb']:.1f} MB at {secs:.0f} s")
     n = int(10 * a.rate)
-    dec = plot_build_ms(200)
-    raw = plot_build_ms(n)
+    dec, k = plot_build_ms(n, decimate_to=(110 - 10) // 2)
+    raw, _ = plot_build_ms(n)
     print(
-        f"  one plot build, 4 series of a 10 s window: decimated to 2/column (200 pts) "
-        f"{dec:.1f} ms vs all {n} pts {raw:.1f} ms (ratio {dec / raw:.2f})"
+        f"  one plot build, 4 series of a 10 s window at {a.rate:g} Hz: decimated "
+        f"({k} points each) {dec:.1f} ms vs all {n} points {raw:.1f} ms (ratio {dec / raw:.3f})"
     )
     return 0
 

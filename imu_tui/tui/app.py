@@ -91,6 +91,7 @@ class ImuApp(App[int]):
         Binding("p", "pause", "pause"),
         Binding("q", "quit", "quit"),
         Binding("t", "window", "window", show=False),
+        Binding("n", "lower_plot", "λ/NIS", show=False),
         Binding("escape", "unfocus", "leave field", show=False),
         Binding("1", "tab('tab-link')", "link tab", show=False),
         Binding("2", "tab('tab-cal')", "calib tab", show=False),
@@ -101,7 +102,7 @@ class ImuApp(App[int]):
         self,
         args: argparse.Namespace,
         connect: bool = True,
-        redraw_hz: float = 5.0,
+        redraw_hz: float = 3.0,
         recordings: str | Path = "recordings",
         list_ports: Any = None,
     ):
@@ -118,6 +119,7 @@ class ImuApp(App[int]):
         self.redraw_hz = redraw_hz
         self.window_s = float(WINDOWS_S[0])
         self.paused = False
+        self.lower_plot = "lambda"  # the bottom plot: "lambda" or "nis"
         self.samples_seen = 0  # samples that reached the UI (every DataBatch)
         self.batches_seen = 0
         self.redraws = 0
@@ -249,14 +251,24 @@ class ImuApp(App[int]):
     @_while_mounted
     def _tick(self) -> None:
         if self._dirty and not self.paused:
-            self._redraw()
+            self._redraw(full=False)
 
-    def _redraw(self) -> None:
+    def _redraw(self, full: bool = True) -> None:
+        """Rebuild the plots; on timer ticks (``full`` False) the bottom plot only
+        every other tick (it costs as much as the top one and moves slower)."""
         self._dirty = False
         self.redraws += 1
         s = self.settings
         note = "" if s.error == "none" else f"[{MODEL_ERRORS[s.error]}]"
-        self._main.query_one(LivePlots).redraw(self.table, s.axis, s.filters, self.window_s, note)
+        self._main.query_one(LivePlots).redraw(
+            self.table,
+            s.axis,
+            s.filters,
+            self.window_s,
+            note,
+            lower=self.lower_plot,
+            draw_lower=full or self.redraws % 2 == 0,
+        )
 
     def _status(self, **parts: str) -> None:
         self._main.query_one(StatusBar).set(**parts)
@@ -430,6 +442,11 @@ class ImuApp(App[int]):
             self._main.query_one("#window", Select).value = int(self.window_s)
         self._redraw()
 
+    def action_lower_plot(self) -> None:
+        """Bottom plot: λ of the adaptive filters <-> NIS of every filter."""
+        self.lower_plot = "nis" if self.lower_plot == "lambda" else "lambda"
+        self._redraw()
+
     def action_reset(self) -> None:
         """Zero the velocities (restart the filters and the integration)."""
         self.engine.reset()
@@ -545,6 +562,7 @@ class ImuApp(App[int]):
             ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),
             ("axis", "Cycle axis shown", "the plotted axis"),
             ("window", "Cycle plot window", "10 / 30 / 120 s"),
+            ("lower_plot", "λ / NIS plot", "bottom plot: fading factor or innovation NIS"),
             ("reset", "Reset velocities", "zero the filters and the integration"),
             ("pause", "Pause / resume", "replay clock, or the plots when live"),
             ("help", "Keys and help", "what every key does"),
@@ -563,11 +581,11 @@ class ImuApp(App[int]):
 
 
 def run(args: argparse.Namespace) -> int:
-    """The TUI mode: returns the exit code."""
+    """The TUI mode: returns the exit code (``--out DIR``: where the record key writes)."""
     if args.replay and not Path(args.replay).exists():
         raise DataError.at(args.replay, None, "replay file not found")
     if not math.isfinite(args.speed):
         raise UsageError(f"--speed must be finite, got {args.speed}")
-    app = ImuApp(args)
+    app = ImuApp(args, recordings=args.out or "recordings")
     code = app.run()
     return int(code or 0)

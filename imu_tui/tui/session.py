@@ -42,8 +42,8 @@ class Feeder:
         engine: Engine,
         post: Callable[[Any], Any],
         recorder: Recorder | None = None,
-        period_s: float = 0.05,
-        status_period_s: float = 0.25,
+        period_s: float = 0.1,
+        status_period_s: float = 0.5,
     ):
         self.source = source
         self.engine = engine

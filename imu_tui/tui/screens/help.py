@@ -14,13 +14,14 @@ HELP = """\
 | key | what it does |
 | --- | --- |
 | `c` | connect / disconnect (port, URL, baud and sensor in the Link tab) |
-| `r` | start / stop a recording (CSV + .meta.json in `recordings/`) |
+| `r` | start / stop a recording (CSV + .meta.json in `recordings/`, or `--out DIR`) |
 | `b` | capture the bias with the board still (seconds in the Calib tab) |
 | `w` | six-position calibration wizard |
 | `f` | go to the filter panel |
 | `e` | model error: none → wrong Φ = 0.9 → Q too small ×1e-4 |
 | `a` | axis shown |
 | `t` | plot window: 10 / 30 / 120 s |
+| `n` | bottom plot: log10 λ of the adaptive filters ↔ log10 NIS of every filter |
 | `z` | reset: zero the velocities |
 | `p` | pause / resume (replay: the clock; live: the plots — data keeps flowing) |
 | `?` `F1` | this help |

@@ -32,6 +32,7 @@ class ConnectionPanel(VerticalScroll):
     def __init__(self, url: str = "", baud: int = 115200, sensor: str | None = None, **kw: Any):
         super().__init__(**kw)
         self._url, self._baud, self._sensor = url, baud, sensor or "auto"
+        self._state_text = ""
 
     def compose(self) -> ComposeResult:
         with Horizontal(classes="row"):
@@ -71,12 +72,16 @@ class ConnectionPanel(VerticalScroll):
         self.query_one("#connect", Button).label = "Disconnect (c)" if connected else "Connect (c)"
 
     def show_state(self, text: str) -> None:
-        self.query_one("#link-state", Static).update(Text(text))
+        if text != self._state_text:  # fixed height (app.tcss): a repaint, no layout pass
+            self._state_text = text
+            self.query_one("#link-state", Static).update(Text(text), layout=False)
 
     def show_raw(self, lines: list[str]) -> None:
         box = self.query_one("#raw-lines", Static)
-        box.display = self.query_one("#show-raw", Checkbox).value
-        if box.display:
+        shown = self.query_one("#show-raw", Checkbox).value
+        if box.display != shown:
+            box.display = shown
+        if shown:
             box.update(Text("\n".join(line[:60] for line in lines[-6:]) or "(no lines yet)"))
 
     @property

@@ -34,7 +34,7 @@ class CountingPlot(PlotextPlot):
 
 
 class LivePlots(Vertical):
-    """Velocity plot above, λ plot below."""
+    """Velocity plot above; λ (or NIS) plot below."""
 
     def compose(self) -> ComposeResult:
         yield CountingPlot(id="plot-velocity")
@@ -51,13 +51,18 @@ class LivePlots(Vertical):
         filters: tuple[str, ...],
         window_s: float,
         note: str = "",
+        lower: str = "lambda",
+        draw_lower: bool = True,
     ) -> None:
-        """Rebuild both figures from the last ``window_s`` seconds of ``table``."""
+        """Rebuild both figures from the last ``window_s`` seconds of ``table``
+        (``lower``: ``"lambda"`` or ``"nis"`` for the bottom plot; ``draw_lower``
+        False leaves the bottom plot as it is)."""
         vel = self.query_one("#plot-velocity", CountingPlot)
         lam = self.query_one("#plot-lambda", CountingPlot)
         sl = table.window(window_s)
         t = table.t[sl]
-        width = max(10, vel.size.width - 10)
+        # ~one point per column: min and max of each 2-column bucket
+        width = max(5, (vel.size.width - 10) // 2)
         t_end = float(t[-1]) if t.shape[0] else 0.0
         x_lo = max(0.0, t_end - window_s)
         x_hi = max(window_s, t_end)
@@ -80,14 +85,20 @@ class LivePlots(Vertical):
         p.xlim(x_lo, x_hi)
         p.xlabel("t [s]")
         vel.refresh()
+        if not draw_lower:
+            return
 
         q = lam.plt
         q.clear_data()
-        q.title(f"log10 λ {axis}")
         drawn = False
-        for f in filters:
-            col = f"lambda_{f}_{axis}"
-            if f in ADAPTIVE and col in table.columns and t.shape[0]:
+        if lower == "nis":  # innovation consistency of every filter (≈ 1 when consistent)
+            q.title(f"log10 NIS {axis}")
+            cols = [(f, f"nis_{f}_{axis}") for f in filters]
+        else:
+            q.title(f"log10 λ {axis}")
+            cols = [(f, f"lambda_{f}_{axis}") for f in filters if f in ADAPTIVE]
+        for f, col in cols:
+            if col in table.columns and t.shape[0]:
                 tx, y = decimate(t, table.column(col)[sl], width)
                 y = np.log10(np.maximum(y, 1e-12))
                 if y.shape[0]:

@@ -52,5 +52,6 @@ class StatusBar(Static):
         if changed:
             line1 = " │ ".join(p for p in (self.link, self.recording, self.extra) if p)
             line2 = f"⚠ {self.problem}" if self.problem else ""
-            self.update(Text(line1 + ("\n" + line2 if line2 else "")))
+            # fixed height (app.tcss): a repaint, no layout pass
+            self.update(Text(line1 + ("\n" + line2 if line2 else "")), layout=False)
             self.set_class(bool(self.problem), "-problem")
