@@ -3,8 +3,8 @@
 Data flow (one direction, threads talk only through messages)::
 
     Source (serial / demo / replay) --reader thread (Feeder)--> Engine (Pipeline)
-        --> Recorder (CSV) --> DataBatch message (~every 50 ms) --> RingTable
-        --> timer (≤ 10 Hz) --> LivePlots.redraw (decimated to the plot width)
+        --> Recorder (CSV) --> DataBatch message (~every 100 ms) --> RingTable
+        --> timer (3 Hz default, ≤ 10) --> LivePlots.redraw (decimated to the plot width)
 
 ``run(args)`` is the ``imu-tui`` TUI mode (no mode flag, ``--port``, ``--demo``,
 ``--replay``).

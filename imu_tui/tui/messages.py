@@ -1,7 +1,7 @@
 """Messages from the reader thread to the UI.
 
 The reader thread posts one :class:`DataBatch` per batch read from the source
-(about every 50 ms, however many samples it holds), never one per sample; data
+(about every 100 ms, however many samples it holds), never one per sample; data
 messages are never dropped or merged. :class:`SourceStatus` is display-only and
 is posted at most a few times a second (it may coalesce). :class:`SourceProblem`
 carries a user-facing one-line error (a port that cannot be opened, a bad

@@ -1,10 +1,12 @@
 """The reader thread: source -> pipeline -> recording -> one message per batch.
 
-:class:`Feeder` runs in a plain thread. Each loop it asks the source for the
-samples of the last ~50 ms, runs them through the :class:`Engine`, appends them
-to the open recording (if any), and posts one ``DataBatch`` to the app. Status
-(counters, device messages, raw lines) is display-only and posted at most every
-``status_period_s``. Data is never dropped or merged; a source error becomes a
+:class:`Feeder` runs in a plain thread. It reads the source continuously and,
+every ``period_s`` (100 ms), joins what arrived into one batch (rows in
+order), runs it through the :class:`Engine`, appends it to the open recording
+(if any), and posts one ``DataBatch`` to the app: about ten messages a second
+at any sample rate, never one per sample, and no sample is ever dropped.
+Status (counters, device messages, raw lines) is display-only and posted at
+most every ``status_period_s`` (it coalesces). A source error becomes a
 ``SourceProblem`` line for the status area and the thread ends cleanly.
 """
 
@@ -97,7 +99,7 @@ class Feeder:
                 now = time.monotonic()
                 state = getattr(self.source.stats, "state", "")
                 ending = state in ("finished", "error", "closed")
-                # one message per period (~50 ms) however the source delivers
+                # one message per period (~100 ms) however the source delivers
                 if pending and (now - last_post >= self.period_s or ending):
                     self._handle(merge_batches(pending))
                     pending = []
