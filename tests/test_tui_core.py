@@ -213,7 +213,11 @@ def test_recorder_writes_the_contract_csv_and_sidecar(tmp_path):
     from imu_tui.tui.recorder import Recorder
     from imu_tui.tui.sources import Batch
 
-    rec = simulate("bench", duration_s=2.0, rate_hz=50.0, seed=2)
+    rec = simulate("bench", duration_s=4.0, rate_hz=50.0, seed=2)
+    rec = type(rec).concat([rec])  # (a copy)
+    sl = slice(100, 200)  # a recording started while streaming: t_s from 0
+    for f in ("t_s", "seq", "accel_raw", "gyro_raw", "accel_mps2", "gyro_radps"):
+        setattr(rec, f, getattr(rec, f)[sl])
     r = Recorder(tmp_path / "recs")
     assert r.status() is None
     path = r.start({"sensor": "minimu9v5", "port": "socket://x:1", "baud": 115200}, name="t")
@@ -234,10 +238,28 @@ def test_recorder_writes_the_contract_csv_and_sidecar(tmp_path):
     assert tuple(lines[0].split(",")) == RECORDING_COLUMNS
     assert len(lines) == 101
     data = np.loadtxt(path, delimiter=",", skiprows=1)
-    np.testing.assert_allclose(data[:, 0], rec.t_s, atol=1e-6)
+    np.testing.assert_allclose(data[:, 0], rec.t_s - rec.t_s[0], atol=1e-6)  # from 0 s
+    np.testing.assert_array_equal(data[:, 1], rec.seq)
     np.testing.assert_allclose(data[:, 8:11], rec.accel_mps2, atol=1e-5)
     meta = json.loads(path.with_name(path.name + ".meta.json").read_text())
     assert meta["port"] == "socket://x:1" and meta["baud"] == 115200
     path2 = r.start({}, name="t")  # same name again: a new file, the old one is kept
     r.stop()
     assert path2 != path and path.exists()
+
+
+def test_bias_fit_refuses_a_board_that_moved():
+    from imu_tui.errors import DataError
+    from imu_tui.simulation import simulate
+    from imu_tui.tui.calfit import fit_bias
+
+    rec = simulate("bench", duration_s=12.0, rate_hz=100.0, seed=0)
+    still = rec.accel_mps2[rec.t_s < 2.5]  # the bench rests for 3 s first
+    cal = fit_bias(still, gravity=9.80665)
+    assert cal.kind == "bias-only"
+    moving = rec.accel_mps2[(rec.t_s > 3) & (rec.t_s < 12)]
+    assert np.abs(rec.vel_true_mps[(rec.t_s > 3) & (rec.t_s < 12)]).max() > 0.1
+    with pytest.raises(DataError, match="moved during the capture"):
+        fit_bias(moving, gravity=9.80665)
+    with pytest.raises(DataError, match="no samples"):
+        fit_bias(np.zeros((0, 3)), gravity=9.80665)

@@ -351,7 +351,9 @@ class ImuApp(App[int]):
         src = self.source
         profile = getattr(src, "profile", None)
         meta = {
-            "sensor": getattr(profile, "name", None) or self.args.sensor,
+            "sensor": getattr(self.stats, "sensor", None)
+            or getattr(profile, "name", None)
+            or self.args.sensor,
             "port": getattr(src, "url", None) or getattr(src, "label", None),
             "baud": self.args.baud,
         }

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError
-from imu_tui.tui.capture import POSES, SixPositionCapture
+from imu_tui.tui.capture import POSES, STILL_STD_MPS2, SixPositionCapture
 
 
 def fit_bias(samples: np.ndarray, gravity: float) -> Any:
@@ -16,6 +16,13 @@ def fit_bias(samples: np.ndarray, gravity: float) -> Any:
 
     if samples.shape[0] == 0:
         raise DataError("calibration: no samples captured (is the link streaming?)")
+    std = samples.std(axis=0)
+    if np.any(std > STILL_STD_MPS2):
+        j = int(np.argmax(std))
+        raise DataError(
+            f"calibration: the board moved during the capture (std {std[j]:.3f} m/s^2 on "
+            f"{'xyz'[j]} > {STILL_STD_MPS2:g}); keep it still and capture again"
+        )
     return fit_bias_only(samples, gravity=gravity)
 
 

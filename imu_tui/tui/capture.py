@@ -17,6 +17,9 @@ from imu_tui.io.profiles import STANDARD_GRAVITY
 
 POSES = ("+z", "-z", "+x", "-x", "+y", "-y")  # face up, in the order the wizard asks
 STEP_S = 0.05  # the wizard decides at most every 50 ms of data
+# still: every axis's standard deviation below this, m/s^2 (sensor noise at 1.6 kHz
+# on a MinIMU-9 class part is ~0.04 m/s^2; a hand on the board gives far more)
+STILL_STD_MPS2 = 0.08
 
 
 class StaticCapture:
@@ -93,7 +96,7 @@ class SixPositionCapture:
 
     gravity: float = STANDARD_GRAVITY
     still_window_s: float = 0.5
-    still_std_mps2: float = 0.08
+    still_std_mps2: float = STILL_STD_MPS2
     settle_s: float = 0.5
     capture_s: float = 2.0
     captured: dict[str, PoseCapture] = field(default_factory=dict)

@@ -19,6 +19,9 @@ import numpy as np
 class Recorder:
     """Owns at most one open recording.
 
+    ``t_s`` in the file counts from its first row (0 s); ``seq`` is the source's
+    line counter as received (gaps show lines that were not samples).
+
     Args:
         folder: where new recordings go (created when needed), default ``recordings``.
     """
@@ -54,6 +57,7 @@ class Recorder:
                 meta["calibration"] = self.calibration.to_dict()
             self._writer = RecordingWriter(path, meta)
             self.path, self.rows = path, 0
+            self._t0: float | None = None
             return path
 
     def write(self, batch: Any) -> str | None:
@@ -62,11 +66,21 @@ class Recorder:
             if self._writer is None:
                 return None
             accel = np.asarray(batch.accel_mps2)
+            t = np.asarray(batch.t_s, dtype=np.float64)
+            if t.shape[0] == 0:
+                return None
+            if self._t0 is None:  # t_s: seconds since the start of this recording
+                self._t0 = float(t[0])
             if self.calibration is not None:
                 accel = self.calibration.apply(accel)
             try:
                 self._writer.write(
-                    batch.t_s, batch.seq, batch.accel_raw, batch.gyro_raw, accel, batch.gyro_radps
+                    t - self._t0,
+                    batch.seq,
+                    batch.accel_raw,
+                    batch.gyro_raw,
+                    accel,
+                    batch.gyro_radps,
                 )
             except (OSError, ValueError) as exc:
                 self._close_locked()

@@ -53,5 +53,6 @@ class StatusBar(Static):
             line1 = " │ ".join(p for p in (self.link, self.recording, self.extra) if p)
             line2 = f"⚠ {self.problem}" if self.problem else ""
             # fixed height (app.tcss): a repaint, no layout pass
-            self.update(Text(line1 + ("\n" + line2 if line2 else "")), layout=False)
+            text = Text(line1 + ("\n" + line2 if line2 else ""), no_wrap=True, overflow="ellipsis")
+            self.update(text, layout=False)
             self.set_class(bool(self.problem), "-problem")
