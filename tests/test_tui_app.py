@@ -302,3 +302,48 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path):
         # the rows before the bad line's chunk were replayed, none after it
         good = bad_line - 2  # data rows before the bad line
         assert good - REPLAY_CHUNK_ROWS < app.samples_seen <= good
+
+
+async def test_a_serial_device_that_vanishes(tmp_path):
+    """A pty stands for a USB serial device: closing it is an unplug, and its
+    /dev/pts path disappears (the port vanishes)."""
+    import os
+    import threading
+    import tty
+
+    from imu_tui.io.emulator import LineFormatter
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    sim, fmt = Simulator("bench", rate_hz=100.0, seed=8), LineFormatter("lsm6", 100.0)
+    stop = threading.Event()
+
+    def board() -> None:
+        while not stop.is_set():
+            try:
+                os.write(master, b"".join(fmt.lines(sim.next(5))))
+            except OSError:
+                return
+            time.sleep(0.05)
+
+    writer = threading.Thread(target=board, daemon=True)
+    writer.start()
+    app = ImuApp(_args("--port", path), recordings=tmp_path, list_ports=list, redraw_hz=2)
+    try:
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_for(pilot, lambda: app.samples_seen > 50, "samples from the pty")
+            await press(pilot, "r")
+            await wait_for(pilot, lambda: app.recorder.rows > 20, "rows recorded")
+            stop.set()
+            writer.join(5)
+            os.close(slave)
+            os.close(master)  # unplugged: the path is gone
+            await wait_for(pilot, lambda: "lost" in status_text(app), "the loss to show")
+            assert "link lost" in status_text(app) and app.is_running
+            rows = app.recorder.rows
+            await press(pilot, "r")
+            assert app.recorder.path.exists()
+            assert len(app.recorder.path.read_text().splitlines()) == 1 + rows
+    finally:
+        stop.set()

@@ -263,3 +263,24 @@ def test_bias_fit_refuses_a_board_that_moved():
         fit_bias(moving, gravity=9.80665)
     with pytest.raises(DataError, match="no samples"):
         fit_bias(np.zeros((0, 3)), gravity=9.80665)
+
+
+def test_port_list_labels_show_device_description_and_ids():
+    from imu_tui.io.serial_source import PortInfo
+    from imu_tui.tui.widgets.connection import port_options
+
+    ports = [
+        PortInfo(
+            "/dev/ttyACM0",
+            by_id="/dev/serial/by-id/usb-Arduino_Uno-if00",
+            vid_pid="2341:0043",
+            description="Arduino Uno",
+        ),
+        PortInfo("/dev/ttyS0"),
+    ]
+    opts = port_options(ports)
+    assert opts[0] == (
+        "/dev/ttyACM0 Arduino Uno [2341:0043]",
+        "/dev/serial/by-id/usb-Arduino_Uno-if00",
+    )
+    assert opts[1] == ("/dev/ttyS0", "/dev/ttyS0")
