@@ -329,9 +329,16 @@ async def test_a_serial_device_that_vanishes(tmp_path):
 
     writer = threading.Thread(target=board, daemon=True)
     writer.start()
-    app = ImuApp(_args("--port", path), recordings=tmp_path, list_ports=list, redraw_hz=2)
+    from imu_tui.io.serial_source import PortInfo
+
+    ports = [PortInfo(path, description="test board")]
+    app = ImuApp(_args(), recordings=tmp_path, list_ports=lambda: ports, redraw_hz=2)
     try:
         async with app.run_test(size=(80, 24)) as pilot:
+            await press(pilot, "c")  # nothing chosen yet
+            assert "no port" in status_text(app) and not app.connected
+            app.query_one("#ports").value = path  # pick it from the list
+            await press(pilot, "c")
             await wait_for(pilot, lambda: app.samples_seen > 50, "samples from the pty")
             await press(pilot, "r")
             await wait_for(pilot, lambda: app.recorder.rows > 20, "rows recorded")

@@ -326,9 +326,8 @@ class ImuApp(App[int]):
             self._status(link="disconnected")
             return
         panel = self._main.query_one(ConnectionPanel)
-        url = panel.url or (
-            str(v) if (v := self._main.query_one("#ports", Select).value) != Select.BLANK else ""
-        )
+        port = self._main.query_one("#ports", Select).value
+        url = panel.url or (port if isinstance(port, str) else "")
         if not url and not (self.args.demo or self.args.replay):
             self._problem("no port: type a URL or pick a port in the Link tab")
             return

@@ -95,4 +95,4 @@ class ConnectionPanel(VerticalScroll):
     @property
     def sensor(self) -> str | None:
         value = self.query_one("#sensor", Select).value
-        return None if value in ("auto", Select.BLANK) else str(value)
+        return value if isinstance(value, str) and value != "auto" else None
