@@ -20,6 +20,7 @@ from typing import IO, Any
 import numpy as np
 
 from imu_tui.errors import DataError, UsageError
+from imu_tui.numfmt import format_rows
 from imu_tui.pipeline import AXES, EstimateChunk, Pipeline, PipelineConfig
 from imu_tui.report import Metrics, PlotData, build_summary, print_summary
 
@@ -92,13 +93,14 @@ class EstimatesWriter:
         self.path = Path(path)
         self.axes, self.labels, self.model = axes, labels, model
         cols = estimate_columns(axes, labels, model)
-        self._row_fmt = ",".join(fmt for _, fmt in cols) + "\n"
+        # "%.12g" -> 12, "%d" -> 0: the precisions numfmt.format_rows takes
+        self._precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
         self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
-        self._fh: IO[str] | None = open(self._tmp, "w", encoding="ascii", newline="")  # noqa: SIM115
-        self._fh.write(",".join(name for name, _ in cols) + "\n")
+        self._fh: IO[bytes] | None = open(self._tmp, "wb")  # noqa: SIM115
+        self._fh.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
 
     def write(self, est: EstimateChunk) -> None:
-        """Append one chunk of estimates (one bulk printf per chunk, no per-row Python)."""
+        """Append one chunk of estimates (``numfmt.format_rows``: printf's digits, fast)."""
         n = len(est)
         if n == 0 or self._fh is None:
             return
@@ -107,7 +109,7 @@ class EstimatesWriter:
         # blocks of rows bound the Python floats alive at once (~25 MB per block)
         for lo in range(0, n, self.BLOCK_ROWS):
             block = table[lo : lo + self.BLOCK_ROWS]
-            self._fh.write((self._row_fmt * block.shape[0]) % tuple(block.ravel().tolist()))
+            self._fh.write(format_rows(block, self._precisions))
 
     def commit(self) -> None:
         """Flush, close and rename to the final name."""
