@@ -79,6 +79,13 @@ async def test_connects_over_socket_and_plots_update(server, tmp_path):
         assert app.samples_seen > 2 * app.batches_seen
         await press(pilot, "a")
         assert app.settings.axis == "y"
+        lower = app.query_one("#plot-lambda", CountingPlot)
+        before = getattr(lower, "rendered", 0)
+        await press(pilot, "n")  # the bottom plot shows NIS now
+        assert app.lower_plot == "nis"
+        await wait_for(pilot, lambda: getattr(lower, "rendered", 0) > before, "the NIS plot")
+        await press(pilot, "t")
+        assert app.window_s == 30.0 and app.query_one("#window").value == 30
 
 
 async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path):
