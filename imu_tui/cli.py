@@ -192,9 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     zupt.add_argument(
         "--zupt-std",
         type=float,
-        default=0.03,
+        default=0.1,
         metavar="MPS2",
-        help="still when each accelerometer axis's window std is below this, m/s^2 (default 0.03)",
+        help="still when each accelerometer axis's window std is below this, m/s^2 (default 0.1)",
     )
     zupt.add_argument(
         "--zupt-gtol",
@@ -218,6 +218,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="RADPS",
         help="and every gyro rate in the window is below this, rad/s "
         "(default 0.35; no gyro: unused)",
+    )
+    zupt.add_argument(
+        "--zupt-hold",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="and all of these have held this long, s (default 0.5; 0 for very short stops)",
     )
     zupt.add_argument(
         "--smooth",
