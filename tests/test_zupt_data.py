@@ -3,7 +3,7 @@
 Vertical axis only (sensor frame), gravity = |mean| of the first second of rest.
 Thresholds for this 1 kHz IMU (rest std up to 0.15 m/s² per axis, the end rest
 only 0.06–0.2 s long and in a slightly different pose after the lift):
-``--zupt-window 0.05 --zupt-std 0.2 --zupt-atol 1.0``.
+``--zupt-window 0.05 --zupt-std 0.2 --zupt-atol 1.0 --zupt-hold 0``.
 """
 
 import csv
@@ -20,7 +20,16 @@ from imu_tui.pipeline import Pipeline, PipelineConfig
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 FOLDER = DATA / "airbrakes-cx5-six-orientation"
 G = 9.80665
-THRESHOLDS = ["--zupt-window", "0.05", "--zupt-std", "0.2", "--zupt-atol", "1.0"]
+THRESHOLDS = [
+    "--zupt-window",
+    "0.05",
+    "--zupt-std",
+    "0.2",
+    "--zupt-atol",
+    "1.0",
+    "--zupt-hold",
+    "0",
+]
 
 pytestmark = pytest.mark.skipif(not FOLDER.is_dir(), reason=f"{FOLDER} not present")
 
@@ -73,3 +82,27 @@ def test_yplus_does_not_end_at_rest_and_zupt_says_so():
     assert still[t < 1.0].mean() > 0.8
     assert not still[t > t[-1] - 0.3].any()
     assert np.isfinite(zupt)
+
+
+POLOLU = DATA / "pololu-minimu9v5-raw" / "data_polulu.txt"
+
+
+@pytest.mark.skipif(not POLOLU.is_file(), reason=f"{POLOLU} not present")
+def test_default_thresholds_find_the_rests_of_a_real_minimu9_v5():
+    # a real MinIMU-9 v5 (LSM6DS33 at ±2 g, 0.061 mg and 4.375 mdps per count, ~143 Hz):
+    # at rest for ~14 s with x up, turned over by hand (14–18 s), at rest again with x down
+    d = np.loadtxt(POLOLU)
+    t = d[:, 9] / 1000.0
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    t, acc = t[keep], d[keep, 0:3] * 0.061e-3 * G
+    gyro = np.deg2rad(d[keep, 3:6] * 4.375e-3)
+    from imu_tui.estimation.stillness import StillnessDetector
+
+    det = StillnessDetector()
+    still = det.process(t, acc, gyro)
+    print(f"\nMinIMU-9 v5: {100 * still.mean():.0f} % still, {det.periods} periods")
+    assert det.warnings() == []
+    # (the log's "rests" may be hand-held: the second one wobbles; with the old
+    # 0.03 m/s^2 std threshold this board was never still at all)
+    assert still[t < 14.0].mean() > 0.5 and still[t > 19.0].mean() > 0.2
+    assert not still[(t > 14.5) & (t < 17.5)].any()  # the turn

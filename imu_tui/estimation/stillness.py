@@ -14,10 +14,17 @@ A sample k is *still* when, over the trailing window of ``window_s`` seconds
    rest reference: the mean at the first still sample of the last still period
    (a steady push of 0.5 m/s² along x passes tests 1–3, since |a| changes by only
    0.01 m/s², but moves the x reading by 0.5 m/s²). The first time 1–4 hold the
-   reference is taken there (a recording starts at rest); when 1–4 have held
-   without a break for ``rearm_s`` seconds but 5 fails, the board was put down
-   in a new pose, and the reference is taken anew.
+   reference is taken there (a recording starts at rest); when 1–4 have held for
+   ``rearm_s`` seconds with the mean steady (within ``accel_tol_mps2`` of itself)
+   but 5 fails, the board was put down in a new pose and that mean becomes the
+   reference;
+6. tests 1–5 have held for ``hold_s`` seconds without a break (a slow stroke
+   whose acceleration passes through its rest value looks quiet for a moment);
+   not needed while the board has been quiet since the stream began (a
+   recording starts at rest, as the pipeline's gravity check assumes too).
 
+Defaults suit a MinIMU-9 class board at about 100 Hz (a real MinIMU-9 v5 at rest
+shows a per-axis std of 0.04–0.08 m/s²).
 The window is causal (only past samples), so the detector streams: ``process``
 keeps the samples of the last window between calls and gives the same mask
 however the stream is cut into chunks. Means and variances come from running
@@ -57,15 +64,17 @@ class StillnessConfig:
         accel_tol_mps2: largest distance of the window's mean acceleration vector
             from the rest reference, m/s² (> 0).
         rearm_s: tests 1–4 holding this long, s, re-take the rest reference (> 0).
+        hold_s: tests 1–5 must hold this long before a sample is still, s (>= 0).
         gravity_mps2: g, m/s² (> 0).
     """
 
     window_s: float = 0.25
-    accel_std_mps2: float = 0.03
+    accel_std_mps2: float = 0.1
     gravity_tol_mps2: float = 1.0
     gyro_radps: float = 0.35
     accel_tol_mps2: float = 0.1
     rearm_s: float = 1.5
+    hold_s: float = 0.5
     gravity_mps2: float = STANDARD_GRAVITY
 
     def __post_init__(self) -> None:
@@ -84,6 +93,14 @@ class StillnessConfig:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{key}: must be finite and > 0, got {value}")
             object.__setattr__(self, key, float(value))
+        h = self.hold_s
+        if (
+            isinstance(h, bool)
+            or not isinstance(h, int | float)
+            or not (math.isfinite(h) and h >= 0)
+        ):
+            raise ValueError(f"hold_s: must be finite and >= 0, got {h!r}")
+        object.__setattr__(self, "hold_s", float(h))
 
 
 class _Window:
@@ -131,38 +148,65 @@ def anchor_loop(
     mean: np.ndarray,
     tol2: float,
     rearm_s: float,
+    hold_s: float,
+    t_full: float,
     st: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Test 5 over one chunk: t (n,) s, base (n,) tests 1–4, mean (n, 3) window means,
-    tol2 = accel_tol² ((m/s²)²); ``st`` (6,) carries [have ref, ref (3), run start, last
-    still] between chunks (updated in place); writes the still mask into ``out`` (n,).
+    """Tests 5 and 6 over one chunk (see the module doc).
+
+    t (n,) s; base (n,) tests 1–4; mean (n, 3) window means, m/s²; tol2 =
+    accel_tol² ((m/s²)²); t_full: the time the stream first spans a window (s);
+    ``st`` (11,) carries [have ref, ref (3), candidate (3), candidate since (s),
+    near since (s), last still, run of 1–4 since (s)] between chunks (NaN: no run;
+    updated in place); writes the still mask into ``out`` (n,).
     """
-    have, since, last = st[0] > 0.5, st[4], st[5] > 0.5
+    have, last = st[0] > 0.5, st[9] > 0.5
     r0, r1, r2 = st[1], st[2], st[3]
+    c0, c1, c2 = st[4], st[5], st[6]
+    cand_since, near_since, base_since = st[7], st[8], st[10]
     for k in range(t.shape[0]):
         if not base[k]:
-            since = np.nan  # tests 1–4 broke: the run restarts
+            cand_since = np.nan  # tests 1–4 broke: the runs restart
+            near_since = np.nan
+            base_since = np.nan
             last = False
             out[k] = False
             continue
-        if since != since:  # NaN: a new run of tests 1–4 starts here
-            since = t[k]
+        if base_since != base_since:
+            base_since = t[k]
         m0, m1, m2 = mean[k, 0], mean[k, 1], mean[k, 2]
-        if not have:
-            ok = True  # the first still window of the stream: take the reference
-        else:
-            d2 = (m0 - r0) ** 2 + (m1 - r1) ** 2 + (m2 - r2) ** 2
-            ok = d2 <= tol2 or ((not last) and t[k] - since >= rearm_s)
-        if ok and not last:
-            r0, r1, r2 = m0, m1, m2  # first still sample of a period: the new reference
+        if not have:  # the first quiet window of the stream: the first reference
+            r0, r1, r2 = m0, m1, m2
             have = True
+        # a candidate pose: the mean held within tol for the current run
+        dc = (m0 - c0) ** 2 + (m1 - c1) ** 2 + (m2 - c2) ** 2
+        if cand_since != cand_since or dc > tol2:
+            c0, c1, c2 = m0, m1, m2
+            cand_since = t[k]
+        near = (m0 - r0) ** 2 + (m1 - r1) ** 2 + (m2 - r2) ** 2 <= tol2  # 5.
+        if not near and not last and t[k] - cand_since >= rearm_s:
+            r0, r1, r2 = c0, c1, c2  # quiet and steady for rearm_s: a new pose
+            near = (m0 - r0) ** 2 + (m1 - r1) ** 2 + (m2 - r2) ** 2 <= tol2
+        if not near:
+            near_since = np.nan
+            base_since = np.inf  # the quiet-since-the-start privilege of 6 ends here
+            ok = False
+        else:
+            if near_since != near_since:
+                near_since = t[k]
+            # 6. held long enough; not needed while quiet since the stream began
+            ok = t[k] - near_since >= hold_s * (1 - 1e-12) or base_since <= t_full
+        if ok and not last:
+            r0, r1, r2 = m0, m1, m2  # the first still sample of a period: the reference
         out[k] = ok
         last = ok
     st[0] = 1.0 if have else 0.0
     st[1], st[2], st[3] = r0, r1, r2
-    st[4] = since
-    st[5] = 1.0 if last else 0.0
+    st[4], st[5], st[6] = c0, c1, c2
+    st[7], st[8] = cand_since, near_since
+    st[9] = 1.0 if last else 0.0
+    st[10] = base_since
 
 
 _ANCHOR: Callable | None = None
@@ -202,7 +246,7 @@ class StillnessDetector:
         self.periods = 0  # still periods started (rising edges)
         self._last = False  # the last sample was still
         # test 5's state: [have ref, ref x, ref y, ref z (m/s²), run start (s) or NaN, last still]
-        self._anchor_state = np.array([0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
+        self._anchor_state = np.array([0.0] * 7 + [np.nan, np.nan, 0.0, np.nan])
         self.no_magnitude = False  # a missing axis: |a| test skipped
         self.t_first: float | None = None
         self.t_last: float | None = None
@@ -248,6 +292,8 @@ class StillnessDetector:
             np.ascontiguousarray(np.nan_to_num(mean), dtype=np.float64),
             c.accel_tol_mps2**2,
             c.rearm_s,
+            c.hold_s,
+            np.nan if self._acc.t0 is None else self._acc.t0 + c.window_s * (1 + 1e-12),
             st,
             out,
         )

@@ -204,6 +204,7 @@ def zupt_options(
         "gravity_tol_mps2": ("--zupt-gtol", "zupt_gtol"),
         "accel_tol_mps2": ("--zupt-atol", "zupt_atol"),
         "gyro_radps": ("--zupt-gyro", "zupt_gyro"),
+        "hold_s": ("--zupt-hold", "zupt_hold"),
     }
     values: dict[str, float] = {"gravity_mps2": gravity_mps2}
     for field, (flag, attr) in options.items():
@@ -213,6 +214,7 @@ def zupt_options(
         try:
             StillnessConfig(**{field: value})
         except ValueError:
-            raise UsageError(f"{flag} must be a finite number > 0, got {value}") from None
+            rule = ">= 0" if field == "hold_s" else "> 0"
+            raise UsageError(f"{flag} must be a finite number {rule}, got {value}") from None
         values[field] = float(value)
     return qa, qb, StillnessConfig(**values), tuple(notes)
