@@ -28,8 +28,9 @@ HELP = """\
 | `ctrl+p` | command palette (every action by name) |
 | `q` | quit (an open recording is closed first) |
 
-`tab` / `shift+tab` move between fields, `escape` leaves a field so the
-keys above work again, `1` `2` `3` switch the Link / Calib / Filter tabs.
+`tab` / `shift+tab` move between fields, `space` ticks a box, `enter` opens a
+list or applies a number (q, r, c, λ cap), `escape` leaves a field so the keys
+above work again, `1` `2` `3` switch the Link / Calib / Filter tabs.
 
 The plots show the measured velocity (integrated acceleration) and each
 running filter for the selected axis, and below it log10 λ of the adaptive
