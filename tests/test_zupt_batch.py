@@ -93,6 +93,7 @@ def test_stops_shorter_than_the_window_and_everything_still_warn(bench, tmp_path
         (("--zupt-std", "-1"), 2, "--zupt-std"),
         (("--zupt-window", "0"), 2, "--zupt-window"),
         (("--qa", "-1e-6"), 2, "--qa"),
+        (("--zupt-hold", "-0.1"), 2, "--zupt-hold"),
         (("--noise-from", "missing.json"), 1, "missing.json"),
     ],
 )
