@@ -361,3 +361,15 @@ async def test_a_serial_device_that_vanishes(tmp_path):
             assert len(app.recorder.path.read_text().splitlines()) == 1 + rows
     finally:
         stop.set()
+
+
+async def test_help_screen_scrolls_by_keyboard(tmp_path):
+    app = ImuApp(_args(), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.press("question_mark")
+        box = app.screen.query_one("#help-box")
+        assert app.focused is box and box.scroll_y == 0
+        await pilot.press("pagedown")
+        assert box.scroll_y > 0
+        await pilot.press("escape")
+        assert app.screen is app._main

@@ -42,6 +42,7 @@ the KF depart from the measurement while the adaptive filter holds.
 class HelpScreen(ModalScreen[None]):
     """A modal page of keys; any of escape, q, ? or F1 closes it."""
 
+    AUTO_FOCUS = "#help-box"  # so the arrow and page keys scroll it
     BINDINGS = [
         Binding("escape,q,question_mark,f1", "dismiss", "close", show=True),
     ]
