@@ -32,21 +32,22 @@ _WIDTH = 26  # bytes per value at most: sign, 17 digits, '.', 'e-308', ','
 
 
 def _put_int(out: np.ndarray, pos: int, v: int) -> int:
-    """Decimal digits of 0 <= v < 10^18 at out[pos:]; returns the new position."""
+    """Decimal digits of 0 <= v < 10^18 at out[pos:]; returns the new position.
+    (Unsigned arithmetic: numba's signed // and % carry Python's floor semantics.)"""
     n = 1
     while n < 18 and v >= _POW10_INT[n]:
         n += 1
-    for i in range(n - 1, -1, -1):
-        out[pos + i] = 48 + v % 10
-        v //= 10
-    return pos + n
+    return _put_digits(out, pos, v, n)
 
 
 def _put_digits(out: np.ndarray, pos: int, v: int, width: int) -> int:
     """Exactly ``width`` decimal digits of 0 <= v < 10^width (leading zeros kept)."""
+    u = np.uint64(v)
+    ten = np.uint64(10)
     for i in range(width - 1, -1, -1):
-        out[pos + i] = 48 + v % 10
-        v //= 10
+        q = u // ten
+        out[pos + i] = np.uint8(u - q * ten) + np.uint8(48)
+        u = q
     return pos + width
 
 
@@ -112,9 +113,12 @@ def _put_value(out: np.ndarray, pos: int, x: float, p: int, pow10: np.ndarray) -
         e += 1
     # the p significant digits, most significant first, without trailing zeros
     nd = p
-    while nd > 1 and digits % 10 == 0:
-        digits //= 10
+    u = np.uint64(digits)
+    ten = np.uint64(10)
+    while nd > 1 and u % ten == np.uint64(0):
+        u //= ten
         nd -= 1
+    digits = int(u)
     if -4 <= e < p:  # fixed notation
         if e < 0:  # 0.000ddd
             out[pos] = 48
@@ -131,17 +135,17 @@ def _put_value(out: np.ndarray, pos: int, x: float, p: int, pow10: np.ndarray) -
                 pos += 1
             return pos
         # e + 1 digits, the point, the other nd - e - 1 (leading zeros kept)
-        scale = _POW10_INT[nd - e - 1]
-        pos = _put_int(out, pos, digits // scale)
+        scale = np.uint64(_POW10_INT[nd - e - 1])
+        pos = _put_int(out, pos, int(u // scale))
         out[pos] = 46
-        return _put_digits(out, pos + 1, digits % scale, nd - e - 1)
+        return _put_digits(out, pos + 1, int(u % scale), nd - e - 1)
     # scientific: d[.ddd]e±XX
-    scale = _POW10_INT[nd - 1]
-    out[pos] = 48 + digits // scale
+    scale = np.uint64(_POW10_INT[nd - 1])
+    out[pos] = 48 + int(u // scale)
     pos += 1
     if nd > 1:
         out[pos] = 46
-        pos = _put_digits(out, pos + 1, digits % scale, nd - 1)
+        pos = _put_digits(out, pos + 1, int(u % scale), nd - 1)
     out[pos] = 101
     pos += 1
     if e < 0:
