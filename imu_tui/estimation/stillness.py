@@ -25,6 +25,7 @@ A sample k is *still* when, over the trailing window of ``window_s`` seconds
 
 Defaults suit a MinIMU-9 class board at about 100 Hz (a real MinIMU-9 v5 at rest
 shows a per-axis std of 0.04–0.08 m/s²).
+
 The window is causal (only past samples), so the detector streams: ``process``
 keeps the samples of the last window between calls and gives the same mask
 however the stream is cut into chunks. Means and variances come from running
@@ -245,7 +246,7 @@ class StillnessDetector:
         self.short_still_samples = 0
         self.periods = 0  # still periods started (rising edges)
         self._last = False  # the last sample was still
-        # test 5's state: [have ref, ref x, ref y, ref z (m/s²), run start (s) or NaN, last still]
+        # tests 5–6 state (see anchor_loop): reference, candidate pose, run starts, last still
         self._anchor_state = np.array([0.0] * 7 + [np.nan, np.nan, 0.0, np.nan])
         self.no_magnitude = False  # a missing axis: |a| test skipped
         self.t_first: float | None = None
@@ -282,7 +283,7 @@ class StillnessDetector:
         return still
 
     def _anchor(self, t: np.ndarray, base: np.ndarray, mean: np.ndarray) -> np.ndarray:
-        """Test 5 (stateful, per sample): the mean vector near the rest reference."""
+        """Tests 5–6 (stateful, per sample): near the rest reference, for long enough."""
         c = self.config
         out = np.zeros(base.shape[0], dtype=np.bool_)
         st = self._anchor_state
