@@ -146,7 +146,7 @@ def test_noise_from_allan_takes_the_noisiest_filtered_axis(tmp_path):
     assert qa == pytest.approx(2e-3**2) and qb == pytest.approx(2e-4**2) and notes == []
     path = allan_doc(tmp_path, k=(None, None, None))
     qa, qb, notes = noise_from_allan(path, ("x",))
-    assert qb == pytest.approx(1e-8 / 10.0) and "bias instability" in notes[0]
+    assert qb == pytest.approx(3e-8 / 10.0) and "bias instability" in notes[0]
 
 
 @pytest.mark.parametrize(

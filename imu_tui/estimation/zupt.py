@@ -107,8 +107,9 @@ def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, fl
     qa = N² (N: white-noise density, m/s²/√Hz), qb = K² (K: rate random walk,
     m/s³/√Hz), each the largest over ``axes`` (one filter setting for all axes,
     so the noisiest axis sets it). When K was not identified (no +½ slope in the
-    capture), qb = B²/τ_B (bias instability B reached as a random walk over its
-    τ_B) and a note says so. Raises ``ValueError`` naming what is missing.
+    capture), qb = 3 B²/τ_B: a rate random walk K gives σ(τ) = K √(τ/3), and the
+    curve still at B at τ_B bounds it, K √(τ_B/3) ≤ B; a note says so. Raises
+    ``ValueError`` naming what is missing.
     """
     path = Path(path)
     try:
@@ -138,10 +139,10 @@ def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, fl
         tau = _number(ax, "tau_bias_instability_s", a)
         if b is None or tau is None or tau <= 0:
             raise ValueError(f'axis "{a}": neither random_walk nor bias_instability is usable')
-        qb_all.append(b * b / tau)
+        qb_all.append(3.0 * b * b / tau)  # K² ≤ 3 B²/τ_B (σ_K(τ) = K √(τ/3))
         notes.append(
             f"{path.name}: axis {a} has no rate random walk; qb from bias instability "
-            f"B²/τ = {b:.3g}²/{tau:.3g} s"
+            f"3 B²/τ = 3·{b:.3g}²/{tau:.3g} s (an upper bound)"
         )
     return max(qa_all), max(qb_all), notes
 
