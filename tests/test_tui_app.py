@@ -44,11 +44,15 @@ async def wait_for(pilot, predicate, what: str, timeout: float = DEADLINE_S) -> 
 
 
 async def press(pilot, *keys: str) -> None:
-    """Press keys one by one (the app's own key path). Pilot.press waits for the
-    process to go idle, which a streaming app never is: up to 2 s per key."""
+    """Press keys one by one through the app's own key path, each handled before
+    the next. (Pilot.press waits for the process to go idle, which a streaming
+    app never is: up to 2 s per key.)"""
     for key in keys:
+        handled = asyncio.Event()
         pilot.app.simulate_key(key)
-        await pilot.pause(0.1)
+        pilot.app.call_later(handled.set)  # runs after the key on the app's queue
+        await asyncio.wait_for(handled.wait(), DEADLINE_S)
+        await pilot.pause(0.05)  # and what the key posted to widgets
 
 
 def status_text(app) -> str:
@@ -106,8 +110,8 @@ async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path)
             await press(pilot, "f")
             assert app.focused.id == "use-kf"
             await press(pilot, "tab", "space")
-            await pilot.pause(0.1)
-            assert app.settings.filters == ("kf", "ffkf", "afkf1", "afkf2")
+            all4 = ("kf", "ffkf", "afkf1", "afkf2")
+            await wait_for(pilot, lambda: app.settings.filters == all4, "ffkf switched on")
             assert app.engine._pipe.config.labels == ("kf", "ffkf", "afkf1", "afkf2")
             await wait_for(
                 pilot,
@@ -120,8 +124,8 @@ async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path)
             q_input.value = "-1"
             q_input.focus()
             await press(pilot, "enter")
+            await wait_for(pilot, lambda: "--q" in status_text(app), "the refusal")
             assert app.settings == before
-            assert "--q" in status_text(app)
             t_before = float(app.table.t[-1])
             await press(pilot, "escape", "z")  # reset: velocities restart from zero
             assert "velocities reset" in status_text(app)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from textual import on
-from textual.app import App, ComposeResult, SystemCommand
+from textual.app import App, ComposeResult, ScreenStackError, SystemCommand
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
@@ -48,14 +48,17 @@ USER_ERRORS = (DataError, UsageError, ValueError, OSError)
 
 def _while_mounted(method: Any) -> Any:
     """Skip a timer tick or a late message that arrives while the app shuts down
-    (its widgets are gone then)."""
+    (its widgets and screens are going then; the reader thread has already
+    written every sample to the recording)."""
 
     @functools.wraps(method)
     def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        if not self.is_running:
+            return None
         try:
             return method(self, *args, **kwargs)
-        except NoMatches:
-            if self._main.query("#plots"):  # the layout is there: a real bug
+        except (NoMatches, ScreenStackError):
+            if self.is_running and self._main.query("#plots"):  # the layout is there
                 raise
             return None
 
