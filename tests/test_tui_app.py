@@ -377,3 +377,34 @@ async def test_help_screen_scrolls_by_keyboard(tmp_path):
         assert box.scroll_y > 0
         await pilot.press("escape")
         assert app.screen is app._main
+
+
+async def test_zupt_model_from_the_filter_panel_shows_the_bias(tmp_path):
+    from imu_tui.io.recording import RecordingWriter
+    from imu_tui.simulation import simulate
+
+    rec = simulate("bench", duration_s=20.0, rate_hz=100.0, seed=9)
+    path = tmp_path / "bench.csv"
+    with RecordingWriter(path, {"sensor": "minimu9v5"}) as w:
+        w.write(rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps)
+    app = ImuApp(
+        _args("--replay", str(path), "--speed", "5"),
+        recordings=tmp_path,
+        list_ports=list,
+        connect=False,
+    )
+    async with app.run_test(size=(120, 40)) as pilot:
+        app.query_one("#model").value = "zupt"  # as the Select would set it
+        await wait_for(pilot, lambda: app.settings.model == "zupt", "the zupt model")
+        assert app.engine._pipe.config.model.name == "zupt"
+        app.action_connect()
+        await press(pilot, "n", "n")
+        assert app.lower_plot == "bias"
+        await wait_for(pilot, lambda: app.samples_seen >= 2000, "the whole replay")
+        bias = app.table.column("bias_afkf1_x_mps2")
+        assert np.isfinite(bias).any()
+        assert np.isin(app.table.column("still"), [0.0, 1.0]).all()
+        await press(pilot, "n")
+        assert app.lower_plot == "lambda"
+        app.query_one("#model").value = "velocity"
+        await wait_for(pilot, lambda: app.settings.model == "velocity", "back to velocity")

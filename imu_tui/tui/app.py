@@ -122,7 +122,7 @@ class ImuApp(App[int]):
         self.redraw_hz = redraw_hz
         self.window_s = float(WINDOWS_S[0])
         self.paused = False
-        self.lower_plot = "lambda"  # the bottom plot: "lambda" or "nis"
+        self.lower_plot = "lambda"  # the bottom plot: "lambda", "nis" or "bias" (zupt)
         self.samples_seen = 0  # samples that reached the UI (every DataBatch)
         self.batches_seen = 0
         self.redraws = 0
@@ -301,6 +301,8 @@ class ImuApp(App[int]):
                 return False
             self.table.clear()
         self.settings = new
+        if new.model != "zupt" and self.lower_plot == "bias":
+            self.lower_plot = "lambda"
         self._main.query_one(FilterPanel).show(new)
         self._redraw()
         return True
@@ -447,8 +449,11 @@ class ImuApp(App[int]):
         self._redraw()
 
     def action_lower_plot(self) -> None:
-        """Bottom plot: λ of the adaptive filters <-> NIS of every filter."""
-        self.lower_plot = "nis" if self.lower_plot == "lambda" else "lambda"
+        """Bottom plot: λ of the adaptive filters -> NIS of every filter -> (zupt) the
+        estimated accelerometer bias -> λ."""
+        order = ["lambda", "nis"] + (["bias"] if self.settings.model == "zupt" else [])
+        i = order.index(self.lower_plot) if self.lower_plot in order else -1
+        self.lower_plot = order[(i + 1) % len(order)]
         self._redraw()
 
     def action_reset(self) -> None:
@@ -566,7 +571,7 @@ class ImuApp(App[int]):
             ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),
             ("axis", "Cycle axis shown", "the plotted axis"),
             ("window", "Cycle plot window", "10 / 30 / 120 s"),
-            ("lower_plot", "λ / NIS plot", "bottom plot: fading factor or innovation NIS"),
+            ("lower_plot", "λ / NIS / bias plot", "bottom plot: fading factor, NIS, zupt bias"),
             ("reset", "Reset velocities", "zero the filters and the integration"),
             ("pause", "Pause / resume", "replay clock, or the plots when live"),
             ("help", "Keys and help", "what every key does"),

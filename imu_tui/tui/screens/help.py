@@ -21,7 +21,7 @@ HELP = """\
 | `e` | model error: none → wrong Φ = 0.9 → Q too small ×1e-4 |
 | `a` | axis shown |
 | `t` | plot window: 10 / 30 / 120 s |
-| `n` | bottom plot: log10 λ of the adaptive filters ↔ log10 NIS of every filter |
+| `n` | bottom plot: log10 λ of the adaptive filters → log10 NIS of every filter → (zupt) bias |
 | `z` | reset: zero the velocities |
 | `p` | pause / resume (replay: the clock; live: the plots — data keeps flowing) |
 | `?` `F1` | this help |

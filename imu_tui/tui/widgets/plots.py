@@ -55,7 +55,7 @@ class LivePlots(Vertical):
         draw_lower: bool = True,
     ) -> None:
         """Rebuild both figures from the last ``window_s`` seconds of ``table``
-        (``lower``: ``"lambda"`` or ``"nis"`` for the bottom plot; ``draw_lower``
+        (``lower``: ``"lambda"``, ``"nis"`` or ``"bias"`` (zupt) for the bottom plot; ``draw_lower``
         False leaves the bottom plot as it is)."""
         vel = self.query_one("#plot-velocity", CountingPlot)
         lam = self.query_one("#plot-lambda", CountingPlot)
@@ -91,16 +91,21 @@ class LivePlots(Vertical):
         q = lam.plt
         q.clear_data()
         drawn = False
+        log = lower != "bias"
         if lower == "nis":  # innovation consistency of every filter (≈ 1 when consistent)
             q.title(f"log10 NIS {axis}")
             cols = [(f, f"nis_{f}_{axis}") for f in filters]
+        elif lower == "bias":  # zupt: the estimated accelerometer bias
+            q.title(f"bias {axis} [m/s²]")
+            cols = [(f, f"bias_{f}_{axis}_mps2") for f in filters]
         else:
             q.title(f"log10 λ {axis}")
             cols = [(f, f"lambda_{f}_{axis}") for f in filters if f in ADAPTIVE]
         for f, col in cols:
             if col in table.columns and t.shape[0]:
                 tx, y = decimate(t, table.column(col)[sl], width)
-                y = np.log10(np.maximum(y, 1e-12))
+                if log:
+                    y = np.log10(np.maximum(y, 1e-12))
                 if y.shape[0]:
                     q.plot(
                         tx.tolist(),
