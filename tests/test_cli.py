@@ -58,3 +58,18 @@ def test_emulate_needs_one_transport(capsys):
 def test_bad_rate_is_a_usage_error(capsys):
     assert main(["--simulate", "bench", "--out", "x.csv", "--rate", "-5"]) == 2
     assert "--rate must be > 0" in capsys.readouterr().err
+
+
+def test_closed_pipe_is_not_an_error(tmp_path):
+    """A stdout reader that has already gone (`imu-tui --batch f.csv | true`; the batch
+    run starts long after `true` exits): no traceback, no "Broken pipe" message, exit 0."""
+    rec = tmp_path / "r.csv"
+    assert run("--simulate", "static", "--out", str(rec), "--duration", "20", "-q").returncode == 0
+    proc = subprocess.run(
+        ["bash", "-c", f"set -o pipefail; {sys.executable} -m imu_tui --batch {rec} -q | true"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "Broken pipe" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0
