@@ -74,6 +74,8 @@ def child(url: str, seconds: float, out: Path, headless: bool, redraw_hz: float)
         el = now - marks["t0"]
         if "rss10" not in marks and el >= 10.0:
             marks["rss10"] = rss_mb()
+        if el >= 10.0 * (len(marks.setdefault("rss_series", [])) + 1):
+            marks["rss_series"].append(round(rss_mb(), 1))  # every 10 s
         if "phase1" not in marks and el >= seconds:
             marks["phase1"] = dict(
                 seconds=el,
@@ -82,6 +84,7 @@ def child(url: str, seconds: float, out: Path, headless: bool, redraw_hz: float)
                 redraws=app.redraws - marks["redraws0"],
                 rss10_mb=marks.get("rss10"),
                 rss_end_mb=rss_mb(),
+                rss_series_mb=list(marks.get("rss_series", [])),
                 shown=app.samples_seen,
                 batches=app.batches_seen,
             )
@@ -233,6 +236,7 @@ def main() -> int:
         f"{r['source_dropped']}; parse errors: {r['parse_errors']})"
     )
     print(f"  RSS: {r['rss10_mb']:.1f} MB at 10 s, {r['rss_end_mb']:.1f} MB at {secs:.0f} s")
+    print(f"  RSS every 10 s (MB): {r['rss_series_mb']}")
     n = int(10 * a.rate)
     dec, k = plot_build_ms(n, decimate_to=(110 - 10) // 2)
     raw, _ = plot_build_ms(n)

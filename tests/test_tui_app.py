@@ -408,3 +408,12 @@ async def test_zupt_model_from_the_filter_panel_shows_the_bias(tmp_path):
         assert app.lower_plot == "lambda"
         app.query_one("#model").value = "velocity"
         await wait_for(pilot, lambda: app.settings.model == "velocity", "back to velocity")
+
+
+async def test_custom_model_error_shows_in_the_filter_panel(tmp_path):
+    app = ImuApp(_args("--model-error", "phi=0.8"), recordings=tmp_path, list_ports=list)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.press("3")
+        assert app.query_one("#model-error").value == "custom"
+        await pilot.press("e")  # the presets cycle from there: none first
+        assert app.settings.error == "none" and app.engine._pipe.config.model.error.phi == 1.0

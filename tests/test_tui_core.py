@@ -284,3 +284,15 @@ def test_port_list_labels_show_device_description_and_ids():
         "/dev/serial/by-id/usb-Arduino_Uno-if00",
     )
     assert opts[1] == ("/dev/ttyS0", "/dev/ttyS0")
+
+
+def test_a_custom_model_error_from_the_command_line_is_kept():
+    from imu_tui.tui.engine import Engine, FilterSettings
+
+    args = _args("--model-error", "phi=0.8,r=10")
+    s = FilterSettings.from_args(args)
+    assert s.error == "custom"
+    assert s.to_args(args).model_error == "phi=0.8,r=10"
+    err = Engine(args)._pipe.config.model.error
+    assert (err.phi, err.r) == (0.8, 10.0)
+    assert FilterSettings.from_args(_args("--model-error", "phi=0.9")).error == "phi"

@@ -152,7 +152,9 @@ class ImuApp(App[int]):
                             cal_path=a.calibration or "CAL.json", id="calibration"
                         )
                     with TabPane("Filter", id="tab-filter"):
-                        yield FilterPanel(self.settings, self.engine.axes, id="filters")
+                        yield FilterPanel(
+                            self.settings, self.engine.axes, a.model_error, id="filters"
+                        )
             yield LivePlots(id="plots")
         yield StatusBar(id="status")
         yield Footer(compact=True)
@@ -165,8 +167,6 @@ class ImuApp(App[int]):
         if self.engine.calibration is not None:
             self._main.query_one("#cal-apply", Checkbox).value = self.engine.apply_calibration
         self._status(link="disconnected")
-        if self.engine.error:
-            self._problem(self.engine.error)
         if self._connect_at_start and (a := self.args) and (a.port or a.demo or a.replay):
             self._start(make_source(a))
         self._redraw()
@@ -262,7 +262,8 @@ class ImuApp(App[int]):
         self._dirty = False
         self.redraws += 1
         s = self.settings
-        note = "" if s.error == "none" else f"[{MODEL_ERRORS[s.error]}]"
+        spec = MODEL_ERRORS.get(s.error) or (self.args.model_error if s.error == "custom" else None)
+        note = f"[{spec}]" if spec else ""
         self._main.query_one(LivePlots).redraw(
             self.table,
             s.axis,
@@ -431,7 +432,8 @@ class ImuApp(App[int]):
     def action_model_error(self) -> None:
         """Cycle the model error: none -> wrong Φ -> Q too small."""
         keys = list(MODEL_ERRORS)
-        nxt = keys[(keys.index(self.settings.error) + 1) % len(keys)]
+        i = keys.index(self.settings.error) if self.settings.error in keys else -1
+        nxt = keys[(i + 1) % len(keys)]
         self.apply_settings(replace(self.settings, error=nxt))
 
     def action_axis(self) -> None:

@@ -39,7 +39,8 @@ class FilterSettings:
     Attributes:
         filters: filters that run, from ``FILTERS``.
         model: ``velocity`` | ``joint`` | ``zupt``.
-        error: model-error preset key of ``MODEL_ERRORS``.
+        error: model-error preset key of ``MODEL_ERRORS``, or ``"custom"`` for the
+            command line's own ``--model-error`` spec.
         q: white-acceleration variance per step, (m/s^2)^2.
         r: measured-velocity noise variance, (m/s)^2.
         fading: constant fading factor c >= 1 of ``ffkf``.
@@ -60,9 +61,10 @@ class FilterSettings:
     def from_args(cls, args: argparse.Namespace) -> FilterSettings:
         """Start from the command line (``--filter``, ``--model``, ``--q`` ...)."""
         filters = tuple(f.strip() for f in str(args.filter).split(",") if f.strip())
-        error = "none"
+        given = getattr(args, "model_error", None)
+        error = "custom" if given else "none"  # a --model-error that is no preset
         for key, spec in MODEL_ERRORS.items():
-            if spec is not None and spec == getattr(args, "model_error", None):
+            if spec is not None and spec == given:
                 error = key
         axes = axes_of(args)
         return cls(
@@ -137,7 +139,6 @@ class Engine:
         self.calibration: Any = None  # imu_tui.calibration.Calibration or None
         self.apply_calibration = False
         self.generation = 0
-        self.error: str | None = None
         self._pipe: Any = None
         self.configure(self.settings)
 
@@ -176,18 +177,13 @@ class Engine:
 
     def _build(self, settings: FilterSettings) -> Any:
         """A Pipeline for these settings (UsageError / DataError name a bad value)."""
-        args = settings.to_args(self._base)
-        try:
-            from imu_tui.pipeline import Pipeline, PipelineConfig
+        from imu_tui.pipeline import Pipeline, PipelineConfig
 
-            cfg = PipelineConfig.from_args(args)
-            if self.calibration is None and cfg.calibration is not None:
-                self.calibration, self.apply_calibration = cfg.calibration, True
-            cal = self.calibration if self.apply_calibration else None
-            self.error = None
-            return Pipeline(replace(cfg, calibration=cal))
-        except ImportError:
-            return _StandIn(self.axes, settings, self)
+        cfg = PipelineConfig.from_args(settings.to_args(self._base))
+        if self.calibration is None and cfg.calibration is not None:  # --calibration
+            self.calibration, self.apply_calibration = cfg.calibration, True
+        cal = self.calibration if self.apply_calibration else None
+        return Pipeline(replace(cfg, calibration=cal))
 
     def _flatten(self, est: Any) -> Estimates:
         if isinstance(est, Estimates):
@@ -207,37 +203,4 @@ class Engine:
                     out.series[f"bias_{label}_{a}_mps2"] = np.asarray(fo.bias)[:, j]
         if getattr(est, "still", None) is not None:  # zupt: stillness mask as 0/1
             out.series["still"] = np.asarray(est.still, dtype=float)
-        return out
-
-
-class _StandIn:
-    """Until imu_tui.pipeline lands: measured velocity only (no filters).
-
-    v_meas = running sum of a·Δt on the filtered axes (Δt from the timestamps).
-    """
-
-    _AXIS = {"x": 0, "y": 1, "z": 2}
-
-    def __init__(self, axes: tuple[str, ...], settings: FilterSettings, engine: Engine):
-        self.axes = axes
-        self.v = np.zeros(len(axes))
-        self.t_last: float | None = None
-        engine.error = "pipeline not available yet: showing measured velocity only"
-
-    def reset(self) -> None:
-        self.v[:] = 0.0
-
-    def process(self, batch: Any) -> Estimates:
-        t = np.asarray(batch.t_s, dtype=np.float64)
-        a = np.asarray(batch.accel_mps2, dtype=np.float64)
-        out = Estimates(t_s=t, axes=self.axes)
-        if t.shape[0] == 0:
-            return out
-        prev = t[0] if self.t_last is None else self.t_last
-        dt = np.diff(np.concatenate([[prev], t]))
-        for j, ax in enumerate(self.axes):
-            v = self.v[j] + np.cumsum(a[:, self._AXIS[ax]] * dt)
-            self.v[j] = v[-1]
-            out.series[f"v_meas_{ax}_mps"] = v
-        self.t_last = float(t[-1])
         return out

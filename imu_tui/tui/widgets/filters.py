@@ -16,8 +16,15 @@ WINDOWS_S = (10, 30, 120)
 class FilterPanel(VerticalScroll):
     """Edits a FilterSettings; the app rebuilds the pipeline on each change."""
 
-    def __init__(self, settings: FilterSettings, axes: tuple[str, ...], **kw: Any):
+    def __init__(
+        self,
+        settings: FilterSettings,
+        axes: tuple[str, ...],
+        custom_error: str | None = None,
+        **kw: Any,
+    ):
         super().__init__(**kw)
+        self._custom_error = custom_error
         self._settings = settings
         self._axes = axes
 
@@ -34,8 +41,11 @@ class FilterPanel(VerticalScroll):
             )
         with Horizontal(classes="row"):
             yield Label("error", classes="key")
+            options = [(v, k) for k, v in MODEL_ERROR_LABELS.items()]
+            if s.error == "custom":  # the command line's own --model-error
+                options.append((f"custom: {self._custom_error}", "custom"))
             yield Select(
-                [(v, k) for k, v in MODEL_ERROR_LABELS.items()],
+                options,
                 value=s.error,
                 id="model-error",
                 compact=True,
