@@ -90,6 +90,10 @@ async def test_connects_over_socket_and_plots_update(server, tmp_path):
         await wait_for(pilot, lambda: getattr(lower, "rendered", 0) > before, "the NIS plot")
         await press(pilot, "t")
         assert app.window_s == 30.0 and app.query_one("#window").value == 30
+        # the raw lines as the board printed them
+        app.query_one("#show-raw").value = True
+        raw = app.query_one("#raw-lines")
+        await wait_for(pilot, lambda: raw.display and "A:" in str(raw.render()), "raw lines")
 
 
 async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path):
