@@ -14,9 +14,23 @@ import importlib
 import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from imu_tui import __version__
 from imu_tui.errors import DataError, UsageError
+
+# options only --model zupt uses: (dest, flag); one that differs from its default was given
+ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("noise_from", "--noise-from"),
+    ("qa", "--qa"),
+    ("qb", "--qb"),
+    ("zupt_window", "--zupt-window"),
+    ("zupt_std", "--zupt-std"),
+    ("zupt_gtol", "--zupt-gtol"),
+    ("zupt_atol", "--zupt-atol"),
+    ("zupt_gyro", "--zupt-gyro"),
+    ("zupt_hold", "--zupt-hold"),
+)
 
 # mode -> "module:function"; the function takes the parsed args, returns an exit code.
 MODES: dict[str, str] = {
@@ -51,9 +65,17 @@ exit codes: 0 success, 1 data or runtime error, 2 usage error.
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one stderr line (interfaces.md), not the
+    whole usage block: ``imu-tui: error: what (imu-tui --help lists the options)``."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The one parser for every mode (options are shared where they make sense)."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="imu-tui",
         description=(
             "Read an IMU over serial, calibrate it, characterise its noise, and estimate "
@@ -320,6 +342,12 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
         raise UsageError(f"--speed must be > 0, got {args.speed}")
     if args.smooth and mode != "batch":
         raise UsageError("--smooth works with --batch only (it needs the whole recording)")
+    if mode == "batch" and args.model != "zupt":
+        # (the TUI keeps them: its filter panel can switch to zupt later)
+        defaults = build_parser()
+        for dest, flag in ZUPT_OPTIONS:
+            if getattr(args, dest) != defaults.get_default(dest):
+                raise UsageError(f"{flag} needs --model zupt (the model is {args.model})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -335,7 +363,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         if args.debug:
             raise
-        parser.print_usage(sys.stderr)
         print(f"imu-tui: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:
