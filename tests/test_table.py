@@ -236,8 +236,13 @@ def test_no_acceleration_column(tmp_path):
 
 
 def test_no_header(tmp_path):
+    # plain numbers are a raw serial log (tests/test_raw_log.py): they need a rate
     path = write(tmp_path / "a.csv", "0,1,2\n1,2,3\n")
-    assert "no header" in error_of(path)
+    msg = error_of(path)
+    assert msg.startswith(f"{path}: no header row and no time column") and "--rate" in msg
+    assert open_table(path, rate_hz=10).read_all().accel_mps2.tolist() == [[0, 1, 2], [1, 2, 3]]
+    path = write(tmp_path / "b.csv", "0,1,2,3,4\n1,2,3,4,5\n")  # no device layout either
+    assert error_of(path, rate_hz=10).startswith(f"{path}:1: no header row")
 
 
 def test_text_cell_names_line_and_column(tmp_path):
@@ -353,14 +358,15 @@ def test_ragged_rows_that_balance_each_other_are_still_caught(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "first",
-    [
-        "A:  16445    -75   1491    G:    296   -415   -340",
-        "!ANG:1.0,2.0,3.0",
-        " 16445 -75 1491 296",
-    ],
+    "first, fmt",
+    [("A:  16445    -75   1491    G:    296   -415   -340", "lsm6"), (" 16445 -75 1491", "csv")],
 )
-def test_raw_serial_logs_get_a_clear_message(tmp_path, first):
+def test_raw_serial_logs_are_read_as_such(tmp_path, first, fmt):
     path = write(tmp_path / "log.txt", first + "\n" + first + "\n")
-    msg = error_of(path)
-    assert msg.startswith(f"{path}:1: looks like a raw serial log")
+    reader = open_table(path, rate_hz=100.0, sensor="minimu9v5")
+    assert reader.columns["raw_log"] and reader.columns["format"] == fmt
+    assert len(reader.read_all()) == 2
+    path = write(tmp_path / "ahrs.txt", "!ANG:1.0,2.0,3.0\n" * 2)
+    assert error_of(path, rate_hz=100.0) == f"{path}: ahrs lines carry no acceleration to " + (
+        "read (no ',AN:...' values)"
+    )

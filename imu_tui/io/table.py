@@ -115,6 +115,22 @@ def sidecar_path(path: str | os.PathLike) -> Path:
     return p.with_name(p.name + ".meta.json")
 
 
+def load_sidecar(path: Path, warnings: list[str]) -> dict[str, Any]:
+    """The sidecar dict of ``path`` (``FILE.meta.json``; for ``FILE.gz`` also the
+    uncompressed name's), or {}; an unreadable one is ignored with a warning."""
+    side = sidecar_path(path)
+    if not side.is_file() and path.suffix == ".gz":
+        side = sidecar_path(path.with_suffix(""))  # rec.csv.gz -> rec.csv.meta.json
+    if not side.is_file():
+        return {}
+    try:
+        data = json.loads(side.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        warnings.append(f"{side}: sidecar ignored ({exc})")
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
 def _open_bytes(path: Path) -> tuple[BinaryIO, BinaryIO]:
     """(stream to read, underlying raw file for progress); DataError if unusable."""
     if not path.exists():
@@ -275,17 +291,7 @@ class TableReader:
 
     # -- opening ------------------------------------------------------------
     def _load_meta(self) -> dict[str, Any]:
-        side = sidecar_path(self.path)
-        if not side.is_file() and self.path.suffix == ".gz":
-            side = sidecar_path(self.path.with_suffix(""))  # rec.csv.gz -> rec.csv.meta.json
-        if not side.is_file():
-            return {}
-        try:
-            data = json.loads(side.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            self.warnings.append(f"{side}: sidecar ignored ({exc})")
-            return {}
-        return data if isinstance(data, dict) else {}
+        return load_sidecar(self.path, self.warnings)
 
     def _read_header(self, stream: _Stream) -> None:
         line = stream.readline(_HEADER_MAX)
@@ -311,16 +317,15 @@ class TableReader:
             )
 
     def _raw_log_hook(self) -> None:
-        """TODO hook (device engineer): a raw serial log — the lines as a board
-        printed them, e.g. ``cat /dev/ttyACM0 > log.txt`` — is to be read through
-        ``imu_tui.io.parsers.LineParser`` with ``--rate`` (no time column) and
-        ``--sensor`` (or the profile of the detected line format), yielding the
-        same TableChunk fields. Until then: a clear message."""
+        """A first line of device shape that ``open_table`` did not hand to the raw
+        log reader (``imu_tui.io.rawlog``): none of the first lines fits a device
+        line format, e.g. 5 or 8 plain numbers per line. Say so, not guess."""
         raise DataError.at(
             self._where,
             1,
-            "looks like a raw serial log (lines as a board prints them); reading those "
-            "is not supported yet: capture with imu-tui --record to get a CSV",
+            "looks like a raw serial log, but no line fits a device line format "
+            "(lsm6 'A: ... G: ...', lsm303, ahrs '!ANG:...', or plain numbers: "
+            "3, 4, 6, 7, 9, 10 or 11+ per line); or add a CSV header row",
         )
 
     def _peek_first_row(self, stream: _Stream) -> int:
@@ -457,24 +462,37 @@ class TableReader:
             self.bytes_read = stream.raw.tell()
             if not data:
                 return
-            values, lines, n_lines = self._parse_block(data, line_no + 1, stream)
+            values, lines, n_lines, error = self._parse_block(data, line_no + 1, stream)
             line_no += n_lines
-            if values.shape[0] == 0:
-                continue
-            yield self._make_chunk(values, lines)
+            if values.shape[0]:
+                good, bad = self._validate(values, lines)
+                if bad is not None:  # NaN/inf or time going backwards: earlier than `error`
+                    values, lines, error = values[:good], lines[:good], bad
+                if values.shape[0]:
+                    # the rows before a bad line are delivered; the error comes next
+                    yield self._make_chunk(values, lines)
+            if error is not None:
+                raise error
 
     def _parse_block(
         self, data: bytes, first_line: int, stream: _Stream
-    ) -> tuple[np.ndarray, np.ndarray, int]:
-        """(values (n, used), file line of each row (n,), lines in the block)."""
+    ) -> tuple[np.ndarray, np.ndarray, int, DataError | None]:
+        """(values (n, used), file line of each row (n,), lines in the block, error).
+
+        ``error`` is the DataError of the first bad line, or None; the rows
+        returned are then those before it.
+        """
         tail = b""
         if not data.endswith(b"\n"):  # only at the end of the file
             cut = data.rfind(b"\n") + 1
             data, tail = data[:cut], data[cut:]
         n_lines = int(np.count_nonzero(np.frombuffer(data, dtype=np.uint8) == 10))
         values = self._fast(data, n_lines)
+        error: DataError | None = None
         if values is None:
-            values, lines = self._slow(data, first_line)
+            values, lines, error = self._slow(data, first_line)
+            if error is not None:
+                return values, lines, n_lines, error
         else:
             lines = np.arange(first_line, first_line + n_lines, dtype=np.int64)
         if tail.strip():
@@ -485,7 +503,7 @@ class TableReader:
                 values = np.vstack([values, row[None, :]])
                 lines = np.append(lines, first_line + n_lines)
             n_lines += 1
-        return values, lines, n_lines
+        return values, lines, n_lines, None
 
     def _fast(self, data: bytes, n_lines: int) -> np.ndarray | None:
         """loadtxt on a block; None when anything looks off (then the slow path).
@@ -556,24 +574,35 @@ class TableReader:
                 ) from None
         return out
 
-    def _slow(self, data: bytes, first_line: int) -> tuple[np.ndarray, np.ndarray]:
+    def _slow(
+        self, data: bytes, first_line: int
+    ) -> tuple[np.ndarray, np.ndarray, DataError | None]:
+        """Per-line parse of a block: (rows before the first bad line, their
+        file lines, the DataError of the bad line or None)."""
         rows: list[np.ndarray] = []
         lines: list[int] = []
+        error: DataError | None = None
         for i, raw in enumerate(data.split(b"\n")[:-1]):
             line_no = first_line + i
-            if b"\x00" in raw:
-                raise DataError.at(self._where, line_no, "binary data (NUL bytes) in a CSV")
             try:
-                text = raw.decode("utf-8")
-            except UnicodeDecodeError:
-                raise DataError.at(self._where, line_no, "binary data (not UTF-8 text)") from None
-            if not text.strip():
-                continue  # blank lines are skipped
-            rows.append(self._parse_line(text.rstrip("\r"), line_no))
+                if b"\x00" in raw:
+                    raise DataError.at(self._where, line_no, "binary data (NUL bytes) in a CSV")
+                try:
+                    text = raw.decode("utf-8")
+                except UnicodeDecodeError:
+                    raise DataError.at(
+                        self._where, line_no, "binary data (not UTF-8 text)"
+                    ) from None
+                if not text.strip():
+                    continue  # blank lines are skipped
+                rows.append(self._parse_line(text.rstrip("\r"), line_no))
+            except DataError as exc:
+                error = exc
+                break
             lines.append(line_no)
         if not rows:
-            return np.empty((0, len(self._cols))), np.empty(0, dtype=np.int64)
-        return np.vstack(rows), np.asarray(lines, dtype=np.int64)
+            return np.empty((0, len(self._cols))), np.empty(0, dtype=np.int64), error
+        return np.vstack(rows), np.asarray(lines, dtype=np.int64), error
 
     def _tail_row(self, tail: bytes, line_no: int) -> np.ndarray | None:
         """The last line (no newline): kept when it parses, else dropped with a warning."""
@@ -590,24 +619,47 @@ class TableReader:
             f"{self._where}:{line_no}: last line is cut short (no newline); dropped"
         )
 
-    def _check_finite(self, values: np.ndarray, lines: np.ndarray) -> None:
+    def _validate(self, values: np.ndarray, lines: np.ndarray) -> tuple[int, DataError | None]:
+        """(number of leading good rows, DataError of the first bad row or None).
+
+        Bad: NaN/inf in a column that does not allow NaN, time not strictly
+        increasing (also across chunks). Only the first bad row is named.
+        """
+        n = values.shape[0]
+        first, error = n, None
         bad = ~np.isfinite(values)
-        if not bad.any():
-            return
-        for j, col in enumerate(self._cols):
-            if col.allow_nan:
-                bad[:, j] &= ~np.isnan(values[:, j])
-        if not bad.any():
-            return
-        i, j = np.argwhere(bad)[0]
-        raise DataError.at(
-            self._where,
-            int(lines[i]),
-            f"{self._cols[j].name} is {float(values[i, j])}: NaN and inf are not accepted",
-        )
+        if bad.any():
+            for j, col in enumerate(self._cols):
+                if col.allow_nan:
+                    bad[:, j] &= ~np.isnan(values[:, j])
+            if bad.any():
+                i, j = np.argwhere(bad)[0]
+                first = int(i)
+                error = DataError.at(
+                    self._where,
+                    int(lines[i]),
+                    f"{self._cols[j].name} is {float(values[i, j])}: NaN and inf are not accepted",
+                )
+        tcol = next((j for j, c in enumerate(self._cols) if c.kind == "time"), None)
+        if tcol is not None and first > 0:
+            col = self._cols[tcol]
+            t = values[:first, tcol] * col.scale
+            prev = np.concatenate([[-np.inf if self._t_last is None else self._t_last], t[:-1]])
+            back = np.flatnonzero(t <= prev)
+            if back.size:
+                i = int(back[0])
+                what = "repeats" if t[i] == prev[i] else "goes backwards"
+                name = self.columns["time"]
+                first = i
+                error = DataError.at(
+                    self._where,
+                    int(lines[i]),
+                    f"time {what}: {name}={t[i]:.9g} after {prev[i]:.9g} (must increase)",
+                )
+        return first, error
 
     def _make_chunk(self, values: np.ndarray, lines: np.ndarray) -> TableChunk:
-        self._check_finite(values, lines)
+        """Rows already checked by ``_validate`` -> a TableChunk in SI units."""
         n = values.shape[0]
         nan3 = lambda: np.full((n, 3), np.nan)  # noqa: E731
         out: dict[str, np.ndarray | None] = {
@@ -648,7 +700,7 @@ class TableReader:
             assert self.rate_hz is not None
             t = np.arange(self.rows, self.rows + n) / self.rate_hz
         else:
-            self._check_time(t, lines)
+            self._t_last = float(t[-1])
         self.rows += n
         return TableChunk(
             t_s=t,
@@ -663,20 +715,6 @@ class TableReader:
             lines=lines,
         )
 
-    def _check_time(self, t: np.ndarray, lines: np.ndarray) -> None:
-        prev = np.concatenate([[-np.inf if self._t_last is None else self._t_last], t[:-1]])
-        bad = np.flatnonzero(t <= prev)
-        if bad.size:
-            i = int(bad[0])
-            what = "repeats" if t[i] == prev[i] else "goes backwards"
-            name = self.columns["time"]
-            raise DataError.at(
-                self._where,
-                int(lines[i]),
-                f"time {what}: {name}={t[i]:.9g} after {prev[i]:.9g} (must increase)",
-            )
-        self._t_last = float(t[-1])
-
 
 def open_table(
     path: str | os.PathLike,
@@ -685,10 +723,15 @@ def open_table(
     chunk_rows: int = 65536,
     extras: bool = False,
 ) -> TableReader:
-    """Open a CSV table for chunked reading; DataError ``file:line: what`` on bad input.
+    """Open a CSV table (or a raw serial log) for chunked reading; DataError
+    ``file:line: what`` on bad input.
+
+    A file of device lines (``A: … G: …``, ``!ANG:…``, plain numbers without a
+    header, ...) is read by ``imu_tui.io.rawlog.RawLogReader`` (same chunks,
+    ``rate_hz`` for the time, ``sensor`` or the line format's profile).
 
     Args:
-        path: the CSV (optionally gzip-compressed).
+        path: the CSV or log (optionally gzip-compressed).
         rate_hz: sample rate, Hz, for files without a time column.
         sensor: profile spec (``"minimu9v5"``) or profile for ``*_raw`` columns;
             default: the sidecar's ``sensor``.
@@ -697,4 +740,12 @@ def open_table(
             columns (``chunk.seq``, ``chunk.accel_raw``, ``chunk.gyro_raw``); off by
             default because the pipeline needs neither and parsing them costs time.
     """
+    from imu_tui.io.rawlog import RawLogReader, is_raw_log  # imports this module
+
+    if rate_hz is not None and not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+    if chunk_rows < 1:
+        raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+    if is_raw_log(path):
+        return RawLogReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows)  # type: ignore[return-value]
     return TableReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows, extras=extras)

@@ -1,0 +1,368 @@
+"""Reading a raw serial log -- the lines as a board printed them -- in chunks.
+
+A log captured with ``cat /dev/ttyACM0 > log.txt`` (or any file of device
+lines) is read through the same :class:`~imu_tui.io.framing.LineFramer` and
+:class:`~imu_tui.io.parsers.LineParser` as the serial source, so every line
+format of interfaces.md is accepted: ``lsm6`` ``A: … G: …``, ``lsm303``
+``A: … M: …``, ``ahrs`` ``!ANG:…,AN:…``, plain numbers (``csv``) and Serial
+Plotter pairs. ``open_table`` hands such a file to :class:`RawLogReader`;
+iterating it yields the same :class:`~imu_tui.io.table.TableChunk` fields as a
+CSV.
+
+Rules:
+
+- **format**: detected on the first data line, then held (a line of another
+  shape is malformed). Lines without accelerometer values (``l3g``, ``ahrs``
+  without ``,AN:…``) are refused: no acceleration to read.
+- **profile**: ``sensor`` (``--sensor``), else the detected format's default
+  (``lsm6`` -> minimu9v5, ``lsm303`` -> minimu9v2, ``ahrs`` -> minimu9-ahrs,
+  plain numbers and plotter pairs -> ``si``, i.e. m/s^2 and rad/s). Plain
+  integers whose acceleration is far beyond any real one (median |a| > 100,
+  i.e. > 10 g read as m/s^2) are raw counts: without ``--sensor`` that is a
+  DataError asking for it, not a silent guess.
+- **time**: from ``rate_hz`` (``--rate``): t_k = k / rate_hz, k counting the
+  data lines from 0 (malformed lines and device messages take no time slot).
+  Plain-number lines with a leading time column (4, 7 or 10 numbers:
+  ``t,ax,ay,az[,gx,gy,gz[,mx,my,mz]]``) carry their own time instead: seconds
+  when the first data line's time is written with a decimal point or exponent
+  (``0.010``), **milliseconds** when it is an integer (``10``, as Arduino's
+  ``millis()`` prints); a line whose time does not increase is malformed.
+  Eleven or more numbers are read as a, g, m and the rest ignored (with a
+  warning): the pololu-sensors layout ``ax ay az gx gy gz mx my mz t_ms t_ms``,
+  so such a log needs ``--rate``.
+- **bad lines**: device messages (banners, ``Failed to …``) are skipped and
+  counted; malformed lines (garbage, cut or overlong lines, another format)
+  are skipped and counted; both are reported in ``reader.warnings`` with the
+  first one's line number. Neither is fatal; a file without a single data line
+  is a DataError ``file: what``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imu_tui.errors import DataError, UsageError
+from imu_tui.io.framing import LineFramer
+from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, parse_line
+from imu_tui.io.profiles import SensorProfile, get_profile
+from imu_tui.io.table import _HEADER_MAX, TableChunk, _Stream, load_sidecar
+
+SNIFF_LINES = 200  # non-blank lines looked at to tell a raw log from a CSV
+COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
+_INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
+_KNOWN_HEADER = re.compile(
+    r"^(t_s|time|t|time_s|t_ms|time_ms|seq|[ag][xyz]_(mps2|g|raw|radps|dps)|"
+    r"[av][xyz]_true_mps2?)$"
+)
+
+
+def _header_cells(text: str) -> list[str]:
+    sep = "," if "," in text else "\t" if "\t" in text else ";" if ";" in text else ","
+    return [c.strip().strip('"').strip("'").strip().lower() for c in text.split(sep)]
+
+
+def is_raw_log(path: str | os.PathLike) -> bool:
+    """True when ``path`` holds device lines rather than a CSV with a header.
+
+    A raw log: the first non-blank line names no column of a recording (t_s,
+    ax_mps2, ...) and either one of the first ``SNIFF_LINES`` non-blank lines is
+    a device data line, or the first line is a device message without
+    separators (a banner, ``Failed to detect…``). Anything else is left to the
+    CSV reader and its messages. DataError only for a missing or unreadable file.
+    """
+    stream = _Stream(Path(path), [])
+    try:
+        first: bytes | None = None
+        seen = 0
+        while seen < SNIFF_LINES:
+            line = stream.readline(_HEADER_MAX)
+            if not line:
+                break
+            if not line.strip():
+                continue
+            seen += 1
+            line = line.rstrip(b"\r\n")
+            if first is None:
+                first = line
+                text = line.decode("utf-8", errors="replace").lstrip("\ufeff").strip()
+                if any(_KNOWN_HEADER.match(c) for c in _header_cells(text)):
+                    return False
+            if parse_line(line).kind == "data":
+                return True
+        if first is None:
+            return False
+        p = parse_line(first)
+        text = first.decode("utf-8", errors="replace")
+        return p.kind == "message" and not any(s in text for s in ",;\t")
+    finally:
+        stream.close()
+
+
+class RawLogReader:
+    """A raw serial log opened for chunked reading (see the module docstring).
+
+    Attributes:
+        path: the file.
+        fmt: the detected line format (``"lsm6"``, ``"csv"``, ...).
+        columns: what was found, e.g. ``{"time": None, "accel": "raw", "gyro":
+            "raw", "truth": False, "raw": True, "format": "lsm6", "raw_log": True}``
+            (``"time"``: None with a rate, else ``"t_s"`` / ``"t_ms"``, the unit
+            assumed for the lines' leading time column); ``accel``/``gyro`` are
+            ``"mps2"``/``"radps"`` with the ``si`` profile.
+        meta: the sidecar dict (``FILE.meta.json``), or {}.
+        rate_hz: the given rate (used only without a time column).
+        sensor: the sensor profile used.
+        warnings: messages about the file (skipped lines, ignored options).
+        rows: data rows read so far; ``malformed``, ``messages``: lines skipped
+            by the last iteration.
+        bytes_total: size of the file on disk; ``bytes_read``: position in it.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        rate_hz: float | None = None,
+        sensor: str | SensorProfile | None = None,
+        chunk_rows: int = 65536,
+    ):
+        self.path = Path(path)
+        self._where = str(path)
+        if rate_hz is not None and not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+        if chunk_rows < 1:
+            raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+        self.rate_hz = rate_hz
+        self.chunk_rows = int(chunk_rows)
+        self.warnings: list[str] = []
+        self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
+        self.rows = 0
+        self.malformed = 0
+        self.messages = 0
+        self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
+        self.bytes_read = 0
+        self._sensor_arg = sensor
+        self._counts_checked = sensor is not None
+        self._open()
+
+    # -- opening ------------------------------------------------------------
+    def _open(self) -> None:
+        """Find the first data line: format, time column, profile (or DataError)."""
+        framer, parser = LineFramer(), LineParser()
+        stream = _Stream(self.path, self.warnings)
+        first = None
+        lines = 0
+        try:
+            while first is None:
+                raw = stream.readline(_HEADER_MAX)
+                if not raw:
+                    break
+                lines += 1
+                for line in framer.feed(raw if raw.endswith(b"\n") else raw + b"\n"):
+                    p = parser.parse(line)
+                    if p.kind == "data":
+                        first = p
+                        self._first_len = len(raw)
+        finally:
+            stream.close()
+        if first is None:
+            c = parser.counts
+            raise DataError.at(
+                self._where,
+                None,
+                f"no data line in a raw serial log ({lines} lines: {c['message']} device "
+                f"message(s), {c['error'] + framer.errors} malformed)",
+            )
+        self.fmt = parser.fmt
+        assert self.fmt is not None
+        self.n_values = parser.n_values
+        if first.accel is None:  # l3g (gyro only), ahrs without ",AN:..."
+            raise DataError.at(
+                self._where,
+                None,
+                f"{self.fmt} lines carry no acceleration to read"
+                + (" (no ',AN:...' values)" if self.fmt == "ahrs" else " (gyro only)"),
+            )
+        self.sensor = self._profile(self._sensor_arg)
+        self._time_scale: float | None = None  # time divisor: 1000 for ms, 1 for s
+        if first.time is not None:
+            is_int = _INT_TEXT.match(first.text) is not None
+            self._time_scale = 1000.0 if is_int else 1.0  # divisor
+            if self.rate_hz is not None:
+                self.warnings.append(
+                    f"{self._where}: --rate ignored, the lines carry a time column"
+                )
+        elif self.rate_hz is None and self.fmt == "csv":
+            raise DataError.at(
+                self._where,
+                None,
+                f"no header row and no time column: plain numbers ({self.n_values} per line) "
+                "are read as a raw serial log and need --rate HZ (or add a CSV header row, "
+                "e.g. t_s,ax_mps2,ay_mps2,az_mps2)",
+            )
+        elif self.rate_hz is None:
+            raise DataError.at(
+                self._where,
+                None,
+                f"raw serial log of {self.fmt} lines without a time column: give --rate HZ",
+            )
+        if self.n_values is not None and self.n_values >= 11:
+            self.warnings.append(
+                f"{self._where}: {self.n_values} numbers per line read as ax ay az gx gy gz "
+                f"mx my mz; columns 10-{self.n_values} ignored (time from --rate)"
+            )
+        si = self.sensor.raw_is_float
+        self.columns: dict[str, Any] = {
+            "time": None if self._time_scale is None else ("t_ms" if is_int else "t_s"),
+            "accel": "mps2" if si else "raw",
+            "gyro": "radps" if si else "raw",
+            "truth": False,
+            "raw": not si,
+            "format": self.fmt,
+            "raw_log": True,
+        }
+
+    def _profile(self, sensor: str | SensorProfile | None) -> SensorProfile:
+        if isinstance(sensor, SensorProfile):
+            return sensor
+        if sensor:
+            try:
+                return get_profile(sensor)
+            except ValueError as exc:
+                raise UsageError(f"--sensor: {exc}") from None
+        return get_profile(DEFAULT_PROFILE[self.fmt])
+
+    # -- reading ------------------------------------------------------------
+    def __iter__(self) -> Iterator[TableChunk]:
+        """Chunks from the start of the file (each iteration reads the file anew)."""
+        self.rows = self.malformed = self.messages = 0
+        self._bad: tuple[int, str] | None = None
+        self._msg: tuple[int, str] | None = None
+        self._t_last: float | None = None
+        framer, parser = LineFramer(), LineParser(self.fmt)
+        parser.n_values = self.n_values
+        stream = _Stream(self.path, self.warnings)
+        block_bytes = self.chunk_rows * max(self._first_len, 8)
+        line_no = 0
+        try:
+            while True:
+                data = stream.block(block_bytes)
+                self.bytes_read = stream.raw.tell()
+                if not data:
+                    break
+                rows = self._parse_block(data, line_no + 1, framer, parser)
+                line_no += data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
+                if rows:
+                    yield self._make_chunk(rows)
+        finally:
+            stream.close()
+        self._report()
+
+    def read_all(self) -> TableChunk:
+        """Every row as one chunk (for small files and tests)."""
+        from imu_tui.io.table import TableReader
+
+        return TableReader.read_all(self)  # type: ignore[arg-type]
+
+    def _skip(self, line_no: int, what: str) -> None:
+        self.malformed += 1
+        if self._bad is None:
+            self._bad = (line_no, what)
+
+    def _parse_block(
+        self, data: bytes, first_line: int, framer: LineFramer, parser: LineParser
+    ) -> list[tuple[int, tuple, tuple, float | None]]:
+        """Data rows of a block of whole lines: (file line, accel, gyro, time)."""
+        nan3 = (math.nan, math.nan, math.nan)
+        rows: list[tuple[int, tuple, tuple, float | None]] = []
+        pieces = data.split(b"\n")
+        if pieces[-1] == b"":
+            pieces.pop()
+        scale = self._time_scale
+        for i, raw in enumerate(pieces):
+            line_no = first_line + i
+            errors = framer.errors
+            lines = framer.feed(raw + b"\n")
+            if not lines:
+                if framer.errors != errors:
+                    self._skip(line_no, f"line longer than {framer.max_line} bytes")
+                continue  # blank
+            p = parser.parse(lines[0])
+            if p.kind == "data":
+                t = None
+                if scale is not None:
+                    t = p.time / scale  # type: ignore[operator]
+                    if self._t_last is not None and not t > self._t_last:
+                        self._skip(line_no, f"time does not increase: {p.text[:60]!r}")
+                        continue
+                    self._t_last = t
+                rows.append((line_no, p.accel or nan3, p.gyro or nan3, t))
+            elif p.kind == "message":
+                self.messages += 1
+                if self._msg is None:
+                    self._msg = (line_no, p.text[:60])
+            else:
+                self._skip(line_no, p.text)
+        return rows
+
+    def _make_chunk(self, rows: list[tuple[int, tuple, tuple, float | None]]) -> TableChunk:
+        n = len(rows)
+        lines = np.fromiter((r[0] for r in rows), dtype=np.int64, count=n)
+        accel_raw = np.array([r[1] for r in rows], dtype=np.float64).reshape(n, 3)
+        gyro_raw = np.array([r[2] for r in rows], dtype=np.float64).reshape(n, 3)
+        if not self._counts_checked:
+            self._check_counts(accel_raw, int(lines[0]))
+        if self._time_scale is None:
+            assert self.rate_hz is not None
+            t = np.arange(self.rows, self.rows + n) / self.rate_hz
+        else:
+            t = np.fromiter((r[3] for r in rows), dtype=np.float64, count=n)
+        self.rows += n
+        return TableChunk(
+            t_s=t,
+            accel_mps2=self.sensor.accel_to_si(accel_raw),
+            gyro_radps=self.sensor.gyro_to_si(gyro_raw),
+            accel_raw=accel_raw,
+            gyro_raw=gyro_raw,
+            seq=None,
+            vel_true_mps=None,
+            accel_true_mps2=None,
+            first_line=int(lines[0]),
+            lines=lines,
+        )
+
+    def _check_counts(self, accel: np.ndarray, line_no: int) -> None:
+        """Plain numbers read as m/s^2 (no --sensor) must not be raw counts."""
+        self._counts_checked = True
+        if not self.sensor.raw_is_float:
+            return
+        finite = accel[np.isfinite(accel).all(axis=1)]
+        if finite.size == 0 or not np.array_equal(finite, np.round(finite)):
+            return
+        norm = float(np.median(np.linalg.norm(finite, axis=1)))
+        if norm > COUNTS_MPS2:
+            raise DataError.at(
+                self._where,
+                line_no,
+                f"integers with median |a| = {norm:.0f} read as m/s^2: these look like raw "
+                "counts; give --sensor PROFILE (e.g. minimu9v5) to convert them",
+            )
+
+    def _report(self) -> None:
+        """Warnings for the lines skipped by the iteration just finished."""
+        if self.malformed and self._bad is not None:
+            line, what = self._bad
+            self.warnings.append(
+                f"{self._where}:{line}: {self.malformed} malformed line(s) skipped (first: {what})"
+            )
+        if self.messages and self._msg is not None:
+            line, text = self._msg
+            self.warnings.append(
+                f"{self._where}:{line}: {self.messages} device message(s) skipped (first: {text!r})"
+            )
