@@ -235,6 +235,11 @@ def test_no_acceleration_column(tmp_path):
     assert msg.startswith(f"{path}:1: no acceleration column")
 
 
+def test_another_tools_header_is_not_taken_for_a_raw_log(tmp_path):
+    path = write(tmp_path / "a.csv", "Time,AccX,AccY,AccZ\n0.01,0.1,0.2,9.8\n0.02,0.1,0.2,9.8\n")
+    assert error_of(path).startswith(f"{path}:1: no acceleration column")
+
+
 def test_no_header(tmp_path):
     # plain numbers are a raw serial log (tests/test_raw_log.py): they need a rate
     path = write(tmp_path / "a.csv", "0,1,2\n1,2,3\n")

@@ -56,6 +56,7 @@ from imu_tui.io.table import _HEADER_MAX, TableChunk, _Stream, load_sidecar
 
 SNIFF_LINES = 200  # non-blank lines looked at to tell a raw log from a CSV
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
+_RE_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
 _KNOWN_HEADER = re.compile(
     r"^(t_s|time|t|time_s|t_ms|time_ms|seq|[ag][xyz]_(mps2|g|raw|radps|dps)|"
@@ -68,14 +69,25 @@ def _header_cells(text: str) -> list[str]:
     return [c.strip().strip('"').strip("'").strip().lower() for c in text.split(sep)]
 
 
+def _csv_header(text: str, cells: list[str]) -> bool:
+    """A separated line of names (``Time,AccX,AccY``), not a device line."""
+    if len(cells) < 2 or not any(sep in text for sep in ",;\t"):
+        return False
+    if parse_line(text).kind == "data":
+        return False
+    return all(c and _RE_NUMBER.fullmatch(c) is None for c in cells)
+
+
 def is_raw_log(path: str | os.PathLike) -> bool:
     """True when ``path`` holds device lines rather than a CSV with a header.
 
     A raw log: the first non-blank line names no column of a recording (t_s,
-    ax_mps2, ...) and either one of the first ``SNIFF_LINES`` non-blank lines is
-    a device data line, or the first line is a device message without
-    separators (a banner, ``Failed to detect…``). Anything else is left to the
-    CSV reader and its messages. DataError only for a missing or unreadable file.
+    ax_mps2, ...) and is no separated row of names (another tool's header, left
+    to the CSV reader's "no acceleration column" message), and either one of
+    the first ``SNIFF_LINES`` non-blank lines is a device data line, or the
+    first line is a device message without separators (a banner, ``Failed
+    to detect…``). Anything else is left to the CSV reader and its messages.
+    DataError only for a missing or unreadable file.
     """
     stream = _Stream(Path(path), [])
     try:
@@ -92,8 +104,11 @@ def is_raw_log(path: str | os.PathLike) -> bool:
             if first is None:
                 first = line
                 text = line.decode("utf-8", errors="replace").lstrip("\ufeff").strip()
-                if any(_KNOWN_HEADER.match(c) for c in _header_cells(text)):
+                cells = _header_cells(text)
+                if any(_KNOWN_HEADER.match(c) for c in cells):
                     return False
+                if _csv_header(text, cells):
+                    return False  # another tool's header: the CSV reader names what is missing
             if parse_line(line).kind == "data":
                 return True
         if first is None:
