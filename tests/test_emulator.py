@@ -5,12 +5,19 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
 import pytest
 
-from imu_tui.io.emulator import BackgroundEmulator, Emulator, LineFormatter, corrupt
+from imu_tui.io.emulator import (
+    BackgroundEmulator,
+    Emulator,
+    LineFormatter,
+    corrupt,
+    serve_client,
+)
 from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import LineParser
 from imu_tui.io.profiles import STANDARD_GRAVITY
@@ -232,6 +239,76 @@ def test_background_emulator_in_process_is_exact():
     )
     np.testing.assert_array_equal(got["accel_raw"], ref.accel_raw)
     assert emu.stats.clients == 1 and emu.stats.sent >= 200
+
+
+def test_serve_client_streams_the_exact_lines_on_a_connected_socket():
+    emu = Emulator("lsm6", 500.0, "bench", seed=8)
+    ours, theirs = socket.socketpair()
+    got = bytearray()
+    reader_done = threading.Event()
+
+    def read() -> None:
+        while True:
+            data = theirs.recv(65536)
+            if not data:
+                break
+            got.extend(data)
+        reader_done.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    why = serve_client(emu, ours, until=time.monotonic() + 0.6, boot_s=0.0)
+    assert reader_done.wait(20) and why == "until"
+    assert ours.fileno() == -1  # closed by serve_client: the reader saw the end
+    theirs.close()
+    n = got.count(b"\n")
+    assert n == emu.stats.sent and n > 50
+    ref = LineFormatter("lsm6", 500.0, seed=8).lines(sim_stream("lsm6", n, 500.0, seed=8))
+    assert bytes(got) == b"".join(ref)
+
+
+def test_serve_client_reports_a_peer_that_hung_up():
+    emu = Emulator("lsm6", 200.0, "static", seed=1)
+    ours, theirs = socket.socketpair()
+    theirs.close()
+    assert serve_client(emu, ours, until=time.monotonic() + 20, boot_s=0.0) == "peer"
+
+
+def test_background_emulator_unplug_and_replug_on_the_same_port_continues_the_stream():
+    emu = Emulator("lsm6", 300.0, "static", seed=4)
+    bg = BackgroundEmulator(emu)
+    url = bg.start()
+    port = bg.port
+    got = []
+    try:
+        for _ in range(2):
+            src = SerialSource(url)
+            try:
+                src.start()
+                got.append(collect(src, 100)["accel_raw"])
+            finally:
+                src.stop()
+            bg.stop()  # unplugged: nobody listens on the port
+            with pytest.raises(OSError):
+                socket.create_connection(("127.0.0.1", port), timeout=5).close()
+            assert not bg.running
+            assert bg.start() == url and bg.port == port  # plugged back in
+    finally:
+        bg.stop()
+    assert emu.stats.clients == 2 and all(len(g) >= 100 for g in got)
+    # the second client's lines continue the first's stream (some lines may
+    # have been sent but not read before the unplug): each is a run of the
+    # simulator's stream, the second starting after the first
+    total = emu.stats.produced
+    ref = Simulator("static", 300.0, 4, sensor=SensorModel(profile="minimu9v5")).next(total)
+    a = ref.accel_raw
+    np.testing.assert_array_equal(got[0], a[: len(got[0])])
+    starts = [
+        i
+        for i in range(len(got[0]), total - len(got[1]) + 1)
+        if np.array_equal(a[i : i + len(got[1])], got[1])
+    ]
+    assert starts, "the replugged stream is not a continuation"
 
 
 def test_listen_on_a_taken_port_is_exit_1():

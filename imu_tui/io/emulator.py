@@ -325,6 +325,40 @@ def listen_socket(host: str = "127.0.0.1", port: int = 0) -> tuple[socket.socket
     return server, f"socket://{host}:{port}"
 
 
+def serve_client(
+    emu: Emulator, client: socket.socket, until: float | None = None, boot_s: float = BOOT_S
+) -> str:
+    """Stream ``emu`` to one connected stream socket (TCP, or a socketpair), then close it.
+
+    The first line comes ``boot_s`` s after the call (a board resets when its
+    port opens, and pyserial's ``socket://`` open discards what already
+    arrived); lines still queued when it ends count as dropped.
+
+    Args:
+        emu: the emulator (its stream continues where the last client left it).
+        client: a connected stream socket (e.g. from ``accept``); closed on return.
+        until: monotonic time to stop at, s, or None for no limit.
+        boot_s: delay before the first line, s.
+
+    Returns:
+        Why it ended: ``"until"``, ``"stop"`` (``emu.stopping``) or ``"peer"``
+        (the client hung up or the link failed).
+    """
+    if client.family in (socket.AF_INET, socket.AF_INET6):
+        try:
+            client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError:  # reset already: serve finds out at the first write
+            pass
+    link = _Link(client.fileno(), client)
+    try:
+        return emu.serve(link, until, boot_s=boot_s)
+    except OSError:
+        return "peer"
+    finally:
+        emu.stats.dropped += link.pending_lines  # never reached that client
+        client.close()
+
+
 def serve_tcp(
     emu: Emulator,
     server: socket.socket,
@@ -340,8 +374,10 @@ def serve_tcp(
             ready, _, _ = select.select([server], [], [], 0.05)
             if not ready:
                 continue
-            client, peer = server.accept()
-            client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            try:
+                client, peer = server.accept()
+            except OSError:  # the client gave up between select and accept
+                continue
             emu.stats.clients += 1
             say(f"client {peer[0]}:{peer[1]} connected")
             if drop_after is not None and emu.stats.clients == 1:
@@ -349,46 +385,70 @@ def serve_tcp(
             until = deadline
             if drop_at is not None and (until is None or drop_at < until):
                 until = drop_at
-            link = _Link(client.fileno(), client)
-            # pyserial's socket:// open discards what already arrived: start after it
-            why = emu.serve(link, until, boot_s=BOOT_S)
+            why = serve_client(emu, client, until)
             if why == "until" and drop_at is not None and time.monotonic() >= drop_at:
                 say(f"dropping the link after {drop_after:g} s (--drop-after)")
                 drop_at = None
             elif why == "peer":
                 say(f"client {peer[0]}:{peer[1]} left")
-            emu.stats.dropped += link.pending_lines  # never reached that client
-            client.close()
     finally:
         server.close()
 
 
 class BackgroundEmulator:
     """An emulator on a local TCP port, served by a thread of this process
-    (for the TUI's ``--demo``: the simulated board read through the real serial path).
+    (for the TUI's ``--demo`` and the tests: the simulated board read through the
+    real serial path, one client at a time).
 
-    ``url = BackgroundEmulator(Emulator(...)).start()``; ``stop()`` ends it.
+    ``url = BackgroundEmulator(Emulator(...)).start()``; ``stop()`` is an unplug
+    (the client and the listener close); ``start()`` again listens on the same
+    port (a re-plug) and the stream continues where it left off.
+
+    Args:
+        emu: the emulator to serve.
+        host: address to listen on.
+        port: TCP port (0: a free one, kept for every later ``start``).
+
+    Raises:
+        OSError: the port cannot be listened on (the message names it).
     """
 
     def __init__(self, emu: Emulator, host: str = "127.0.0.1", port: int = 0) -> None:
         self.emu = emu
+        self.host = host
+        self._server: socket.socket | None
         self._server, self.url = listen_socket(host, port)
-        self._thread = threading.Thread(
-            target=serve_tcp, args=(emu, self._server), name="emulator", daemon=True
-        )
+        self.port: int = self._server.getsockname()[1]
+        self._thread: threading.Thread | None = None
+
+    @property
+    def running(self) -> bool:
+        """The serving thread is alive."""
+        return self._thread is not None and self._thread.is_alive()
 
     def start(self) -> str:
-        """Start serving; returns the ``socket://`` URL."""
+        """Start serving (listen again on the same port after a stop); returns the URL."""
+        if self.running:
+            return self.url
+        if self._server is None:
+            self._server, self.url = listen_socket(self.host, self.port)
+        self.emu.stopping = False
+        server, self._server = self._server, None  # serve_tcp closes it when it ends
+        self._thread = threading.Thread(
+            target=serve_tcp, args=(self.emu, server), name="emulator", daemon=True
+        )
         self._thread.start()
         return self.url
 
     def stop(self) -> None:
-        """Stop serving and close the port."""
+        """Stop serving and close the client and the port (an unplug)."""
         self.emu.stopping = True
-        if self._thread.is_alive():
+        if self._thread is not None:
             self._thread.join(timeout=5.0)
-        else:
+            self._thread = None
+        if self._server is not None:  # listening but never started
             self._server.close()
+            self._server = None
 
 
 def _serve_tcp(emu: Emulator, args: argparse.Namespace, deadline: float | None) -> None:
@@ -459,5 +519,6 @@ __all__ = [
     "corrupt",
     "listen_socket",
     "run",
+    "serve_client",
     "serve_tcp",
 ]

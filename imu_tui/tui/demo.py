@@ -11,16 +11,14 @@ continues where it left off.
 
 from __future__ import annotations
 
-import select
-import socket
-import threading
 from typing import Any
 
-from imu_tui.io import emulator as _emu
+from imu_tui.io.emulator import BackgroundEmulator, Emulator
 
 
 class EmulatorServer:
-    """An Emulator behind a TCP listener in a thread (one client at a time).
+    """An Emulator behind a TCP listener in a thread (one client at a time), served
+    by the emulator's public :class:`~imu_tui.io.emulator.BackgroundEmulator`.
 
     Args:
         scenario: simulator scenario (``bench``, ``six-position``, ...).
@@ -29,7 +27,7 @@ class EmulatorServer:
         fmt: line format (``lsm6``, ``lsm303``, ``ahrs``, ``csv``, ...).
         garbage: fraction of lines replaced by garbage (1.0 looks like a wrong baud rate).
         simulator: a Simulator to use instead of the default one (e.g. faster motion).
-        port: TCP port (0: a free one, chosen at the first start).
+        port: TCP port (0: a free one, kept for every later start).
     """
 
     def __init__(
@@ -42,13 +40,10 @@ class EmulatorServer:
         simulator: Any = None,
         port: int = 0,
     ):
-        self.emulator = _emu.Emulator(fmt, rate_hz, scenario, seed, garbage=garbage)
+        self.emulator = Emulator(fmt, rate_hz, scenario, seed, garbage=garbage)
         if simulator is not None:
             self.emulator.sim = simulator
-        self.port = port
-        self._listener: socket.socket | None = None
-        self._thread: threading.Thread | None = None
-        self._client: socket.socket | None = None
+        self._bg = BackgroundEmulator(self.emulator, "127.0.0.1", port)
 
     @property
     def sim(self) -> Any:
@@ -56,8 +51,12 @@ class EmulatorServer:
         return self.emulator.sim
 
     @property
+    def port(self) -> int:
+        return self._bg.port
+
+    @property
     def url(self) -> str:
-        return f"socket://127.0.0.1:{self.port}"
+        return self._bg.url
 
     @property
     def sent(self) -> int:
@@ -66,48 +65,12 @@ class EmulatorServer:
 
     def start(self) -> EmulatorServer:
         """Listen (OSError if the port is taken) and serve in a thread."""
-        srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        srv.bind(("127.0.0.1", self.port))
-        srv.listen(1)
-        self.port = srv.getsockname()[1]
-        self._listener = srv
-        self.emulator.stopping = False
-        self._thread = threading.Thread(target=self._serve, name="imu-tui-emulator", daemon=True)
-        self._thread.start()
+        self._bg.start()
         return self
 
     def stop(self) -> None:
         """Unplug: stop serving, close the client and the listener."""
-        self.emulator.stopping = True
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
-        if self._listener is not None:
-            self._listener.close()
-            self._listener = None
-
-    def _serve(self) -> None:
-        srv = self._listener
-        assert srv is not None
-        while not self.emulator.stopping:
-            ready, _, _ = select.select([srv], [], [], 0.05)
-            if not ready:
-                continue
-            try:
-                client, _ = srv.accept()
-            except OSError:
-                return
-            client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._client = client
-            try:
-                link = _emu._Link(client.fileno(), client)
-                self.emulator.serve(link, None, boot_s=_emu.BOOT_S)
-            except OSError:
-                pass
-            finally:
-                client.close()
-                self._client = None
+        self._bg.stop()
 
 
 def start_emulator(
