@@ -421,3 +421,44 @@ async def test_custom_model_error_shows_in_the_filter_panel(tmp_path):
         assert app.query_one("#model-error").value == "custom"
         await pilot.press("e")  # the presets cycle from there: none first
         assert app.settings.error == "none" and app.engine._pipe.config.model.error.phi == 1.0
+
+
+async def test_zupt_indicator_turns_still_during_a_stop_of_the_bench_stream(tmp_path):
+    from imu_tui.simulation import Motion
+    from imu_tui.tui.zuptview import MOVING_MARK, STILL_MARK
+
+    # short rest, short strokes, 2.5-3 s stops: moving and still within seconds
+    motion = Motion(rest_s=1.0, stop_s=(2.5, 3.0), stroke_speed_mps=(0.3, 0.4))
+    sim = Simulator("bench", 100.0, 3, motion=motion)
+    srv = EmulatorServer(rate_hz=100.0, seed=3, simulator=sim).start()
+    try:
+        args = _args("--port", srv.url, "--model", "zupt", "--filter", "kf,afkf1")
+        app = ImuApp(args, recordings=tmp_path, list_ports=list, redraw_hz=10.0)
+        async with app.run_test(size=(120, 40)) as pilot:
+            await press(pilot, "3")  # the filter tab shows the indicator
+            info = app.query_one("#zupt-info")
+            assert info.display
+
+            def state():
+                return None if app.zupt is None else app.zupt.still
+
+            # past the 1 s rest (150 samples at 100 Hz): a stroke, then its stop
+            await wait_for(
+                pilot,
+                lambda: state() is False and app.samples_seen > 150,
+                "the indicator: moving (a stroke)",
+            )
+            assert MOVING_MARK in status_text(app) and MOVING_MARK in str(info.render())
+            await wait_for(pilot, lambda: state() is True, "the indicator: still (a stop)")
+            view = app.zupt
+            assert STILL_MARK in status_text(app) and STILL_MARK in str(info.render())
+            assert 0.0 < view.fraction < 1.0  # the window holds a stroke and a stop
+            assert set(view.bias_mps2) == {"kf", "afkf1"}
+            assert all(np.isfinite(b) and abs(b) < 2.0 for b in view.bias_mps2.values())
+            assert f"{view.bias_mps2['kf']:+.4f}" in str(info.render())
+            app.query_one("#model").value = "velocity"  # no zupt: no indicator
+            await wait_for(pilot, lambda: app.settings.model == "velocity", "the velocity model")
+            await wait_for(pilot, lambda: app.zupt is None, "the indicator gone")
+            assert not info.display and STILL_MARK not in status_text(app)
+    finally:
+        srv.stop()

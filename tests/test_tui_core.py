@@ -296,3 +296,36 @@ def test_a_custom_model_error_from_the_command_line_is_kept():
     err = Engine(args)._pipe.config.model.error
     assert (err.phi, err.r) == (0.8, 10.0)
     assert FilterSettings.from_args(_args("--model-error", "phi=0.9")).error == "phi"
+
+
+# -- zupt indicator --------------------------------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1])
+def test_zupt_view_reads_the_newest_flag_window_fraction_and_bias(seed):
+    from imu_tui.tui.zuptview import MOVING_MARK, STILL_MARK, zupt_view
+
+    rng = np.random.default_rng(seed)
+    n = 3000  # 30 s at 100 Hz
+    t = np.arange(n) * 0.01
+    still = (rng.random(n) < 0.4).astype(float)
+    bias_kf = rng.normal(0.05, 0.01, n)
+    bias_kf[-7:] = np.nan  # the newest finite value counts
+    table = RingTable(["still", "bias_kf_x_mps2", "bias_afkf1_x_mps2"], capacity=n)
+    table.append(t, {"still": still, "bias_kf_x_mps2": bias_kf})
+    view = zupt_view(table, "x", ("kf", "afkf1"), 10.0)
+    in_window = t >= t[-1] - 10.0
+    assert view.fraction == pytest.approx(still[in_window].mean(), abs=1e-12)
+    assert view.still == bool(still[-1])
+    assert view.bias_mps2 == {"kf": pytest.approx(float(np.float32(bias_kf[-8])))}
+    assert (STILL_MARK if still[-1] else MOVING_MARK) in view.line()
+    assert f"{view.fraction:.0%}" in view.line() and "kf +0.0" in view.line()
+    assert "afkf1" not in view.lines()  # no bias estimate: not shown
+
+
+def test_zupt_view_without_data_says_so():
+    from imu_tui.tui.zuptview import zupt_view
+
+    table = RingTable(["still", "bias_kf_x_mps2"], capacity=10)
+    view = zupt_view(table, "x", ("kf",), 10.0)
+    assert view.still is None and "no data" in view.line()
+    table.append(np.arange(3) * 0.01, {"bias_kf_x_mps2": np.ones(3)})  # still NaN: not zupt
+    assert zupt_view(table, "x", ("kf",), 10.0).still is None

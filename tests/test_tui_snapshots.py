@@ -91,3 +91,12 @@ def test_wizard_screen_80x24(snap_compare):
 
 def test_tiny_terminal_40x12(snap_compare):
     assert snap_compare(_app(), terminal_size=(40, 12), run_before=_fed)
+
+
+def test_filter_tab_zupt_stillness_and_bias_100x30(snap_compare):
+    async def before(pilot):
+        await pilot.press("3")  # the filter tab
+        await _fed(pilot)
+
+    app = _app("--model", "zupt", "--filter", "kf,afkf1")
+    assert snap_compare(app, terminal_size=(100, 30), run_before=before)

@@ -42,6 +42,7 @@ from imu_tui.tui.widgets.connection import ConnectionPanel
 from imu_tui.tui.widgets.filters import WINDOWS_S, FilterPanel
 from imu_tui.tui.widgets.plots import LivePlots
 from imu_tui.tui.widgets.status import StatusBar, link_text
+from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
 
@@ -136,6 +137,7 @@ class ImuApp(App[int]):
         self._last_state = ""
         self._problem_kind = ""
         self.wizard_capture_s = 2.0  # s per pose in the six-position wizard
+        self.zupt: Any = None  # the last ZuptView shown (zupt model), else None
 
     # -- layout --------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -273,6 +275,17 @@ class ImuApp(App[int]):
             lower=self.lower_plot,
             draw_lower=full or self.redraws % 2 == 0,
         )
+        self._show_zupt()
+
+    def _show_zupt(self) -> None:
+        """The stillness indicator and bias estimates (zupt model), or nothing."""
+        s = self.settings
+        view = None
+        if s.model == "zupt":
+            view = zupt_view(self.table, s.axis, s.filters, self.window_s)
+        self.zupt = view
+        self._main.query_one(FilterPanel).show_zupt(view)
+        self._status(zupt=view.line() if view is not None else "")
 
     def _status(self, **parts: str) -> None:
         self._main.query_one(StatusBar).set(**parts)

@@ -1,14 +1,17 @@
-"""Filter panel: which filters run, model, model error, q, r, c, λ cap, axis, window."""
+"""Filter panel: which filters run, model, model error, q, r, c, λ cap, axis, window;
+with the ``zupt`` model, the stillness indicator and the bias estimates."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, VerticalScroll
-from textual.widgets import Button, Checkbox, Input, Label, Select
+from textual.widgets import Button, Checkbox, Input, Label, Select, Static
 
 from imu_tui.tui.engine import FILTERS, MODEL_ERROR_LABELS, MODELS, FilterSettings
+from imu_tui.tui.zuptview import ZuptView
 
 WINDOWS_S = (10, 30, 120)
 
@@ -39,6 +42,9 @@ class FilterPanel(VerticalScroll):
             yield Select(
                 [(m, m) for m in MODELS], value=s.model, id="model", compact=True, allow_blank=False
             )
+        info = Static("", id="zupt-info")
+        info.display = s.model == "zupt"
+        yield info
         with Horizontal(classes="row"):
             yield Label("error", classes="key")
             options = [(v, k) for k, v in MODEL_ERROR_LABELS.items()]
@@ -113,6 +119,14 @@ class FilterPanel(VerticalScroll):
             self.query_one("#model", Select).value = s.model
             self.query_one("#model-error", Select).value = s.error
             self.query_one("#axis", Select).value = s.axis
+        self.query_one("#zupt-info", Static).display = s.model == "zupt"
+
+    def show_zupt(self, view: ZuptView | None) -> None:
+        """The zupt indicator (None hides it: the model is not zupt)."""
+        info = self.query_one("#zupt-info", Static)
+        info.display = view is not None
+        if view is not None:
+            info.update(Text(view.lines(), no_wrap=True, overflow="ellipsis"), layout=False)
 
     @property
     def window_s(self) -> float:
