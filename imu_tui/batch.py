@@ -249,7 +249,8 @@ def run(args: argparse.Namespace) -> int:
             progress.close()
 
     warnings = _warnings(args, reader, pipe, metrics, config)
-    summary = _finite(build_summary(path, metrics, config.model, warnings))
+    detector = getattr(pipe, "detector", None)  # zupt: the still fraction in "model"
+    summary = _finite(build_summary(path, metrics, config.model, warnings, detector))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

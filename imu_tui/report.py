@@ -141,14 +141,29 @@ def model_summary(model: Any) -> dict[str, Any]:
     return out
 
 
-def build_summary(file: str, metrics: Metrics, model: Any, warnings: list[str]) -> dict[str, Any]:
-    """The ``--json`` summary, with exactly the keys of the outside contract."""
+def build_summary(
+    file: str,
+    metrics: Metrics,
+    model: Any,
+    warnings: list[str],
+    stillness: Any = None,
+) -> dict[str, Any]:
+    """The ``--json`` summary, with exactly the keys of the outside contract.
+
+    ``stillness`` (zupt: the pipeline's ``StillnessDetector``) adds, inside
+    ``"model"`` only, ``still_fraction`` (fraction of the samples marked still,
+    0..1) and ``still_periods`` (count); the contract's keys stay as they are.
+    """
+    model_out = model_summary(model)
+    if stillness is not None and model.name == "zupt":
+        model_out["still_fraction"] = float(stillness.fraction)
+        model_out["still_periods"] = int(stillness.periods)
     return {
         "file": file,
         "samples": metrics.samples,
         "duration_s": metrics.duration_s,
         "rate_hz": metrics.rate_hz,
-        "model": model_summary(model),
+        "model": model_out,
         "results": metrics.results(),
         "warnings": list(warnings),
     }

@@ -56,6 +56,31 @@ def test_zupt_batch_writes_bias_and_still_and_beats_the_velocity_model(bench, tm
     assert np.sign(final) == np.sign(true_bias[0])
 
 
+def test_json_model_has_the_still_fraction_of_the_still_column_for_zupt_only(bench, tmp_path):
+    out = tmp_path / "est.csv"
+    proc = imu_tui("--batch", str(bench), "--model", "zupt", "--filter", "kf", "--json",
+                   "--out", str(out))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    model = summary["model"]
+    # the contract's keys are all still there, at the top and in "model"
+    assert {"file", "samples", "duration_s", "rate_hz", "model", "results", "warnings"} == set(
+        summary
+    )
+    assert {"name", "q", "r", "model_error"} <= set(model)
+    header = out.read_text().splitlines()[0].split(",")
+    still = np.loadtxt(out, delimiter=",", skiprows=1)[:, header.index("still")]
+    assert model["still_fraction"] == pytest.approx(still.mean(), abs=1e-12)
+    assert 0.2 < model["still_fraction"] < 0.9  # the bench run stops every few seconds
+    edges = int(still[0] == 1) + int(np.count_nonzero(np.diff(still) == 1))
+    assert model["still_periods"] == edges and edges >= 3
+    plain = imu_tui("--batch", str(bench), "--model", "zupt", "--filter", "kf", "-q")
+    assert f"{100 * model['still_fraction']:.1f} % of the samples still" in plain.stdout
+    for other in ("velocity", "joint"):
+        doc = json.loads(imu_tui("--batch", str(bench), "--model", other, "--json").stdout)
+        assert "still_fraction" not in doc["model"] and "still_periods" not in doc["model"]
+
+
 def test_smooth_lowers_rmse_and_needs_zupt(bench):
     args = ("--batch", str(bench), "--model", "zupt", "--filter", "kf", "--json")
     fwd = json.loads(imu_tui(*args).stdout)
