@@ -298,3 +298,41 @@ def test_real_pololu_log_on_the_command_line(pololu, tmp_path):
     assert proc.returncode == 1
     assert proc.stderr.startswith(f"imu-tui: {pololu}:1: integers with median |a| = ")
     assert "give --sensor PROFILE" in proc.stderr
+
+
+def test_emulator_corruption_every_line_is_accounted_for(tmp_path):
+    from imu_tui.io.emulator import corrupt
+
+    clean = device_lines("lsm6", sim_chunk("lsm6", 2000))
+    dirty, hit = corrupt(clean, 0.05, np.random.default_rng(11))
+    log = tmp_path / "log.txt"
+    log.write_bytes(b"".join(dirty))
+    reader = open_table(log, rate_hz=RATE, chunk_rows=256)
+    data = reader.read_all()
+    non_blank = sum(1 for line in dirty if line[:-1].removesuffix(b"\r"))
+    assert 50 < hit < 150
+    assert len(data) + reader.malformed + reader.messages == non_blank
+    assert len(data) >= 2000 - hit and reader.malformed > hit // 2
+    # every line the corruption left alone is delivered, with its own file line
+    kept = [k for k in range(2000) if dirty[k] == clean[k]]
+    want = open_table(_write(tmp_path / "clean.txt", clean), rate_hz=RATE).read_all()
+    rows = {int(line): i for i, line in enumerate(data.lines)}
+    got = np.array([data.accel_raw[rows[k + 1]] for k in kept])
+    np.testing.assert_array_equal(got, want.accel_raw[kept])
+
+
+def _write(path: Path, lines: list[bytes]) -> Path:
+    path.write_bytes(b"".join(lines))
+    return path
+
+
+def test_gzip_log_reads_the_same(tmp_path):
+    import gzip
+
+    lines = device_lines("lsm6", sim_chunk("lsm6", 300))
+    plain = open_table(_write(tmp_path / "log.txt", lines), rate_hz=RATE).read_all()
+    gz = tmp_path / "log.txt.gz"
+    gz.write_bytes(gzip.compress(b"".join(lines)))
+    data = open_table(gz, rate_hz=RATE).read_all()
+    np.testing.assert_array_equal(data.accel_mps2, plain.accel_mps2)
+    np.testing.assert_array_equal(data.t_s, plain.t_s)
