@@ -348,6 +348,8 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
         for dest, flag in ZUPT_OPTIONS:
             if getattr(args, dest) != defaults.get_default(dest):
                 raise UsageError(f"{flag} needs --model zupt (the model is {args.model})")
+    if mode == "batch" and args.model == "zupt" and args.q != build_parser().get_default("q"):
+        raise UsageError("--q is not used by --model zupt (its process noise is --qa, --qb)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -67,6 +67,12 @@ def test_batch_refuses_zupt_options_without_the_zupt_model(capsys, option):
     assert f"{option[0]} needs --model zupt" in err, err
 
 
+def test_batch_refuses_q_with_the_zupt_model(capsys):
+    """zupt's process noise is qa, qb: `--q 100` gave the very numbers of `--q 1`."""
+    assert main(["--batch", str(BENCH), "--model", "zupt", "--q", "100"]) == 2
+    assert "--q is not used by --model zupt" in capsys.readouterr().err
+
+
 def test_zupt_options_still_work_with_the_zupt_model(capsys):
     if not BENCH.exists():
         pytest.skip("recordings/bench.csv not shipped")
