@@ -462,3 +462,29 @@ async def test_zupt_indicator_turns_still_during_a_stop_of_the_bench_stream(tmp_
             assert not info.display and STILL_MARK not in status_text(app)
     finally:
         srv.stop()
+
+
+def test_still_band_marks_exactly_the_time_bins_that_hold_a_still_sample():
+    from imu_tui.tui.widgets.plots import LivePlots
+
+    class Recorder:
+        def scatter(self, x, y, **kw):
+            self.x, self.y, self.kw = np.array(x), np.array(y), kw
+
+    t = np.arange(1000) * 0.01  # 10 s at 100 Hz
+    still = ((t >= 2.0) & (t < 4.0) | (t >= 7.0) & (t < 8.0)).astype(float)
+    still[:50] = np.nan  # not zupt yet: never marked
+    p = Recorder()
+    LivePlots._shade_still(p, t, still, -0.5, 100)
+    width = (t[-1] - t[0]) / 100
+    assert p.kw["label"] == "still" and np.all(p.y == -0.5)
+    # every mark's bin holds a still sample, and every still sample's bin is marked
+    for c in p.x:
+        near = np.abs(t - c) <= width / 2 + 1e-12
+        assert (still[near] == 1).any()
+    for ts in t[still == 1]:
+        assert np.min(np.abs(p.x - ts)) <= width / 2 + 1e-12
+    assert 28 <= len(p.x) <= 32  # 3 s of 9.99 s in 100 bins
+    q = Recorder()
+    LivePlots._shade_still(q, t, np.zeros_like(t), 0.0, 100)  # nothing still: no band
+    assert not hasattr(q, "x")

@@ -1,4 +1,5 @@
-"""Live plots: velocity (measured vs each filter) and log10 λ of the adaptive filters.
+"""Live plots: velocity (measured vs each filter; zupt: a band under the still
+periods) and log10 λ of the adaptive filters (or NIS, or the zupt bias).
 
 Plots never redraw per sample: the app appends batches to a bounded
 :class:`RingTable` and calls :meth:`LivePlots.redraw` from a timer (≤ 10 Hz),
@@ -44,6 +45,18 @@ class LivePlots(Vertical):
         for plot in self.query(CountingPlot):
             plot.theme = "clear"
 
+    @staticmethod
+    def _shade_still(p: Any, t: np.ndarray, still: np.ndarray, y: float, n_bins: int) -> None:
+        """zupt: a band of ``▁`` at height ``y`` (m/s) under the samples marked still,
+        one mark per time bin (``n_bins`` over the window) that holds a still sample."""
+        ok = np.isfinite(still) & (still >= 0.5)
+        if not ok.any():
+            return
+        edges = np.linspace(t[0], t[-1], n_bins + 1)
+        hit = np.unique(np.clip(np.searchsorted(edges, t[ok], side="right") - 1, 0, n_bins - 1))
+        centres = 0.5 * (edges[hit] + edges[hit + 1])
+        p.scatter(centres.tolist(), [y] * hit.shape[0], label="still", color="gray", marker="▁")
+
     def redraw(
         self,
         table: RingTable,
@@ -71,10 +84,12 @@ class LivePlots(Vertical):
         p.clear_data()
         p.title(f"velocity {axis} [m/s]  {note}".rstrip())
         series = [("meas", f"v_meas_{axis}_mps")] + [(f, f"v_{f}_{axis}_mps") for f in filters]
+        lows: list[float] = []  # each series' minimum (the still band goes under them)
         for name, col in series:
             if col in table.columns and t.shape[0]:
                 tx, y = decimate(t, table.column(col)[sl], width)
                 if y.shape[0]:
+                    lows.append(float(y.min()))
                     p.plot(
                         tx.tolist(),
                         y.tolist(),
@@ -82,6 +97,8 @@ class LivePlots(Vertical):
                         color=COLORS.get(name, "yellow"),
                         marker="braille",
                     )
+        if lows and "still" in table.columns and t.shape[0]:
+            self._shade_still(p, t, table.column("still")[sl], min(lows), 2 * width)
         p.xlim(x_lo, x_hi)
         p.xlabel("t [s]")
         vel.refresh()
