@@ -114,7 +114,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="counts -> SI profile: minimu9v2, minimu9v5, minimu9-ahrs, analog, si; "
         "ranges as minimu9v5:accel=8g,gyro=500dps (default: from the line format)",
     )
-    dev.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    dev.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="--record, --emulate: stop after S seconds (default: run until stopped); "
+        "--simulate: the recording's length (default 60)",
+    )
 
     est = p.add_argument_group("estimation")
     est.add_argument(
@@ -265,7 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
         "six-position, else bias-only from one pose)",
     )
     cal.add_argument(
-        "--still-window", type=float, default=0.5, metavar="S", help="still test window, s"
+        "--still-window",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="still test window, s (default 0.5)",
     )
     cal.add_argument(
         "--still-threshold",
@@ -274,11 +284,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="still when the window std is below this, m/s^2 (default: 4x the noise floor)",
     )
     cal.add_argument(
-        "--min-still", type=float, default=1.0, metavar="S", help="shortest still pose, s"
+        "--min-still",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="shortest still pose, s (default 1)",
     )
 
     out = p.add_argument_group("input and output")
-    out.add_argument("--out", metavar="FILE", help="output file (estimates CSV, CAL.json, ...)")
+    out.add_argument(
+        "--out",
+        metavar="FILE",
+        help="output file: --batch estimates CSV, --calibrate CAL.json, --allan JSON, "
+        "--simulate recording; TUI: the folder for recordings (default recordings/)",
+    )
     out.add_argument("--json", action="store_true", help="print the summary as JSON")
     out.add_argument("--plot", action="store_true", help="terminal plots of the result")
     out.add_argument(
@@ -296,7 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--scenario",
         default="bench",
-        help="bench | thesis-ramp | white-accel | static | six-position (default bench)",
+        help="--emulate: bench | thesis-ramp | white-accel | static | six-position "
+        "(default bench; --demo always runs bench)",
     )
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument(
@@ -308,7 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--listen", metavar="HOST:PORT", help="emulator: serve on a TCP socket")
     sim.add_argument("--pty", action="store_true", help="emulator: serve on a pseudo-terminal")
     sim.add_argument(
-        "--garbage", type=float, default=0.0, help="emulator: fraction of corrupted lines"
+        "--garbage",
+        type=float,
+        default=0.0,
+        help="emulator: fraction of lines sent corrupted, 0..1 (default 0)",
     )
     sim.add_argument(
         "--drop-after", type=float, metavar="S", help="emulator: drop the link after S seconds"

@@ -82,3 +82,20 @@ def test_zupt_options_still_work_with_the_zupt_model(capsys):
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["model"]["qa"] == pytest.approx(2e-6)
+
+
+def test_help_states_every_default():
+    """`imu-tui --help` names the default of every option that has one."""
+    import argparse
+
+    from imu_tui.cli import build_parser
+
+    missing = [
+        action.option_strings[-1]
+        for action in build_parser()._actions
+        if action.default is not None
+        and action.default is not False
+        and action.default != argparse.SUPPRESS
+        and "default" not in (action.help or "")
+    ]
+    assert missing == []
