@@ -363,6 +363,13 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
         raise UsageError(f"--duration must be > 0 s, got {args.duration}")
     if not args.speed > 0:
         raise UsageError(f"--speed must be > 0, got {args.speed}")
+    if args.sensor:  # a typo must not pass unnoticed where the data are SI already
+        from imu_tui.io.profiles import get_profile
+
+        try:
+            get_profile(args.sensor)
+        except ValueError as exc:
+            raise UsageError(f"--sensor: {exc}") from None
     if args.smooth and mode != "batch":
         raise UsageError("--smooth works with --batch only (it needs the whole recording)")
     if mode == "batch" and args.model != "zupt":

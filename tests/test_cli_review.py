@@ -99,3 +99,28 @@ def test_help_states_every_default():
         and "default" not in (action.help or "")
     ]
     assert missing == []
+
+
+SIX = BENCH.parent / "six-position.csv"
+STATIC = BENCH.parent / "static.csv"
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [("--calibrate", SIX), ("--allan", STATIC), ("--sensor", "nope")],
+    ids=["calibrate", "allan", "sensor"],
+)
+def test_bad_output_folder_or_profile_is_named(tmp_path, capsys, mode):
+    """`--calibrate F --out missing/c.json` said `[Errno 2] ... 'missing/c.json.tmp'`
+    (a name the user never gave) after the whole fit; `--batch F --sensor nope` ran
+    and exited 0 when F has SI columns."""
+    out = tmp_path / "missing" / "c.json"
+    if mode[0] == "--sensor":
+        assert main(["--batch", str(BENCH), "--sensor", "nope"]) == 2
+        err = capsys.readouterr().err
+        assert err.splitlines() == [err.splitlines()[-1]] and "--sensor" in err, err
+        assert "unknown sensor profile 'nope'" in err
+        return
+    assert main([mode[0], str(mode[1]), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.splitlines() == [f"imu-tui: {out}: cannot write: no directory {out.parent}"], err

@@ -186,9 +186,16 @@ def _choose_fit(kind: str, poses: np.ndarray, gravity: float, sources: list[str]
     return fit_full(poses, gravity, sources)
 
 
+def _check_out_dir(out: str | None) -> None:
+    """DataError ``OUT: cannot write: no directory D`` before any work, not after."""
+    if out and not Path(out).parent.is_dir():
+        raise DataError.at(out, None, f"cannot write: no directory {Path(out).parent}")
+
+
 def run_calibrate(args: argparse.Namespace) -> int:
     """``--calibrate FILE [FILE ...] --out CAL.json``; returns the exit code."""
     _check_still_options(args)
+    _check_out_dir(args.out)
     out = Path(args.out)
     files = list(args.calibrate)
     captures = [read_capture(f, args.rate, args.sensor) for f in files]
@@ -432,6 +439,7 @@ def _allan_plot(doc: dict, res: AllanResult) -> str:
 def run_allan(args: argparse.Namespace) -> int:
     """``--allan FILE [--json] [--plot]``; returns the exit code."""
     _check_still_options(args)
+    _check_out_dir(args.out)
     cap = _allan_capture(args)
     res = allan_deviation(cap.accel_mps2, cap.rate_hz)
     doc = allan_summary(cap, res)
