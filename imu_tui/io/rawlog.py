@@ -300,15 +300,24 @@ class RawLogReader:
         if pieces[-1] == b"":
             pieces.pop()
         scale = self._time_scale
+        errors0 = framer.errors
+        whole = framer.feed(data if data.endswith(b"\n") else data + b"\n")
+        one_to_one = len(whole) == len(pieces)  # no blank or overlong line: line i = piece i
+        if not one_to_one:
+            framer.errors = errors0  # the block ended at a line end: the framer is clear
         for i, raw in enumerate(pieces):
             line_no = first_line + i
-            errors = framer.errors
-            lines = framer.feed(raw + b"\n")
-            if not lines:
-                if framer.errors != errors:
-                    self._skip(line_no, f"line longer than {framer.max_line} bytes")
-                continue  # blank
-            p = parser.parse(lines[0])
+            if one_to_one:
+                line = whole[i]
+            else:
+                errors = framer.errors
+                lines = framer.feed(raw + b"\n")
+                if not lines:
+                    if framer.errors != errors:
+                        self._skip(line_no, f"line longer than {framer.max_line} bytes")
+                    continue  # blank
+                line = lines[0]
+            p = parser.parse(line)
             if p.kind == "data":
                 t = None
                 if scale is not None:
