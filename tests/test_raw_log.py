@@ -336,3 +336,15 @@ def test_gzip_log_reads_the_same(tmp_path):
     data = open_table(gz, rate_hz=RATE).read_all()
     np.testing.assert_array_equal(data.accel_mps2, plain.accel_mps2)
     np.testing.assert_array_equal(data.t_s, plain.t_s)
+
+
+def test_a_capture_starting_inside_a_line_does_not_set_the_format(tmp_path):
+    # `cat /dev/ttyACM0` started in the middle of an lsm6 line: its tail is 3 numbers,
+    # which alone would read as a plain-number (csv) line
+    lines = device_lines("lsm6", sim_chunk("lsm6", 100))
+    cut = lines[0][lines[0].index(b"G:") + 2 :]
+    assert parse_line(cut.rstrip(b"\r\n")).fmt == "csv"
+    reader = open_table(_write(tmp_path / "log.txt", [cut, *lines[1:]]), rate_hz=RATE)
+    data = reader.read_all()
+    assert reader.columns["format"] == "lsm6" and len(data) == 99 and reader.malformed == 1
+    assert data.lines[0] == 2 and reader.warnings[0].startswith(f"{tmp_path / 'log.txt'}:1: 1 ")

@@ -11,7 +11,8 @@ CSV.
 
 Rules:
 
-- **format**: detected on the first data line, then held (a line of another
+- **format**: the most common among the first 50 data lines (a capture that
+  starts inside a line must not decide it), then held (a line of another
   shape is malformed). Lines without accelerometer values (``l3g``, ``ahrs``
   without ``,AN:…``) are refused: no acceleration to read.
 - **profile**: ``sensor`` (``--sensor``), else the detected format's default
@@ -42,6 +43,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -50,11 +52,12 @@ import numpy as np
 
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io.framing import LineFramer
-from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, parse_line
+from imu_tui.io.parsers import _RE_SPLIT, DEFAULT_PROFILE, LineParser, ParsedLine, parse_line
 from imu_tui.io.profiles import SensorProfile, get_profile
 from imu_tui.io.table import _HEADER_MAX, TableChunk, _Stream, load_sidecar
 
 SNIFF_LINES = 200  # non-blank lines looked at to tell a raw log from a CSV
+VOTE_LINES = 50  # data lines whose most common format is the stream's
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
 _RE_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
@@ -168,35 +171,46 @@ class RawLogReader:
 
     # -- opening ------------------------------------------------------------
     def _open(self) -> None:
-        """Find the first data line: format, time column, profile (or DataError)."""
-        framer, parser = LineFramer(), LineParser()
+        """Find the line format, time column and profile (or DataError).
+
+        The format (and, for plain numbers, the count per line) is the most
+        common among the first ``VOTE_LINES`` data lines, so a capture that
+        starts inside a line (``   296   -415   -340`` cut from an lsm6 line)
+        does not set the stream to the wrong format.
+        """
+        framer = LineFramer()
         stream = _Stream(self.path, self.warnings)
-        first = None
-        lines = 0
+        found: list[tuple[str, int, ParsedLine, int]] = []  # (fmt, count, line, length)
+        lines = messages = errors = 0
         try:
-            while first is None:
+            while len(found) < VOTE_LINES:
                 raw = stream.readline(_HEADER_MAX)
                 if not raw:
                     break
                 lines += 1
                 for line in framer.feed(raw if raw.endswith(b"\n") else raw + b"\n"):
-                    p = parser.parse(line)
+                    p = parse_line(line)
                     if p.kind == "data":
-                        first = p
-                        self._first_len = len(raw)
+                        count = len(_RE_SPLIT.split(p.text.strip())) if p.fmt == "csv" else 0
+                        found.append((str(p.fmt), count, p, len(raw)))
+                    elif p.kind == "message":
+                        messages += 1
+                    else:
+                        errors += 1
         finally:
             stream.close()
-        if first is None:
-            c = parser.counts
+        if not found:
             raise DataError.at(
                 self._where,
                 None,
-                f"no data line in a raw serial log ({lines} lines: {c['message']} device "
-                f"message(s), {c['error'] + framer.errors} malformed)",
+                f"no data line in a raw serial log ({lines} lines: {messages} device "
+                f"message(s), {errors + framer.errors} malformed)",
             )
-        self.fmt = parser.fmt
-        assert self.fmt is not None
-        self.n_values = parser.n_values
+        votes = Counter((f, c) for f, c, _, _ in found)
+        (fmt, count), _ = votes.most_common(1)[0]
+        _, _, first, self._first_len = next(x for x in found if x[:2] == (fmt, count))
+        self.fmt: str = fmt
+        self.n_values: int | None = count or None
         if first.accel is None:  # l3g (gyro only), ahrs without ",AN:..."
             raise DataError.at(
                 self._where,
