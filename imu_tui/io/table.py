@@ -24,9 +24,12 @@ whole). Accepted (interfaces.md "Recordings"):
 Bad input raises ``DataError`` ``file:line: what``: missing or unreadable
 file, empty file, header only, no acceleration column, raw counts without a
 profile, text (or an empty cell) in a used numeric column, NaN/inf, binary
-data, a ragged row, time going backwards or repeating. A last line without
-its newline that does not parse (a recording killed mid-write) is dropped
-with a warning in ``reader.warnings``.
+data, a ragged row, time going backwards or repeating. Nothing before a bad
+line is lost: the iteration yields the rows before it (as a last, shorter
+chunk) and raises the DataError on the next step. A last line without its
+newline that does not parse (a recording killed mid-write) is dropped with a
+warning in ``reader.warnings``. A raw serial log (device lines, no header) is
+read by ``imu_tui.io.rawlog`` instead (``open_table`` tells them apart).
 
 Speed: each block (about ``chunk_rows`` whole lines of bytes) is checked with
 vectorised byte counts (separators, newlines, NUL bytes) and parsed by one
