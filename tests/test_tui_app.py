@@ -55,6 +55,20 @@ async def press(pilot, *keys: str) -> None:
         await pilot.pause(0.05)  # and what the key posted to widgets
 
 
+async def settled(pilot, value, what: str, quiet_s: float = 0.3) -> None:
+    """Poll until value() stays the same for ``quiet_s`` s (batches in flight
+    when a key took effect have arrived); fails if it never does."""
+    deadline = time.monotonic() + DEADLINE_S
+    last, since = value(), time.monotonic()
+    while time.monotonic() - since < quiet_s:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what} to settle")
+        await pilot.pause(0.05)
+        now = value()
+        if now != last:
+            last, since = now, time.monotonic()
+
+
 def status_text(app) -> str:
     return str(app.query_one(StatusBar).render())
 
@@ -234,11 +248,11 @@ async def test_six_position_wizard_on_a_simulated_capture(tmp_path):
         cal_path = tmp_path / "cal.json"
         app.query_one("#cal-path").value = str(cal_path)
         app.query_one("#cal-save").press()
-        await pilot.pause(0.1)
+        await wait_for(pilot, cal_path.exists, "the calibration file")
         assert json.loads(cal_path.read_text())["kind"] == "six-position"
         # load it back: the same numbers
         app.query_one("#cal-load").press()
-        await pilot.pause(0.1)
+        await wait_for(pilot, lambda: app.engine.calibration is not cal, "the loaded calibration")
         np.testing.assert_array_equal(app.engine.calibration.bias_array, cal.bias_array)
 
 
@@ -260,8 +274,9 @@ async def test_bias_capture_progress_and_apply(tmp_path):
         at_rest = sensor.accel_matrix() @ np.array([0.0, 0.0, g]) + sensor.vec("bias_mps2")
         np.testing.assert_allclose(cal.bias_array, at_rest - [0, 0, g], atol=0.01)
         app.query_one("#cal-apply").value = False
-        await pilot.pause(0.1)
-        assert app.engine._pipe.config.calibration is None
+        await wait_for(
+            pilot, lambda: app.engine._pipe.config.calibration is None, "calibration off"
+        )
 
 
 async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
@@ -269,8 +284,11 @@ async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
     async with app.run_test(size=(120, 40)) as pilot:
         await wait_for(pilot, lambda: len(app.table) > 50, "estimates")
         await pilot.resize_terminal(40, 12)
-        await pilot.pause(0.3)
-        assert app.screen.has_class("-narrow") and app.screen.has_class("-short")
+        await wait_for(
+            pilot,
+            lambda: app.screen.has_class("-narrow") and app.screen.has_class("-short"),
+            "the narrow, short layout",
+        )
         assert not app.query_one("#side").display or app.query_one("#side").size.width == 0
         n = app.samples_seen
         await wait_for(pilot, lambda: app.samples_seen > n + 50, "data still flowing")
@@ -278,8 +296,8 @@ async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
         await pilot.pause(0.1)
         await press(pilot, "escape")
         await pilot.resize_terminal(80, 24)
-        await pilot.pause(0.3)
-        assert app.query_one("#side").display and app.is_running
+        await wait_for(pilot, lambda: app.query_one("#side").display, "the side panel back")
+        assert app.is_running
 
 
 async def test_replay_with_pause_and_a_malformed_file(tmp_path):
@@ -301,8 +319,9 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path):
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_for(pilot, lambda: app.samples_seen > 100, "replayed samples")
         await press(pilot, "p")
-        await pilot.pause(0.2)
+        await settled(pilot, lambda: app.samples_seen, "the paused replay")
         n = app.samples_seen
+        assert n < 600  # stopped before the end of the file
         await asyncio.sleep(0.4)
         await pilot.pause(0.1)
         assert app.samples_seen == n  # paused: the clock stands
