@@ -36,6 +36,11 @@ The plots show the measured velocity (integrated acceleration) and each
 running filter for the selected axis, and below it log10 λ of the adaptive
 filters (λ = 1 is the plain Kalman filter). Pick the wrong model (`e`) to see
 the KF depart from the measurement while the adaptive filter holds.
+
+With the `zupt` model (Filter tab), the filter panel and the status bar show
+`● still` / `○ moving` from the stillness detector, the still fraction of the
+plotted window and each filter's bias estimate for the shown axis (m/s²); a
+`▁` band under the velocity plot marks the still periods.
 """
 
 
