@@ -375,3 +375,25 @@ def test_raw_serial_logs_are_read_as_such(tmp_path, first, fmt):
     assert error_of(path, rate_hz=100.0) == f"{path}: ahrs lines carry no acceleration to " + (
         "read (no ',AN:...' values)"
     )
+
+
+def test_batch_on_a_bad_row_exits_1_and_writes_no_out_file(tmp_path):
+    """The rows before the bad line reach the pipeline (and the estimates writer),
+    but the run still fails as a whole: one stderr line, exit 1, no --out file."""
+    import subprocess
+    import sys
+
+    text, _ = numbers_csv(3000)
+    lines = text.splitlines()
+    lines[2500] = lines[2500].split(",")[0] + ",0.1,oops,0.3"  # file line 2501
+    path = write(tmp_path / "a.csv", "\n".join(lines) + "\n")
+    out = tmp_path / "est.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "imu_tui", "--batch", str(path), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 1
+    assert proc.stderr == f"imu-tui: {path}:2501: not a number in column ay_mps2: 'oops'\n"
+    assert not out.exists() and list(tmp_path.iterdir()) == [path]
