@@ -348,3 +348,25 @@ def test_a_capture_starting_inside_a_line_does_not_set_the_format(tmp_path):
     data = reader.read_all()
     assert reader.columns["format"] == "lsm6" and len(data) == 99 and reader.malformed == 1
     assert data.lines[0] == 2 and reader.warnings[0].startswith(f"{tmp_path / 'log.txt'}:1: 1 ")
+
+
+def test_tui_replay_source_replays_a_raw_log(tmp_path):
+    """The TUI's replay reads a raw log like a recording (through open_table)."""
+    import time
+
+    from imu_tui.tui.sources import ReplaySource
+
+    dirty, _ = garbage_between(device_lines("lsm6", sim_chunk("lsm6", 600)), "lsm6")
+    log = _write(tmp_path / "log.txt", dirty)
+    want = open_table(log, rate_hz=RATE).read_all()
+    src = ReplaySource(str(log), speed=200.0, rate_hz=RATE)
+    src.start()
+    got, deadline = [], time.monotonic() + 30.0
+    while src.stats.state == "streaming" and time.monotonic() < deadline:
+        batch = src.read_batch(timeout=0.05)
+        if len(batch.t_s):
+            got.append(batch)
+    assert src.stats.state == "finished", src.stats.last_error
+    np.testing.assert_array_equal(np.concatenate([b.accel_mps2 for b in got]), want.accel_mps2)
+    np.testing.assert_array_equal(np.concatenate([b.accel_raw for b in got]), want.accel_raw)
+    assert any("20 malformed" in w for w in src.warnings)
