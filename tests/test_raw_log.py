@@ -210,7 +210,7 @@ def test_raw_log_errors(tmp_path):
         == f"{lsm6}: raw serial log of lsm6 lines without a time column: give --rate HZ"
     )
     l3g = tmp_path / "l3g.txt"
-    l3g.write_bytes(b"G X: 1 Y: 2 Z: 3\r\n" * 3)
+    l3g.write_bytes(b"".join(LineFormatter("l3g", RATE).lines(sim_chunk("l3g", 5))))
     with pytest.raises(DataError, match="no acceleration"):
         open_table(l3g, rate_hz=RATE)
     five = tmp_path / "five.txt"
