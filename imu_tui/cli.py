@@ -32,6 +32,82 @@ ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
     ("zupt_hold", "--zupt-hold"),
 )
 
+# What each mode reads, by argparse dest (beyond --quiet/--debug and the mode flag).
+# An option given to a mode that does not read it is a usage error, never silently
+# ignored.
+_ESTIMATION = frozenset(
+    {
+        "filter",
+        "model",
+        "axes",
+        "q",
+        "r",
+        "p0",
+        "lambda_max",
+        "c0",
+        "fading",
+        "warmup",
+        "beta",
+        "model_error",
+        "calibration",
+        "gravity",
+        "sensor",
+    }
+    | {dest for dest, _ in ZUPT_OPTIONS}
+)
+MODE_OPTIONS: dict[str, frozenset[str]] = {
+    "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
+    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth"},
+    "record": frozenset({"port", "baud", "sensor", "duration"}),
+    "calibrate": frozenset(
+        {
+            "sensor",
+            "rate",
+            "gravity",
+            "out",
+            "json",
+            "fit",
+            "still_window",
+            "still_threshold",
+            "min_still",
+        }
+    ),
+    "allan": frozenset(
+        {"sensor", "rate", "calibration", "out", "json", "plot", "still_window", "still_threshold"}
+    ),
+    "emulate": frozenset(
+        {
+            "listen",
+            "pty",
+            "format",
+            "rate",
+            "scenario",
+            "seed",
+            "sensor",
+            "duration",
+            "garbage",
+            "drop_after",
+            "gravity",
+        }
+    ),
+    "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity"}),
+    "list_ports": frozenset(),
+}
+_ALWAYS = frozenset({"quiet", "debug"})
+_MODE_FLAGS = {
+    "tui": "the TUI",
+    "batch": "--batch",
+    "record": "--record",
+    "calibrate": "--calibrate",
+    "allan": "--allan",
+    "emulate": "--emulate",
+    "simulate": "--simulate",
+    "list_ports": "--list-ports",
+}
+_MODE_DESTS = frozenset(
+    {"demo", "replay", "batch", "record", "calibrate", "allan", "emulate", "simulate", "list_ports"}
+)
+
 # mode -> "module:function"; the function takes the parsed args, returns an exit code.
 MODES: dict[str, str] = {
     "tui": "imu_tui.tui.app:run",
@@ -350,6 +426,21 @@ def _mode(args: argparse.Namespace) -> str:
     return "tui"
 
 
+def _check_options_fit_mode(args: argparse.Namespace, mode: str) -> None:
+    """Refuse an option (set away from its default) that ``mode`` does not read."""
+    parser = build_parser()
+    allowed = MODE_OPTIONS[mode] | _ALWAYS | _MODE_DESTS
+    for action in parser._actions:
+        dest = action.dest
+        if dest in allowed or not action.option_strings or dest in ("help", "version"):
+            continue
+        if getattr(args, dest, None) != action.default:
+            flag = max(action.option_strings, key=len)
+            raise UsageError(f"{flag} does not apply to {_MODE_FLAGS[mode]}")
+    if args.speed != parser.get_default("speed") and args.replay is None:
+        raise UsageError("--speed applies to --replay only")
+
+
 def _check_usage(args: argparse.Namespace, mode: str) -> None:
     if mode == "record" and not args.port:
         raise UsageError("--record needs --port URL")
@@ -372,6 +463,7 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
             raise UsageError(f"--sensor: {exc}") from None
     if args.smooth and mode != "batch":
         raise UsageError("--smooth works with --batch only (it needs the whole recording)")
+    _check_options_fit_mode(args, mode)
     if mode == "batch" and args.model != "zupt":
         # (the TUI keeps them: its filter panel can switch to zupt later)
         defaults = build_parser()

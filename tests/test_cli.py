@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from imu_tui import __version__
 from imu_tui.cli import build_parser, main
 
@@ -73,3 +75,28 @@ def test_closed_pipe_is_not_an_error(tmp_path):
     )
     assert "Broken pipe" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert proc.returncode == 0
+
+
+@pytest.mark.parametrize(
+    "argv, flag",
+    [
+        (["--batch", "f.csv", "--duration", "5"], "--duration does not apply to --batch"),
+        (["--record", "o.csv", "--port", "loop://", "--calibration", "c.json"], "--calibration"),
+        (["--allan", "f.csv", "--fit", "full"], "--fit does not apply to --allan"),
+        (["--simulate", "bench", "--out", "o.csv", "--json"], "--json does not apply"),
+        (["--list-ports", "--baud", "9600"], "--baud does not apply to --list-ports"),
+        (["--demo", "--speed", "2"], "--speed applies to --replay only"),
+    ],
+)
+def test_an_option_a_mode_does_not_read_is_refused(capsys, argv, flag):
+    assert main(argv) == 2
+    assert flag in capsys.readouterr().err
+
+
+def test_mode_option_table_names_real_options_and_covers_every_option():
+    from imu_tui.cli import _ALWAYS, _MODE_DESTS, MODE_OPTIONS
+
+    dests = {a.dest for a in build_parser()._actions if a.option_strings} - {"help", "version"}
+    used = set().union(*MODE_OPTIONS.values())
+    assert used <= dests, used - dests  # no typo in the table
+    assert dests - used - _ALWAYS - _MODE_DESTS == set()  # every option serves some mode
