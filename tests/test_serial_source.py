@@ -253,7 +253,14 @@ def test_silent_device_and_garbage_only_device_are_reported(pty_pair):
         assert "printed nothing" in src.stats.warning
         os.write(fds["master"], b"\xf0\x9f\xff\r\n" * 50)  # what a wrong baud rate looks like
         wait_until(lambda: src.stats.parse_errors == 50, what="50 bad lines")
-        wait_until(lambda: "no data lines" in (src.stats.warning or ""), what="no-data warning")
+        # a board at the wrong baud rate keeps printing garbage: keep writing it until the
+        # warning shows (a single burst leaves only a silent_after_s window for it before
+        # "printed nothing" applies again, which a loaded machine can miss)
+        deadline = time.monotonic() + 10.0
+        while "no data lines" not in (src.stats.warning or ""):
+            assert time.monotonic() < deadline, "timed out waiting for the no-data warning"
+            os.write(fds["master"], b"\xf0\x9f\xff\r\n" * 2)
+            time.sleep(0.02)
         assert "--baud" in src.stats.warning
     finally:
         src.stop()
