@@ -96,7 +96,10 @@ class EstimatesWriter:
         # "%.12g" -> 12, "%d" -> 0: the precisions numfmt.format_rows takes
         self._precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
         self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
-        self._fh: IO[bytes] | None = open(self._tmp, "wb")  # noqa: SIM115
+        try:
+            self._fh: IO[bytes] | None = open(self._tmp, "wb")  # noqa: SIM115
+        except OSError as exc:  # name the file the user gave, not the temporary one
+            raise DataError.at(str(path), None, f"cannot write: {exc.strerror}") from None
         self._fh.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
 
     def write(self, est: EstimateChunk) -> None:

@@ -183,7 +183,10 @@ def _header_lines(summary: dict[str, Any], notes: list[str]) -> list[str]:
         f"file: {summary['file']}",
         f"samples: {summary['samples']}  duration: {summary['duration_s']:.3f} s  "
         f"rate: {_fmt(rate)} Hz",
-        f"model: {m['name']}  q={m['q']:g} (m/s^2)^2  r={m['r']:g} (m/s)^2  model error: {err}",
+        # zupt's process noise is qa, qb (its own note line), not the velocity model's q
+        f"model: {m['name']}"
+        + ("" if m["name"] == "zupt" else f"  q={m['q']:g} (m/s^2)^2")
+        + f"  r={m['r']:g} (m/s)^2  model error: {err}",
     ]
     return lines + notes
 

@@ -473,3 +473,14 @@ def test_joint_model_writes_one_lambda_and_nis_per_filter(tmp_path):
     assert data.shape == (300, len(expected))
     assert np.all(data[:, header.index("lambda_kf")] == 1.0)
     assert np.all(data[:, header.index("lambda_afkf2")] >= 1.0)
+
+
+def test_out_in_a_missing_folder_names_the_users_file(tmp_path):
+    """The error names the --out file the user gave, never the hidden temporary name."""
+    rec = tmp_path / "rec.csv"
+    make_recording(rec, n=200)
+    out = tmp_path / "missing" / "est.csv"
+    proc = run_main(str(rec), "--out", str(out), "-q")
+    assert proc.returncode == 1
+    assert proc.stderr.count("\n") == 1 and str(out) in proc.stderr
+    assert "partial" not in proc.stderr

@@ -185,3 +185,11 @@ def test_readme_figures_are_what_the_commands_print(tmp_path):
 def test_smooth_outside_batch_is_a_usage_error():
     proc = imu_tui("--replay", "whatever.csv", "--smooth")
     assert proc.returncode == 2 and "--smooth works with --batch only" in proc.stderr
+
+
+def test_zupt_table_shows_its_own_noise_not_the_velocity_models_q(bench):
+    proc = imu_tui("--batch", str(bench), "--model", "zupt", "--filter", "kf", "-q")
+    assert proc.returncode == 0, proc.stderr
+    model_line = next(line for line in proc.stdout.splitlines() if line.startswith("model:"))
+    assert "q=" not in model_line and "r=" in model_line
+    assert "qa = " in proc.stdout and "qb = " in proc.stdout
