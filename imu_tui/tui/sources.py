@@ -86,8 +86,8 @@ class ReplaySource:
     """A recording released in (scaled) real time.
 
     Sample i is released when ``(t_s[i] − t_s[0]) / speed`` seconds of
-    un-paused wall time have passed. A malformed file releases every chunk
-    (``REPLAY_CHUNK_ROWS`` rows) before the one with the bad line, then sets
+    un-paused wall time have passed. A malformed file releases every row
+    before the bad line (``open_table`` delivers them before it raises), then sets
     ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
     the end of the file sets ``state = "finished"``.
 
