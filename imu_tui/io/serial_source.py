@@ -116,6 +116,12 @@ class SampleBatch:
     errors: list[str] = field(default_factory=list)
     sensor: str | None = None
 
+    @classmethod
+    def empty(cls) -> SampleBatch:
+        """A batch of no samples (the arrays have 0 rows)."""
+        z3 = np.zeros((0, 3))
+        return cls(np.zeros(0), np.zeros(0, dtype=np.int64), z3, z3, z3, z3)
+
     def __len__(self) -> int:
         return len(self.t_s)
 

@@ -21,12 +21,13 @@ from __future__ import annotations
 import argparse
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
 from imu_tui.errors import DataError
+from imu_tui.io.serial_source import SampleBatch as Batch  # one batch shape for every source
+from imu_tui.io.serial_source import SourceStats as Stats
 
 
 class Source(Protocol):
@@ -40,43 +41,6 @@ class Source(Protocol):
     def stop(self) -> None: ...
     @property
     def stats(self) -> Any: ...
-
-
-@dataclass
-class Batch:
-    """A SampleBatch-shaped batch (for sources that are not a serial port)."""
-
-    t_s: np.ndarray
-    seq: np.ndarray
-    accel_raw: np.ndarray
-    gyro_raw: np.ndarray
-    accel_mps2: np.ndarray
-    gyro_radps: np.ndarray
-    messages: list[str] = field(default_factory=list)
-    raw_lines: list[str] = field(default_factory=list)
-
-    @classmethod
-    def empty(cls) -> Batch:
-        z3 = np.zeros((0, 3))
-        return cls(np.zeros(0), np.zeros(0, dtype=np.int64), z3, z3, z3, z3)
-
-    def __len__(self) -> int:
-        return int(self.t_s.shape[0])
-
-
-@dataclass
-class Stats:
-    """SourceStats-shaped counters for sources that are not a serial port."""
-
-    state: str = "connecting"
-    retry_in_s: float | None = None
-    lines: int = 0
-    samples: int = 0
-    parse_errors: int = 0
-    device_messages: int = 0
-    bytes: int = 0
-    line_rate_hz: float = 0.0
-    last_error: str | None = None
 
 
 REPLAY_CHUNK_ROWS = 256  # a bad line loses at most the rows of its chunk before it
