@@ -176,7 +176,8 @@ CHILD = textwrap.dedent(
         print(f"{last:.6f}", flush=True)
         time.sleep(0.02)
     print("stop", flush=True)
-    time.sleep(60)  # never closes: the parent kills it
+    while True:  # never closes: the parent kills it
+        time.sleep(0.1)
     """
 )
 

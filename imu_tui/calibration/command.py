@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -403,39 +401,6 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
     return "\n".join(lines)
 
 
-def _allan_plot(doc: dict, res: AllanResult) -> str:
-    """Log-log terminal plot with −½ and +½ reference slopes (plotext, lazily)."""
-    import plotext as plt  # lazy: only --plot needs it
-
-    plt.clear_figure()
-    if not sys.stdout.isatty():
-        plt.theme("clear")  # no colour codes in a pipe or a file
-    tau = res.tau_s
-    for i, a in enumerate(AXES):
-        plt.plot(tau.tolist(), res.adev[:, i].tolist(), label=f"adev {a}", marker="dot")
-    lo, hi = float(res.adev.min()) / 2.0, float(res.adev.max()) * 1.2
-    ax = doc["axes"]["x"]
-    k = ax["random_walk"]
-    if k is None:  # a +1/2 reference through the minimum, for the eye
-        j = int(np.argmin(res.adev[:, 0]))
-        k = res.adev[j, 0] / math.sqrt(tau[j] / 3.0)
-    refs = (
-        ("slope -1/2 (N, x)", ax["white_noise_density"] / np.sqrt(tau)),
-        ("slope +1/2 (K, x)", k * np.sqrt(tau / 3.0)),
-    )
-    for label, line in refs:
-        keep = (line >= lo) & (line <= hi)  # only where it meets the data's range
-        if keep.sum() >= 2:
-            plt.plot(tau[keep].tolist(), line[keep].tolist(), label=label, marker="-")
-    plt.xscale("log")
-    plt.yscale("log")
-    plt.title("Allan deviation (m/s^2) vs tau (s)")
-    plt.xlabel("tau s")
-    plt.plotsize(100, 30)
-    text = plt.build()
-    return text if sys.stdout.isatty() else re.sub(r"\x1b\[[0-9;]*m", "", text)
-
-
 def run_allan(args: argparse.Namespace) -> int:
     """``--allan FILE [--json] [--plot]``; returns the exit code."""
     _check_still_options(args)
@@ -453,5 +418,7 @@ def run_allan(args: argparse.Namespace) -> int:
     else:
         print(_allan_table(doc, res))
     if args.plot:  # with --json the plot goes to stderr, keeping stdout JSON
-        print(_allan_plot(doc, res), file=sys.stderr if args.json else sys.stdout)
+        from imu_tui.termplot import allan_plot  # plotext only when --plot asks
+
+        print(allan_plot(doc, res), file=sys.stderr if args.json else sys.stdout)
     return 0
