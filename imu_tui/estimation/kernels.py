@@ -30,6 +30,13 @@ The state of one filter lives in a float64 array ``st`` of length
 ``STATE_LEN + m``: ``[P, λ(k−1), tr D1, D2, n_updates, wpos, wcount, wsum, x_0 … x_m−1]``
 and the window ring ``wbuf`` (W,) of |z|²; both are updated in place so chunks
 stream.
+
+The scalar steps both loops share (the C0 estimate, the choice of λ, loading and
+storing the state) are the small functions ``_c0_update``, ``_fading_factor``,
+``_load_state`` and ``_store_state``. Before a loop is compiled, ``_jit_helpers``
+registers them with numba (``register_jitable``, compiled with the loops' own
+``njit`` options and inlined), so the compiled loops call compiled helpers while
+the plain loops call the very same Python functions.
 """
 
 from __future__ import annotations
@@ -59,6 +66,123 @@ def new_velocity_state(p0: float, window: int, m: int = 1) -> tuple[np.ndarray, 
     st[S_P] = p0
     st[S_LAM] = 1.0
     return st, np.zeros(max(int(window), 1))
+
+
+def _load_state(st: np.ndarray, o: int) -> tuple[float, float, float, int, int, int, float]:
+    """(λ(k−1), D1, D2, n_updates, wpos, wcount, wsum) from st[o] … st[o+6]."""
+    return st[o], st[o + 1], st[o + 2], int(st[o + 3]), int(st[o + 4]), int(st[o + 5]), st[o + 6]
+
+
+def _store_state(
+    st: np.ndarray,
+    o: int,
+    lam_prev: float,
+    D1: float,
+    D2: float,
+    n_upd: int,
+    wpos: int,
+    wcount: int,
+    wsum: float,
+) -> None:
+    """The inverse of ``_load_state``: write them back to st[o] … st[o+6]."""
+    st[o] = lam_prev
+    st[o + 1] = D1
+    st[o + 2] = D2
+    st[o + 3] = n_upd
+    st[o + 4] = wpos
+    st[o + 5] = wcount
+    st[o + 6] = wsum
+
+
+def _c0_update(
+    zz: float,
+    c0_kind: int,
+    c0_b: float,
+    lam_prev: float,
+    D1: float,
+    D2: float,
+    wbuf: np.ndarray,
+    wpos: int,
+    wcount: int,
+    wsum: float,
+) -> tuple[float, float, float, int, int, float]:
+    """One step of the innovation covariance C0 (trace) from zz = tr(z zᵀ) = |z|².
+
+    Returns (C0, D1, D2, wpos, wcount, wsum); the window ring ``wbuf`` is
+    updated in place.
+    """
+    if c0_kind == C0_WINDOW:  # mean of |z|² over the last W innovations
+        W = wbuf.shape[0]
+        if wcount == W:
+            wsum = wsum - wbuf[wpos]
+        wbuf[wpos] = zz
+        wsum = wsum + zz
+        wcount = min(wcount + 1, W)
+        wpos = (wpos + 1) % W
+        if wpos == 0:  # re-sum exactly at each wrap
+            wsum = wbuf[0]
+            for i in range(1, wcount):
+                wsum = wsum + wbuf[i]
+        return wsum / wcount, D1, D2, wpos, wcount, wsum
+    if c0_kind == C0_FORGET:
+        D1 = c0_b * D1 + zz  # D1 = b D1 + z zᵀ
+        D2 = c0_b * D2 + 1.0  # D2 = b D2 + 1
+    else:
+        if c0_kind == C0_THESIS:
+            d = lam_prev
+        else:  # hybrid: divide by max(λ(k−1), 1/b)
+            d = max(lam_prev, 1.0 / c0_b)
+        D1 = D1 / d + zz  # (12) D1 = D1/λ(k−1) + z zᵀ
+        D2 = D2 / d + 1.0  # (13) D2 = D2/λ(k−1) + 1
+    return D1 / D2, D1, D2, wpos, wcount, wsum  # (11) C0 = D1/D2   (trace)
+
+
+def _fading_factor(
+    policy: int,
+    fading: float,
+    lambda_max: float,
+    warmup: int,
+    n_upd: int,
+    lam_prev: float,
+    M: float,
+    N: float,
+    m: int,
+    r: float,
+) -> float:
+    """λ(k) of ``policy``: M per axis, N = tr N, m axes (tr M = m M), r the R per axis."""
+    if policy == POLICY_KF:
+        lam = 1.0
+    elif policy == POLICY_FFKF:
+        lam = fading
+    elif n_upd < warmup:
+        lam = 1.0  # warm-up
+    elif M <= M_EPS * r:
+        lam = lam_prev  # trace(M) guard: hold λ(k−1)
+    else:
+        lam = max(1.0, N / (m * M))  # (15) = (18): tr N / tr M
+    return min(lam, lambda_max)
+
+
+_HELPERS_JIT = False
+
+
+def _jit_helpers() -> None:
+    """Register the shared helpers with numba before a loop that calls them is compiled.
+
+    ``register_jitable`` leaves the Python functions as they are (the plain loops
+    keep calling them) and has numba compile them with the loops' options
+    (``njit(cache=True, nogil=True)``) wherever a compiled loop calls them.
+    ``inline="always"`` puts them into the loop body before LLVM sees it: as calls,
+    the ``kf`` velocity loop ran ~15 % slower (benchmarks/filter_throughput.py).
+    """
+    global _HELPERS_JIT
+    if _HELPERS_JIT:
+        return
+    from numba.extending import register_jitable
+
+    for fn in (_load_state, _store_state, _c0_update, _fading_factor):
+        register_jitable(inline="always", cache=True, nogil=True)(fn)
+    _HELPERS_JIT = True
 
 
 def velocity_loop(
@@ -95,14 +219,7 @@ def velocity_loop(
     """
     nan = np.nan
     P = st[0]
-    lam_prev = st[1]
-    D1 = st[2]
-    D2 = st[3]
-    n_upd = int(st[4])
-    wpos = int(st[5])
-    wcount = int(st[6])
-    wsum = st[7]
-    W = wbuf.shape[0]
+    lam_prev, D1, D2, n_upd, wpos, wcount, wsum = _load_state(st, 1)
     skipped = 0
     for k in range(dt.shape[0]):
         G = dt[k]
@@ -132,43 +249,13 @@ def velocity_loop(
         for i in range(m):
             z = y[k, a0 + i] - phi * st[8 + i]  # (8) z = y − H x⁻, x⁻ = Φ x
             zz += z * z  # tr(z zᵀ) = |z|²
-        if c0_kind == C0_WINDOW:  # mean of |z|² over the last W innovations
-            if wcount == W:
-                wsum = wsum - wbuf[wpos]
-            wbuf[wpos] = zz
-            wsum = wsum + zz
-            wcount = min(wcount + 1, W)
-            wpos = (wpos + 1) % W
-            if wpos == 0:  # re-sum exactly at each wrap
-                wsum = wbuf[0]
-                for i in range(1, wcount):
-                    wsum = wsum + wbuf[i]
-            C0 = wsum / wcount
-        else:
-            if c0_kind == C0_FORGET:
-                D1 = c0_b * D1 + zz  # D1 = b D1 + z zᵀ
-                D2 = c0_b * D2 + 1.0  # D2 = b D2 + 1
-            else:
-                if c0_kind == C0_THESIS:
-                    d = lam_prev
-                else:  # hybrid: divide by max(λ(k−1), 1/b)
-                    d = max(lam_prev, 1.0 / c0_b)
-                D1 = D1 / d + zz  # (12) D1 = D1/λ(k−1) + z zᵀ
-                D2 = D2 / d + 1.0  # (13) D2 = D2/λ(k−1) + 1
-            C0 = D1 / D2  # (11) C0 = D1/D2   (trace)
+        C0, D1, D2, wpos, wcount, wsum = _c0_update(  # (11)-(13) C0 = D1/D2   (trace)
+            zz, c0_kind, c0_b, lam_prev, D1, D2, wbuf, wpos, wcount, wsum
+        )
         M = phi * P * phi  # (16) M = H Φ P Φᵀ Hᵀ   (per axis; tr M = m M)
         N = C0 - m * GQG - beta * m * r  # (17) tr N = tr C0 − tr H G Q Gᵀ Hᵀ − β tr R
-        if policy == POLICY_KF:
-            lam = 1.0
-        elif policy == POLICY_FFKF:
-            lam = fading
-        elif n_upd < warmup:
-            lam = 1.0  # warm-up
-        elif M <= M_EPS * r:
-            lam = lam_prev  # trace(M) guard: hold λ(k−1)
-        else:
-            lam = max(1.0, N / (m * M))  # (15) = (18): tr N / tr M
-        lam = min(lam, lambda_max)
+        # (15) = (18): λ = max(1, tr N / tr M), guarded, capped at lambda_max
+        lam = _fading_factor(policy, fading, lambda_max, warmup, n_upd, lam_prev, M, N, m, r)
         P_prior = lam * M + GQG  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
         S = P_prior + r  # (9) S = H P⁻ Hᵀ + R
         K = P_prior / S  # K = P⁻ Hᵀ S⁻¹
@@ -185,13 +272,7 @@ def velocity_loop(
         lam_prev = lam
         n_upd += 1
     st[0] = P
-    st[1] = lam_prev
-    st[2] = D1
-    st[3] = D2
-    st[4] = n_upd
-    st[5] = wpos
-    st[6] = wcount
-    st[7] = wsum
+    _store_state(st, 1, lam_prev, D1, D2, n_upd, wpos, wcount, wsum)
     return skipped
 
 
@@ -218,6 +299,7 @@ def velocity_kernel() -> Callable:
         return velocity_loop
     import numba
 
+    _jit_helpers()
     _FAST = numba.njit(cache=True, nogil=True)(velocity_loop)
     return _FAST
 
@@ -261,14 +343,7 @@ def scalar_meas_loop(
     """
     nan = np.nan
     n = x.shape[0]
-    lam_prev = st[0]
-    D1 = st[1]
-    D2 = st[2]
-    n_upd = int(st[3])
-    wpos = int(st[4])
-    wcount = int(st[5])
-    wsum = st[6]
-    W = wbuf.shape[0]
+    lam_prev, D1, D2, n_upd, wpos, wcount, wsum = _load_state(st, 0)
     xp = np.zeros(n)  # x⁻
     A = np.zeros((n, n))  # Φ P Φᵀ, then P⁻
     T = np.zeros((n, n))  # scratch
@@ -320,30 +395,9 @@ def scalar_meas_loop(
             Hx += h[i] * xp[i]
         z = yk - Hx  # (8) z = y − H x⁻
         zz = z * z
-        if c0_kind == C0_WINDOW:
-            if wcount == W:
-                wsum = wsum - wbuf[wpos]
-            wbuf[wpos] = zz
-            wsum = wsum + zz
-            wcount = min(wcount + 1, W)
-            wpos = (wpos + 1) % W
-            if wpos == 0:
-                wsum = wbuf[0]
-                for i in range(1, wcount):
-                    wsum = wsum + wbuf[i]
-            C0 = wsum / wcount
-        else:
-            if c0_kind == C0_FORGET:
-                D1 = c0_b * D1 + zz
-                D2 = c0_b * D2 + 1.0
-            else:
-                if c0_kind == C0_THESIS:
-                    d = lam_prev
-                else:
-                    d = max(lam_prev, 1.0 / c0_b)
-                D1 = D1 / d + zz  # (12)
-                D2 = D2 / d + 1.0  # (13)
-            C0 = D1 / D2  # (11)
+        C0, D1, D2, wpos, wcount, wsum = _c0_update(  # (11)-(13) C0 = D1/D2
+            zz, c0_kind, c0_b, lam_prev, D1, D2, wbuf, wpos, wcount, wsum
+        )
         M = 0.0  # (16) M = H Φ P Φᵀ Hᵀ
         HGQGH = 0.0
         for i in range(n):
@@ -352,17 +406,8 @@ def scalar_meas_loop(
                 HGQGH += h[i] * GQG[j, i, l] * h[l]
         r = R[j]
         N = C0 - HGQGH - beta * r  # (17) N = C0 − H G Q Gᵀ Hᵀ − β R
-        if policy == POLICY_KF:
-            lam = 1.0
-        elif policy == POLICY_FFKF:
-            lam = fading
-        elif n_upd < warmup:
-            lam = 1.0
-        elif M <= M_EPS * r:
-            lam = lam_prev  # trace(M) guard: hold λ(k−1)
-        else:
-            lam = max(1.0, N / M)  # (15) = (18) for m = 1
-        lam = min(lam, lambda_max)
+        # (15) = (18) for m = 1: λ = max(1, N / M), guarded, capped at lambda_max
+        lam = _fading_factor(policy, fading, lambda_max, warmup, n_upd, lam_prev, M, N, 1, r)
         for i in range(n):  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
             for l in range(n):
                 A[i, l] = lam * A[i, l] + GQG[j, i, l]
@@ -398,13 +443,7 @@ def scalar_meas_loop(
         nis_out[k] = zz / S  # NIS = z² / S
         lam_prev = lam
         n_upd += 1
-    st[0] = lam_prev
-    st[1] = D1
-    st[2] = D2
-    st[3] = n_upd
-    st[4] = wpos
-    st[5] = wcount
-    st[6] = wsum
+    _store_state(st, 0, lam_prev, D1, D2, n_upd, wpos, wcount, wsum)
     return skipped
 
 
@@ -420,5 +459,6 @@ def scalar_meas_kernel() -> Callable:
         return scalar_meas_loop
     import numba
 
+    _jit_helpers()
     _FAST_SCALAR = numba.njit(cache=True, nogil=True)(scalar_meas_loop)
     return _FAST_SCALAR
