@@ -55,7 +55,12 @@ def test_P_stays_symmetric_positive_semidefinite(case):
         P = state.P
         assert np.array_equal(P, P.T)
         if np.all(np.isfinite(P)):
-            scale = max(1.0, float(np.max(np.abs(P))))
+            # rounding in the update is relative to the prior it starts from (λ Φ P Φᵀ +
+            # G Q Gᵀ can be 1e4 times the posterior when λ is large and Q = 0), so the
+            # tolerance is too
+            lam = 1.0 if kind != 0 else diag.lam
+            prior = lam * Phi @ before.P @ Phi.T + G @ Q @ G.T
+            scale = max(1.0, float(np.max(np.abs(P))), float(np.max(np.abs(prior))))
             assert np.min(np.linalg.eigvalsh(P)) >= -1e-9 * scale
         if kind == 0:
             assert diag.lam >= 1.0
