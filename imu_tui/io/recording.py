@@ -234,14 +234,20 @@ class RecordingWriter:
         self.samples += n
 
     # -- end ----------------------------------------------------------------
-    def close(self) -> None:
-        """Flush, fsync, (rename,) and write the final sidecar. Idempotent."""
+    def _end(self) -> bool:
+        """Mark closed and stop the flusher thread; False if already closed."""
         if self._closed:
-            return
+            return False
         self._closed = True
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
+        return True
+
+    def close(self) -> None:
+        """Flush, fsync, (rename,) and write the final sidecar. Idempotent."""
+        if not self._end():
+            return
         with self._lock:
             self._f.flush()
             os.fsync(self._f.fileno())
@@ -253,12 +259,8 @@ class RecordingWriter:
 
     def abort(self) -> None:
         """Stop writing; an atomic writer removes its temporary file."""
-        if self._closed:
+        if not self._end():
             return
-        self._closed = True
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
         with self._lock:
             self._f.close()
         if self.atomic:
