@@ -203,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
     # the first chunk before the filters are built: a bad file fails without
     # paying for the compiled kernels' start-up
     first = next(chunks, None)
-    pipe = Pipeline(config)
+    pipe = Pipeline(config, record=smoother is not None)
     metrics = Metrics(config.axes, config.labels)
     plot = PlotData(config.axes, config.labels) if args.plot else None
     show_progress = not args.quiet and sys.stderr.isatty()

@@ -326,11 +326,14 @@ class VelocityIntegrator:
 class Pipeline:
     """Samples -> measured velocity -> the filter bank; streaming (see the module doc)."""
 
-    def __init__(self, config: PipelineConfig) -> None:
+    def __init__(self, config: PipelineConfig, record: bool = False) -> None:
+        """``record``: the filters also record x⁻, P⁻ and P per sample (for the
+        RTS smoother, ``estimation.smoother.SmoothedRun``)."""
         from imu_tui.estimation import FilterBank
 
         self.config = config
         self.bank = FilterBank(config.model, config.filters)
+        self.bank.record = record
         self._cols = np.array([AXES.index(a) for a in config.axes])
         self._warnings: list[str] = []
         self.detector: Any = None  # the stillness detector (zupt only)

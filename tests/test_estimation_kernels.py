@@ -15,6 +15,7 @@ from imu_tui.estimation import (
     run_steps,
     step,
 )
+from imu_tui.estimation.recursion import new_c0_state
 
 POLICIES = ["kf", "ffkf", "afkf1", "afkf2"]
 C0S = ["thesis", "forget:0.95", "hybrid:0.9", "window:1", "window:7"]
@@ -137,8 +138,8 @@ def test_bank_fast_and_generic_paths_agree(model, axes):
     assert fast.skipped == slow.skipped > 0
 
 
-def random_tables(rng: np.random.Generator, n: int, U: int):
-    """U random well-conditioned models of an n-state, scalar measurement, one input:
+def random_tables(rng: np.random.Generator, n: int, m: int, U: int):
+    """U random well-conditioned models of n states, m measurements, one input:
     Φ = 0.97 × a random rotation, Q diagonal, so rounding is not amplified."""
     Phi = np.empty((U, n, n))
     for j in range(U):
@@ -146,50 +147,53 @@ def random_tables(rng: np.random.Generator, n: int, U: int):
         Phi[j] = 0.97 * q_ * np.sign(np.diag(r_))
     Q = np.stack([np.diag(rng.uniform(0.01, 0.1, n)) for _ in range(U)])
     B = rng.normal(size=(U, n, 1))
-    R = rng.uniform(0.05, 0.2, U)
-    h = rng.normal(size=n)
-    h /= np.linalg.norm(h)
-    return Phi, Q, B, R, h
+    R = np.stack([np.diag(rng.uniform(0.05, 0.2, m)) for _ in range(U)])
+    H = rng.normal(size=(m, n))
+    H /= np.linalg.norm(H, axis=1, keepdims=True)
+    return Phi, Q, B, R, H
 
 
 @pytest.mark.parametrize("policy", POLICIES)
 @pytest.mark.parametrize("c0", C0S)
-@pytest.mark.parametrize("n", [1, 2, 3])
-def test_scalar_measurement_kernel_agrees_with_step(policy, c0, n):
-    """kernels.scalar_meas_loop (fast and plain) against step() with the same matrices."""
-    rng = np.random.default_rng(100 + n)
+@pytest.mark.parametrize(("n", "m"), [(1, 1), (2, 1), (3, 1), (2, 2), (3, 2), (3, 3)])
+def test_model_kernel_agrees_with_step(policy, c0, n, m):
+    """kernels.model_loop (fast and plain) against step() with the same matrices,
+    including m > 1 (where algorithms 1 and 2 differ) and the recorded x⁻, P⁻, P."""
+    rng = np.random.default_rng(100 + 10 * n + m)
     N, U = 300, 7
-    Phi, Q, B, R, h = random_tables(rng, n, U)
+    Phi, Q, B, R, H = random_tables(rng, n, m, U)
     idx = rng.integers(0, U, N).astype(np.int64)
-    u = rng.normal(size=(N, 2))
-    y = np.cumsum(rng.normal(scale=0.3, size=(N, 2)), axis=0)
+    u = rng.normal(size=(N, 1))
+    y = np.cumsum(rng.normal(scale=0.3, size=(N, m)), axis=0)
     y[N // 2 :] += 2.0
-    y[rng.random((N, 2)) < 0.03] = np.nan
+    y[rng.random(N) < 0.03, 0] = np.nan
     hm = rng.random(N) > 0.2
     cfg = FilterConfig(policy, fading=1.2, c0=c0, warmup=3, beta=1.2)
     P0 = np.eye(n) * 0.7
     results = []
-    for fn in (kernels.scalar_meas_kernel(), kernels.scalar_meas_loop):
-        st = np.array([1.0, 0, 0, 0, 0, 0, 0])
-        x, P, wbuf = np.zeros(n), P0.copy(), np.zeros(cfg.c0_spec.window)
-        outs = [np.empty((N, n)), np.empty(N), np.empty((N, n)), np.empty(N)]
+    for fn in (kernels.model_kernel(), kernels.model_loop):
+        c0s, D1, wsum, wbuf = new_c0_state(m, cfg.c0_spec.window)
+        x, P = np.zeros(n), P0.copy()
+        outs = [np.empty((N, n)), np.empty(N), np.empty((N, n, m)), np.empty(N)]
+        rec = [np.empty((N, n)), np.empty((N, n, n)), np.empty((N, n, n))]
         skipped = fn(
-            idx, Phi, Q, B[:, :, 0].copy(), R, h, u, y, hm, 1, cfg.beta, cfg.policy_code,
+            idx, Phi, Q, B, R, H, u, y, hm, cfg.beta, cfg.policy_code,
             cfg.fading, cfg.lambda_max, cfg.c0_spec.code, cfg.c0_spec.b, cfg.warmup,
-            st, x, P, wbuf, *outs,
+            c0s, D1, wsum, wbuf, x, P, *outs, *rec,
         )  # fmt: skip
-        results.append((outs, x, P, skipped))
-    state = init_state(np.zeros(n), P0, 1, cfg)
-    ref = [np.empty((N, n)), np.empty(N), np.empty((N, n)), np.empty(N)]
+        results.append((outs, rec, x, P, skipped))
+    state = init_state(np.zeros(n), P0, m, cfg)
+    ref = [np.empty((N, n)), np.empty(N), np.empty((N, n, m)), np.empty(N)]
+    P_post = np.empty((N, n, n))
     skipped = 0
-    H, eye = h[None, :], np.eye(n)
+    eye = np.eye(n)
     for k in range(N):
         j = idx[k]
         state, d = step(
-            state, y[k, 1:2], Phi[j], eye, Q[j], H, R[j : j + 1, None], cfg,
-            B=B[j], u=u[k, 1:2], has_meas=bool(hm[k]),
+            state, y[k], Phi[j], eye, Q[j], H, R[j], cfg, B=B[j], u=u[k], has_meas=bool(hm[k]),
         )  # fmt: skip
-        ref[0][k], ref[1][k], ref[2][k], ref[3][k] = d.x, d.lam, d.K[:, 0], d.nis
+        ref[0][k], ref[1][k], ref[2][k], ref[3][k] = d.x, d.lam, d.K, d.nis
+        P_post[k] = state.P
         skipped += d.skipped
     assert skipped > 0
     # With λ fed back from the innovations (afkf: λ jumps between 1 and ~100 from
@@ -197,20 +201,21 @@ def test_scalar_measurement_kernel_agrees_with_step(policy, c0, n):
     # moves step()'s own output by ~1e-10, so the adaptive policies agree to
     # 1e-9; with λ fixed (kf, ffkf) the paths agree to 1e-12.
     rtol = 1e-9 if cfg.adaptive else 1e-12
-    for outs, x, P, sk in results:
+    for outs, rec, x, P, sk in results:
         assert sk == skipped
         for got, want in zip(outs, ref, strict=True):
             np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
             np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol)
+        np.testing.assert_allclose(rec[2], P_post, rtol=rtol, atol=rtol)
         np.testing.assert_allclose(x, state.x, rtol=rtol, atol=rtol)
         np.testing.assert_allclose(P, state.P, rtol=rtol, atol=rtol)
     if policy.startswith("afkf"):
         assert np.nanmax(ref[1]) > 1.0
 
 
-def test_scalar_kernel_is_numba_compiled():
-    fast = kernels.scalar_meas_kernel()
-    assert fast is not kernels.scalar_meas_loop and fast.py_func is kernels.scalar_meas_loop
+def test_model_kernel_is_numba_compiled():
+    fast = kernels.model_kernel()
+    assert fast is not kernels.model_loop and fast.py_func is kernels.model_loop
 
 
 @pytest.mark.parametrize("jitter", [False, True])
@@ -226,7 +231,7 @@ def test_bank_zupt_fast_path_equals_generic_step(jitter):
     spec = ModelSpec("zupt", n_axes=2, r=1e-4, error=ModelError(phi=0.99, q=5.0))
     cfgs = [FilterConfig(p, c0=c, fading=1.1, name=f"{p}-{c}") for p in POLICIES for c in C0S]
     fast, slow = FilterBank(spec, cfgs), FilterBank(spec, cfgs, fast=False)
-    assert fast._path == "scalar"
+    assert fast._path == "model"
     for a, b in ((0, 170), (170, 400)):
         f_out = fast.process(dt[a:b], y[a:b], u=u[a:b], has_meas=hm[a:b])
         s_out = slow.process(dt[a:b], y[a:b], u=u[a:b], has_meas=hm[a:b])
@@ -237,3 +242,22 @@ def test_bank_zupt_fast_path_equals_generic_step(jitter):
                     rtol=1e-11, atol=1e-13, err_msg=f"{label}.{field}",
                 )  # fmt: skip
     assert fast.skipped == slow.skipped > 0
+
+
+@pytest.mark.parametrize("m", [2, 3, 6])
+@pytest.mark.parametrize("rank", ["full", "singular"])
+def test_trace_n_pinv_m_equals_numpy_pinv(m, rank):
+    """Algorithm 1's tr(N M⁺) (Jacobi eigen-decomposition) against numpy.linalg.pinv."""
+    from imu_tui.estimation.recursion import _trace_n_pinv_m
+
+    rng = np.random.default_rng(7 * m)
+    for _ in range(50):
+        k = m if rank == "full" else m - 1
+        F = rng.normal(size=(m, k)) * rng.uniform(1e-3, 1e3)
+        M = F @ F.T  # symmetric PSD, rank k
+        N = rng.normal(size=(m, m))
+        N = N + N.T
+        want = np.trace(N @ np.linalg.pinv(M, rcond=1e-10, hermitian=True))
+        got = _trace_n_pinv_m(N, M)
+        assert got == pytest.approx(want, rel=1e-7, abs=1e-9 * abs(want) + 1e-300)
+    assert _trace_n_pinv_m(np.eye(m), np.zeros((m, m))) == 0.0  # M = 0: no direction seen

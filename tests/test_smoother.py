@@ -5,7 +5,7 @@ import pytest
 from filterpy.kalman import KalmanFilter, rts_smoother
 
 from imu_tui.estimation import FilterBank, FilterConfig, ModelSpec, init_state, matrices, step
-from imu_tui.estimation.smoother import ZuptSmoother, covariance_loop, rts_loop
+from imu_tui.estimation.smoother import ZuptSmoother, rts_loop
 
 
 def scenario(seed: int, n: int = 500):
@@ -23,10 +23,11 @@ SPEC = ModelSpec("zupt", n_axes=2, r=1e-4, p0=0.3, qa=4e-4, qb=1e-5)
 
 def forward(spec, config, dt, u, still, cuts=()):
     bank = FilterBank(spec, [config])
+    bank.record = True
     sm = ZuptSmoother(spec)
     for s in np.split(np.arange(len(dt)), list(cuts)):
         o = bank.process(dt[s], np.zeros_like(u[s]), u=u[s], has_meas=still[s])[config.label]
-        sm.add(dt[s], u[s], still[s], o.x, o.bias, o.lam)
+        sm.add(dt[s], o)
     return sm
 
 
@@ -121,8 +122,10 @@ def test_smoothing_lowers_the_error_between_stops():
     u = (a_true + 0.05 + rng.normal(scale=0.01, size=n))[:, None]
     spec = ModelSpec("zupt", n_axes=1, r=1e-6, qa=1e-6, qb=1e-8)
     sm = ZuptSmoother(spec)
-    o = FilterBank(spec, [FilterConfig("kf")]).process(dt, np.zeros((n, 1)), u=u, has_meas=~move)
-    sm.add(dt, u, ~move, o["kf"].x, o["kf"].bias, o["kf"].lam)
+    bank = FilterBank(spec, [FilterConfig("kf")])
+    bank.record = True
+    o = bank.process(dt, np.zeros((n, 1)), u=u, has_meas=~move)
+    sm.add(dt, o["kf"])
     vs, bs, Ps = sm.smooth()
     err_f = np.sqrt(np.mean((o["kf"].x[:, 0] - v_true) ** 2))
     err_s = np.sqrt(np.mean((vs[:, 0] - v_true) ** 2))
@@ -134,9 +137,15 @@ def test_limit_and_bad_spec_are_refused():
     with pytest.raises(ValueError, match="zupt"):
         ZuptSmoother(ModelSpec("velocity"))
     sm = ZuptSmoother(ModelSpec("zupt", n_axes=1), max_samples=10)
-    z = np.zeros(8)
-    sm.add(np.full(8, 0.01), z[:, None], z > 0, z[:, None], z[:, None], z[:, None])
+    bank = FilterBank(ModelSpec("zupt", n_axes=1), [FilterConfig("kf")])
+    dt, z = np.full(8, 0.01), np.zeros((8, 1))
+    o = bank.process(dt, z, u=z, has_meas=np.ones(8, dtype=bool))["kf"]
+    with pytest.raises(ValueError, match="did not record"):
+        sm.add(dt, o)  # the bank was not recording
+    bank.record = True
+    o = bank.process(dt, z, u=z, has_meas=np.ones(8, dtype=bool))["kf"]
+    sm.add(dt, o)
     with pytest.raises(ValueError, match="--smooth keeps the whole forward pass"):
-        sm.add(np.full(8, 0.01), z[:, None], z > 0, z[:, None], z[:, None], z[:, None])
+        sm.add(dt, o)
     assert ZuptSmoother.bytes_per_sample(2) == 168
-    assert callable(covariance_loop) and callable(rts_loop)
+    assert callable(rts_loop)

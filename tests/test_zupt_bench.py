@@ -17,7 +17,7 @@ def config(*argv: str) -> PipelineConfig:
 
 
 def run(cfg: PipelineConfig, chunks, smooth: bool = False):
-    pipe = Pipeline(cfg)
+    pipe = Pipeline(cfg, record=smooth)
     ests = [pipe.process(c) for c in chunks] + [pipe.flush()]
     if smooth:
         sm = SmoothedRun(cfg.model, cfg.labels)

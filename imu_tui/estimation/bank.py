@@ -2,13 +2,12 @@
 
 ``FilterBank(model, filters).process(dt, y)`` runs every configured filter over a
 chunk and keeps the state, so ``process(a)`` then ``process(b)`` gives exactly the
-numbers of ``process(concat(a, b))``. The ``velocity`` model runs through the
-fast kernel (``kernels.velocity_kernel``, one call per axis), and so does
-``joint`` (one call for all axes, one λ). Other per-axis models with a scalar
-measurement and at most one control input (``zupt``) run the compiled
-``kernels.scalar_meas_kernel`` over tables of Φ, G Q Gᵀ, B, R built once per
-distinct Δt of the chunk; anything else runs the generic ``kalman.step`` per
-sample. ``FilterBank(..., fast=False)`` forces the generic path (the reference).
+numbers of ``process(concat(a, b))``. The isotropic ``velocity`` and ``joint``
+models run the fast ``kernels.velocity_loop`` (one call per axis, or one for all
+axes with one λ); every other model runs ``kernels.model_loop`` over tables of
+Φ, G Q Gᵀ, B, R built once per distinct Δt of the chunk. Both loops, and the
+generic ``kalman.step`` that ``FilterBank(..., fast=False)`` runs per sample (the
+reference), are made of the functions of ``recursion``.
 """
 
 from __future__ import annotations
@@ -22,6 +21,7 @@ from . import kernels
 from .kalman import FilterState, init_state, step
 from .models import ModelSpec, check_observable, initial_covariance, matrices, matrices_many
 from .policies import FilterConfig, unique_labels
+from .recursion import new_c0_state
 
 #: Δt used for the observability check when a bank is built (s); the models'
 #: observability does not depend on the value of Δt > 0.
@@ -44,6 +44,22 @@ class FilterOutput:
     gain: np.ndarray
     nis: np.ndarray
     bias: np.ndarray | None = None
+    recorded: Recorded | None = None
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """What the forward pass of one filter used, per sample (``FilterBank.record``).
+
+    x_prior (N, I, n): x⁻; P_prior (N, I, n, n): P⁻ (λ included); P_post
+    (N, I, n, n): P; I = instances (axes for a per-axis model, else 1). On a
+    predict-only step P⁻ and P are the same prediction; on a skipped (NaN) step
+    x⁻ = x and P⁻ = P = the held covariance.
+    """
+
+    x_prior: np.ndarray
+    P_prior: np.ndarray
+    P_post: np.ndarray
 
 
 class FilterBank:
@@ -71,19 +87,18 @@ class FilterBank:
         for f in filters:
             if f.fades:
                 check_observable(mats.Phi, mats.H, f.policy, model.name)
-        scalar_ok = (
-            model.per_axis and mats.H.shape[0] == 1 and (mats.B is None or mats.B.shape[1] == 1)
-        )
         if not fast:
             self._path = "generic"
         elif model.name in ("velocity", "joint"):
             self._path = "velocity"
         else:
-            self._path = "scalar" if scalar_ok else "generic"
-        # "velocity": kernels.velocity_loop (velocity per axis, joint); "scalar":
-        # kernels.scalar_meas_loop over per-Δt tables; "generic": kalman.step per sample
+            self._path = "model"
+        # "velocity": kernels.velocity_loop (the isotropic velocity and joint models);
+        # "model": kernels.model_loop over per-Δt tables; "generic": kalman.step per sample
         self._kernel = kernels.velocity_kernel() if self._path == "velocity" else None
-        self._scalar = kernels.scalar_meas_kernel() if self._path == "scalar" else None
+        self._model = kernels.model_kernel() if self._path == "model" else None
+        #: set True to record x⁻, P⁻ and P per sample in FilterOutput (the RTS smoother)
+        self.record = False
         self.reset()
 
     @property
@@ -97,19 +112,19 @@ class FilterBank:
         self.skipped = 0
         self._vel: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._gen: dict[str, list[FilterState]] = {}
-        self._sca: dict[str, list[tuple[np.ndarray, ...]]] = {}
+        self._mod: dict[str, list[tuple[np.ndarray, ...]]] = {}
         for f in self.filters:
-            if self._path == "scalar":
-                n = spec.state_dim
+            if self._path == "model":
+                n, m = spec.state_dim, spec.meas_dim
                 P0 = initial_covariance(spec)
-                self._sca[f.label] = [
+                count = spec.n_axes if spec.per_axis else 1
+                self._mod[f.label] = [
                     (
-                        np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),  # λ(0) = 1, D1 = D2 = 0
+                        *new_c0_state(m, f.c0_spec.window),  # λ(0) = 1, D1 = D2 = 0
                         np.zeros(n),
                         np.array(P0, dtype=np.float64),
-                        np.zeros(f.c0_spec.window),
                     )
-                    for _ in range(spec.n_axes)
+                    for _ in range(count)
                 ]
             elif self._path == "generic":
                 n, m = spec.state_dim, spec.meas_dim
@@ -191,7 +206,7 @@ class FilterBank:
         N = dt.shape[0]
         self.skipped += int(np.count_nonzero(np.isnan(y[hm]).any(axis=1)))
         out: dict[str, FilterOutput] = {}
-        tables = self._tables(dt) if self._path == "scalar" and N else None
+        tables = self._tables(dt) if self._path == "model" and N else None
         for f in self.filters:
             if N == 0:
                 e = np.empty((0, self.model.n_axes))
@@ -200,7 +215,7 @@ class FilterBank:
             elif self._path == "velocity":
                 out[f.label] = self._run_velocity(f, dt, y, hm)
             elif tables is not None:
-                out[f.label] = self._run_scalar(f, tables, y, u, hm, N)
+                out[f.label] = self._run_model(f, tables, y, u, hm, N)
             else:
                 out[f.label] = self._run_generic(f, dt, y, u, hm, N)
         return out
@@ -222,21 +237,21 @@ class FilterBank:
         return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
 
     def _tables(self, dt: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n), R (U,), h (n,)) over the U
-        distinct Δt of the chunk; sample k uses model idx[k]."""
+        """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n,c), R (U,m,m), H (m,n)) over the
+        U distinct Δt of the chunk; sample k uses model idx[k]."""
         uniq, idx = np.unique(dt, return_inverse=True)
         mm = matrices_many(self.model, uniq)
         Phi = np.ascontiguousarray(mm.Phi, dtype=np.float64)
         GQG = np.ascontiguousarray(mm.G @ mm.Q @ np.swapaxes(mm.G, 1, 2), dtype=np.float64)
         if mm.B is None:
-            B = np.zeros((len(uniq), self.model.state_dim))
+            B = np.zeros((len(uniq), self.model.state_dim, 0))
         else:
-            B = np.ascontiguousarray(mm.B[:, :, 0], dtype=np.float64)
-        R = np.ascontiguousarray(mm.R[:, 0, 0], dtype=np.float64)
-        h = np.ascontiguousarray(mm.H[0, 0], dtype=np.float64)
-        return idx.astype(np.int64).reshape(-1), Phi, GQG, B, R, h
+            B = np.ascontiguousarray(mm.B, dtype=np.float64)
+        R = np.ascontiguousarray(mm.R, dtype=np.float64)
+        H = np.ascontiguousarray(mm.H[0], dtype=np.float64)
+        return idx.astype(np.int64).reshape(-1), Phi, GQG, B, R, H
 
-    def _run_scalar(
+    def _run_model(
         self,
         f: FilterConfig,
         tables: tuple[np.ndarray, ...],
@@ -246,26 +261,53 @@ class FilterBank:
         N: int,
     ) -> FilterOutput:
         spec = self.model
-        n_axes, n = spec.n_axes, spec.state_dim
-        idx, Phi, GQG, B, R, h = tables
-        uu = np.zeros((N, n_axes)) if u is None else np.ascontiguousarray(u, dtype=np.float64)
+        n_axes, n, m = spec.n_axes, spec.state_dim, spec.meas_dim
+        idx, Phi, GQG, B, R, H = tables
+        c = B.shape[2]
         x, lam, gain, nis = (np.empty((N, n_axes)) for _ in range(4))
         bias = np.empty((N, n_axes)) if spec.name == "zupt" else None
-        xs, ks = np.empty((N, n)), np.empty((N, n))
+        rows = N if self.record else 0
+        per_axis = spec.per_axis
+        count = n_axes if per_axis else 1
+        xs, ks = np.empty((N, n)), np.empty((N, n, m))
         lam_a, nis_a = np.empty(N), np.empty(N)
-        for a, (st, xv, P, wbuf) in enumerate(self._sca[f.label]):
-            self._scalar(
-                idx, Phi, GQG, B, R, h, uu, y, hm, a, f.beta, f.policy_code, f.fading,
-                f.lambda_max, f.c0_spec.code, f.c0_spec.b, f.warmup, st, xv, P, wbuf,
-                xs, lam_a, ks, nis_a,
+        xp, Pp, Pq = (np.empty((count, rows, n)), np.empty((count, rows, n, n)),
+                      np.empty((count, rows, n, n)))  # fmt: skip
+        no_u = np.zeros((N, 0))
+        for a, (c0, D1, wsum, wbuf, xv, P) in enumerate(self._mod[f.label]):
+            cols = slice(a, a + 1) if per_axis else slice(0, n_axes)
+            ya = np.ascontiguousarray(y[:, cols])
+            if c == 0:
+                ua = no_u
+            elif u is None:
+                ua = np.zeros((N, c))
+            else:
+                ua = np.ascontiguousarray(u[:, cols], dtype=np.float64)
+            self._model(
+                idx, Phi, GQG, B, R, H, ua, ya, hm, f.beta, f.policy_code, f.fading,
+                f.lambda_max, f.c0_spec.code, f.c0_spec.b, f.warmup, c0, D1, wsum, wbuf,
+                xv, P, xs, lam_a, ks, nis_a, xp[a], Pp[a], Pq[a],
             )  # fmt: skip
-            x[:, a] = xs[:, 0]
-            gain[:, a] = ks[:, 0]
-            lam[:, a] = lam_a
-            nis[:, a] = nis_a
-            if bias is not None:
-                bias[:, a] = xs[:, 1]
-        return FilterOutput(x=x, lam=lam, gain=gain, nis=nis, bias=bias)
+            if per_axis:
+                x[:, a] = xs[:, 0]
+                gain[:, a] = ks[:, 0, 0]
+                lam[:, a] = lam_a
+                nis[:, a] = nis_a
+                if bias is not None:
+                    bias[:, a] = xs[:, 1]
+            else:
+                x[:] = xs[:, :n_axes]
+                gain[:] = np.diagonal(ks[:, :n_axes, :n_axes], axis1=1, axis2=2)
+                lam[:] = lam_a[:, None]
+                nis[:] = nis_a[:, None]
+        rec = None
+        if self.record:
+            rec = Recorded(
+                x_prior=np.moveaxis(xp, 0, 1),
+                P_prior=np.moveaxis(Pp, 0, 1),
+                P_post=np.moveaxis(Pq, 0, 1),
+            )
+        return FilterOutput(x=x, lam=lam, gain=gain, nis=nis, bias=bias, recorded=rec)
 
     def _run_generic(
         self,

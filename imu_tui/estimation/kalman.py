@@ -1,5 +1,9 @@
 """One pure filter step with a fading policy (algorithms.md sections 1–2).
 
+The reference face of the one recursion: ``step`` runs the functions of
+``recursion`` (the same ones the compiled loops of ``kernels`` run) on copies
+of a frozen ``FilterState``, so nothing is shared between steps but the values.
+
 Per step, in this order (λk needs yk):
 
 1. ``x⁻ = Φ x + B u``                                  (prediction of the state)
@@ -9,13 +13,14 @@ Per step, in this order (λk needs yk):
 5. λ from the policy, clipped to λ_max                   (15), (18)
 6. ``P⁻ = λ Φ P Φᵀ + G Q Gᵀ``                           (7)
 7. ``K = P⁻ Hᵀ S⁻¹`` with ``S = H P⁻ Hᵀ + R``, ``x = x⁻ + K z``,
-   ``P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ`` (Joseph form: the gain is deliberately
-   not optimal when λ > 1), then symmetrised.
+   ``P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ`` (Joseph form, kept for its robustness
+   to rounding; with λ > 1 the gain is optimal for the inflated P⁻), then symmetrised.
 8. diagnostics x, λ, K, z, S, NIS = zᵀ S⁻¹ z.
 
 Guards: the adaptive policies use λ = 1 for the first ``warmup`` measurement
 steps; when trace(M) ≤ ``M_EPS`` · trace(R) they hold λ(k−1); algorithm 1 uses the
-pseudo-inverse of M, so a singular M (m > 1) does not crash it.
+pseudo-inverse of M (symmetric eigen-decomposition), so a singular M (m > 1) does
+not crash it.
 
 Predict-only steps (``has_meas=False`` or ``y=None``): step 1 and
 ``P⁻ = Φ P Φᵀ + G Q Gᵀ`` (no fading: there is no measurement to discount old ones
@@ -30,16 +35,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .policies import (
-    C0_FORGET,
-    C0_THESIS,
-    C0_WINDOW,
-    M_EPS,
-    POLICY_AFKF1,
-    POLICY_FFKF,
-    POLICY_KF,
-    FilterConfig,
-)
+from . import recursion as rec
+from .policies import FilterConfig
 
 __all__ = ["Diagnostics", "FilterState", "init_state", "step", "run_steps"]
 
@@ -54,7 +51,7 @@ class FilterState:
         lam: λ(k−1), the fading factor of the last measurement step (1 at start).
         D1: (m, m) and D2: scalar, the C0 accumulators of thesis/forget/hybrid.
         n_updates: number of measurement updates done (for the warm-up).
-        wbuf: (W, m, m) ring buffer of z zᵀ (``window:W``; W = 1 otherwise).
+        wbuf: (m, m, W) ring buffer of z zᵀ (``window:W``; W = 1 otherwise).
         wpos: next slot of the ring; wcount: filled slots; wsum: (m, m) their sum.
     """
 
@@ -104,7 +101,7 @@ def init_state(x0: np.ndarray, P0: np.ndarray, m: int, config: FilterConfig) -> 
         D1=np.zeros((m, m)),
         D2=0.0,
         n_updates=0,
-        wbuf=np.zeros((w, m, m)),
+        wbuf=np.zeros((m, m, w)),
         wpos=0,
         wcount=0,
         wsum=np.zeros((m, m)),
@@ -122,64 +119,6 @@ def _nan_diag(x: np.ndarray, n: int, m: int, skipped: bool) -> Diagnostics:
         nis=nan,
         skipped=skipped,
     )
-
-
-def _update_c0(state: FilterState, zz: np.ndarray, config: FilterConfig) -> tuple[dict, np.ndarray]:
-    """Step 3: fold z zᵀ (m, m) into the C0 estimate; return (new fields, C0)."""
-    spec = config.c0_spec
-    code = spec.code
-    if code != C0_WINDOW:
-        if code == C0_FORGET:
-            D1 = spec.b * state.D1 + zz  # D1 = b D1 + z zᵀ
-            D2 = spec.b * state.D2 + 1.0  # D2 = b D2 + 1
-        else:
-            # thesis: divide by λ(k−1); hybrid: by max(λ(k−1), 1/b)
-            d = state.lam if code == C0_THESIS else max(state.lam, 1.0 / spec.b)
-            D1 = state.D1 / d + zz  # (12) D1 = D1/λ(k−1) + z zᵀ
-            D2 = state.D2 / d + 1.0  # (13) D2 = D2/λ(k−1) + 1
-        return {"D1": D1, "D2": D2}, D1 / D2  # (11) C0 = D1/D2
-    # window:W — mean of z zᵀ over the last W innovations (running sum, re-summed
-    # exactly each time the ring wraps so rounding cannot accumulate)
-    W = spec.window
-    wbuf = state.wbuf.copy()
-    wsum = state.wsum.copy()
-    wcount = state.wcount
-    if wcount == W:
-        wsum = wsum - wbuf[state.wpos]
-    wbuf[state.wpos] = zz
-    wsum = wsum + zz
-    wcount = min(wcount + 1, W)
-    wpos = (state.wpos + 1) % W
-    if wpos == 0:
-        wsum = wbuf[0].copy()
-        for i in range(1, wcount):
-            wsum = wsum + wbuf[i]
-    return {"wbuf": wbuf, "wsum": wsum, "wcount": wcount, "wpos": wpos}, wsum / wcount
-
-
-def _fading_factor(
-    state: FilterState, M: np.ndarray, N: np.ndarray, R: np.ndarray, config: FilterConfig
-) -> float:
-    """Step 5: λk from the policy, then the guards and the cap."""
-    code = config.policy_code
-    if code == POLICY_KF:
-        lam = 1.0
-    elif code == POLICY_FFKF:
-        lam = config.fading
-    elif state.n_updates < config.warmup:
-        lam = 1.0  # warm-up: the first C0 is a single z zᵀ
-    elif np.trace(M) <= M_EPS * np.trace(R):
-        lam = state.lam  # trace(M) guard: hold λ(k−1)
-    elif code == POLICY_AFKF1:
-        m = M.shape[0]
-        if m == 1:
-            ratio = N[0, 0] / M[0, 0]
-        else:
-            ratio = np.trace(N @ np.linalg.pinv(M)) / m  # pinv: M may be singular
-        lam = max(1.0, float(ratio))  # (15) λ = max(1, tr(N M⁻¹)/m)
-    else:
-        lam = max(1.0, float(np.trace(N) / np.trace(M)))  # (18) λ = max(1, tr N / tr M)
-    return min(lam, config.lambda_max)
 
 
 def _check_model(n, m, state, y, Phi, G, Q, H, R, B, u) -> None:
@@ -230,40 +169,54 @@ def step(
     n = x.shape[0]
     m = state.D1.shape[0]  # the measurement size the state was made for
     _check_model(n, m, state, y, Phi, G, Q, H, R, B, u)
+    Phi, H, R = (np.asarray(a, dtype=float) for a in (Phi, H, R))
     GQG = G @ Q @ G.T
-    x_prior = Phi @ x  # (1) x⁻ = Φ x (+ B u)
-    if B is not None:
-        x_prior = x_prior + B @ np.asarray(u, dtype=float).reshape(-1)  # + B u
+    if B is None:
+        B, u_vec = np.zeros((n, 0)), np.zeros(0)
+    else:
+        B, u_vec = np.asarray(B, dtype=float), np.asarray(u, dtype=float).reshape(-1)
+    x_prior, A, T = np.empty(n), np.empty((n, n)), np.empty((n, n))
+    rec.predict_state(Phi, x, B, u_vec, x_prior)  # (1) x⁻ = Φ x + B u
+    rec.phi_p_phit(Phi, P, T, A)  # A = Φ P Φᵀ
     if not has_meas or y is None:
-        P_prior = Phi @ P @ Phi.T + GQG  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
-        P_prior = (P_prior + P_prior.T) / 2
+        rec.prior_covariance(1.0, A, GQG, T)  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
+        P_prior = (T + T.T) / 2
         return replace(state, x=x_prior, P=P_prior), _nan_diag(x_prior, n, m, False)
     y = np.asarray(y, dtype=float).reshape(-1)
     if np.any(np.isnan(y)):
         return state, _nan_diag(x, n, m, True)  # NaN: skipped, state held
-    z = y - H @ x_prior  # (8) z = y − H x⁻
-    zz = np.outer(z, z)
-    c0_fields, C0 = _update_c0(state, zz, config)  # (11) C0 = D1/D2 (or variant)
-    PhiPPhi = Phi @ P @ Phi.T
-    M = H @ PhiPPhi @ H.T  # (16) M = H Φ P Φᵀ Hᵀ
-    N = C0 - H @ GQG @ H.T - config.beta * R  # (17) N = C0 − H G Q Gᵀ Hᵀ − β R
-    lam = _fading_factor(state, M, N, R, config)  # (15)/(18), cap, guards
-    P_prior = lam * PhiPPhi + GQG  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
-    S = H @ P_prior @ H.T + R  # (9) S = H P⁻ Hᵀ + R
-    if m == 1:
-        K = P_prior @ H.T / S[0, 0]
-        nis = float(z[0] * z[0] / S[0, 0])
-    else:
-        K = np.linalg.solve(S, H @ P_prior).T  # K = P⁻ Hᵀ S⁻¹ (S symmetric)
-        nis = float(z @ np.linalg.solve(S, z))  # NIS = zᵀ S⁻¹ z
-    x_post = x_prior + K @ z  # x = x⁻ + K z
-    IKH = np.eye(n) - K @ H
-    P_post = IKH @ P_prior @ IKH.T + K @ R @ K.T  # Joseph form
-    P_post = (P_post + P_post.T) / 2  # symmetrise
-    new_state = replace(
-        state, x=x_post, P=P_post, lam=lam, n_updates=state.n_updates + 1, **c0_fields
+    z = np.empty(m)
+    rec.innovation(y, H, x_prior, z)  # (8) z = y − H x⁻
+    c0 = np.array([state.lam, state.D2, state.n_updates, state.wpos, state.wcount], dtype=float)
+    D1, wsum, wbuf = state.D1.copy(), state.wsum.copy(), state.wbuf.copy()
+    C0, M, N = np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
+    spec = config.c0_spec
+    rec.c0_update(np.outer(z, z), spec.code, spec.b, c0, D1, wsum, wbuf, C0)  # (11)-(14)
+    rec.mn_matrices(H, A, GQG, C0, R, config.beta, M, N)  # (16), (17)
+    lam = rec.fading_factor_of(  # (15)/(18), guards, cap
+        config.policy_code, config.fading, config.lambda_max, config.warmup, c0, M, N, R
     )
-    return new_state, Diagnostics(x=x_post.copy(), lam=lam, K=K, z=z, S=S, nis=nis)
+    P_prior = np.empty((n, n))
+    rec.prior_covariance(lam, A, GQG, P_prior)  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
+    PHt, S, K = np.empty((n, m)), np.empty((m, m)), np.empty((n, m))
+    nis = rec.gain(P_prior, H, R, z, PHt, S, K, np.empty((m, m)), np.empty(m))  # (9)
+    x_post, P_post = np.empty(n), np.empty((n, n))
+    rec.correct_state(x_prior, K, z, x_post)  # x = x⁻ + K z
+    rec.joseph(P_prior, K, H, R, T, P_post)  # Joseph form, symmetrised
+    new_state = replace(
+        state,
+        x=x_post,
+        P=P_post,
+        lam=lam,
+        D1=D1,
+        D2=float(c0[rec.C0_D2]),
+        n_updates=state.n_updates + 1,
+        wbuf=wbuf,
+        wpos=int(c0[rec.C0_WPOS]),
+        wcount=int(c0[rec.C0_WCOUNT]),
+        wsum=wsum,
+    )
+    return new_state, Diagnostics(x=x_post.copy(), lam=lam, K=K, z=z, S=S, nis=float(nis))
 
 
 def run_steps(

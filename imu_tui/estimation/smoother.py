@@ -1,14 +1,9 @@
 """Rauch–Tung–Striebel smoothing of the ``zupt`` model's forward pass (``--smooth``).
 
-The forward pass is the filter bank's own output (x = [v, b] and λ per sample
-and axis); the smoother rebuilds the covariances the filter used from the same
-recursion (it depends only on Δt, λ and which samples had a measurement)::
-
-    P⁻[k] = λ[k] Φ[k] P[k−1] Φ[k]ᵀ + Q[k]          (7)  (λ = 1 on predict-only steps)
-    K     = P⁻[k] Hᵀ / (H P⁻[k] Hᵀ + R),  P[k] = (I − K H) P⁻[k] (I − K H)ᵀ + K R Kᵀ
-    x⁻[k] = Φ[k] x[k−1] + B[k] u[k]
-
-and runs backwards from the last sample (x̂[N−1] = x[N−1], P̂[N−1] = P[N−1])::
+The forward pass is the filter bank's own run with ``FilterBank.record`` on:
+per sample and axis it records the x⁻, P⁻ (λ included) and P the recursion
+used (``bank.Recorded``), so nothing is recomputed here. The smoother runs
+backwards from the last sample (x̂[N−1] = x[N−1], P̂[N−1] = P[N−1])::
 
     C[k]  = P[k] Φ[k+1]ᵀ P⁻[k+1]⁻¹                  (RTS gain)
     x̂[k]  = x[k] + C[k] (x̂[k+1] − x⁻[k+1])
@@ -16,7 +11,7 @@ and runs backwards from the last sample (x̂[N−1] = x[N−1], P̂[N−1] = P[N
 
 so the velocity between two stops is corrected from both ends. With a fading
 policy the recorded P⁻ includes λ, i.e. the smoother uses the model the filter
-actually ran with.
+actually ran with. (Φ[k+1] = [[φ, −Δt], [0, 1]] is rebuilt from Δt.)
 
 Memory: the backward pass needs the whole forward pass. Per sample it keeps
 Δt (8 bytes) and, per axis, x, x⁻ (2 floats each) and P, P⁻ (3 floats each:
@@ -35,9 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from . import kernels
+from imu_tui.jit import compiled
+
+from .bank import FilterOutput
 from .models import ModelSpec
-from .zupt import noise_densities
 
 #: bytes kept per sample, per axis and filter (x, x⁻: 2 floats; P, P⁻: 3 floats)
 BYTES_PER_SAMPLE_AXIS = 80
@@ -45,58 +41,10 @@ BYTES_PER_SAMPLE_AXIS = 80
 BYTES_PER_SAMPLE = 8
 
 
-def covariance_loop(
-    dt: np.ndarray,
-    lam: np.ndarray,
-    has_meas: np.ndarray,
-    phi: float,
-    qa: float,
-    qb: float,
-    r: float,
-    p: np.ndarray,
-    P_prior: np.ndarray,
-    P_post: np.ndarray,
-) -> None:
-    """The forward covariance recursion of one axis (see the module doc).
-
-    dt (N,) s; lam (N,) λ of each step (NaN or ignored on predict-only steps);
-    has_meas (N,) bool; phi: Φ[0, 0]; qa, qb: noise densities already scaled by
-    the model error's q; r: R. ``p`` (3,) = [P00, P01, P11] before the first
-    sample, updated in place. Writes P⁻ and P as [P00, P01, P11] rows into
-    ``P_prior`` and ``P_post`` (N, 3).
-    """
-    p00, p01, p11 = p[0], p[1], p[2]
-    for k in range(dt.shape[0]):
-        d = dt[k]
-        q00 = qa * d + qb * d * d * d / 3.0  # Q = [[qa Δt + qb Δt³/3, −qb Δt²/2],
-        q01 = -qb * d * d / 2.0  #                [−qb Δt²/2, qb Δt]]
-        q11 = qb * d
-        a00 = phi * phi * p00 - 2.0 * phi * d * p01 + d * d * p11  # Φ P Φᵀ
-        a01 = phi * p01 - d * p11
-        a11 = p11
-        lk = lam[k] if has_meas[k] else 1.0
-        m00 = lk * a00 + q00  # (7) P⁻ = λ Φ P Φᵀ + Q
-        m01 = lk * a01 + q01
-        m11 = lk * a11 + q11
-        P_prior[k, 0] = m00
-        P_prior[k, 1] = m01
-        P_prior[k, 2] = m11
-        if has_meas[k]:
-            S = m00 + r  # S = H P⁻ Hᵀ + R
-            K0 = m00 / S  # K = P⁻ Hᵀ S⁻¹
-            K1 = m01 / S
-            g = 1.0 - K0
-            p00 = g * g * m00 + K0 * K0 * r  # Joseph form, H = [1, 0]
-            p01 = g * (m01 - K1 * m00) + K0 * K1 * r
-            p11 = K1 * K1 * m00 - 2.0 * K1 * m01 + m11 + K1 * K1 * r
-        else:
-            p00, p01, p11 = m00, m01, m11
-        P_post[k, 0] = p00
-        P_post[k, 1] = p01
-        P_post[k, 2] = p11
-    p[0] = p00
-    p[1] = p01
-    p[2] = p11
+def _packed(P: np.ndarray) -> np.ndarray:
+    """(n, A, 2, 2) symmetric covariances as (n, A, 3) rows [P00, P01, P11]."""
+    P = np.asarray(P, dtype=np.float64)
+    return np.stack([P[:, :, 0, 0], P[:, :, 0, 1], P[:, :, 1, 1]], axis=2)
 
 
 def rts_loop(
@@ -148,21 +96,9 @@ def rts_loop(
         Ps[k, 2] = p11 + t10 * c10 + t11 * c11
 
 
-_FAST: tuple[Callable, Callable] | None = None
-
-
-def _loops() -> tuple[Callable, Callable]:
-    """(covariance_loop, rts_loop), compiled with numba when it is available."""
-    global _FAST
-    if _FAST is not None:
-        return _FAST
-    if not kernels.numba_available():
-        return covariance_loop, rts_loop
-    import numba
-
-    jit = numba.njit(cache=True, nogil=True)
-    _FAST = (jit(covariance_loop), jit(rts_loop))
-    return _FAST
+def _rts() -> Callable:
+    """``rts_loop``, compiled with numba when it is available."""
+    return compiled(rts_loop)
 
 
 class ZuptSmoother:
@@ -178,10 +114,7 @@ class ZuptSmoother:
             raise ValueError(f"spec: the smoother is for the zupt model, got {spec.name!r}")
         self.spec = spec
         self.max_samples = max_samples
-        A = spec.n_axes
         self.samples = 0
-        self._p = [np.array([spec.p0, 0.0, spec.p0]) for _ in range(A)]
-        self._x_last = np.zeros((A, 2))
         self._dt: list[np.ndarray] = []
         self._x: list[np.ndarray] = []  # (n, A, 2)
         self._xp: list[np.ndarray] = []  # (n, A, 2)
@@ -193,19 +126,12 @@ class ZuptSmoother:
         """Memory the smoother keeps per sample for ``n_axes`` axes, bytes."""
         return BYTES_PER_SAMPLE + BYTES_PER_SAMPLE_AXIS * n_axes
 
-    def add(
-        self,
-        dt: np.ndarray,
-        u: np.ndarray,
-        has_meas: np.ndarray,
-        v: np.ndarray,
-        bias: np.ndarray,
-        lam: np.ndarray,
-    ) -> None:
+    def add(self, dt: np.ndarray, out: FilterOutput) -> None:
         """Record one chunk of the forward pass.
 
-        dt (n,) s (the Δt the filter used); u (n, A) m/s² input; has_meas (n,) bool;
-        v (n, A) m/s and bias (n, A) m/s², the filter's posterior; lam (n, A) its λ.
+        dt (n,) s: the Δt the filter used; ``out``: the filter's output for the
+        chunk, from a bank with ``record`` on (posterior v (n, A) m/s, bias (n, A)
+        m/s², and the recorded x⁻, P⁻, P).
         """
         n = int(np.shape(dt)[0])
         if self.max_samples is not None and self.samples + n > self.max_samples:
@@ -214,40 +140,20 @@ class ZuptSmoother:
                 f"({self.bytes_per_sample(self.spec.n_axes)} bytes per sample per filter) "
                 f"and stops at {self.max_samples} samples; run without --smooth or split the file"
             )
-        spec = self.spec
-        e = spec.error
-        qa, qb = noise_densities(spec)
-        cov, _ = _loops()
-        dt = np.ascontiguousarray(dt, dtype=np.float64)
-        hm = np.ascontiguousarray(has_meas, dtype=np.bool_)
-        u = np.asarray(u, dtype=np.float64)
-        A = spec.n_axes
-        x = np.stack([np.asarray(v, dtype=float), np.asarray(bias, dtype=float)], axis=2)
-        prev = np.concatenate([self._x_last[None], x[:-1]], axis=0)  # x[k−1] (n, A, 2)
-        xp = np.empty_like(x)
-        xp[:, :, 0] = e.phi * prev[:, :, 0] - dt[:, None] * prev[:, :, 1] + dt[:, None] * u
-        xp[:, :, 1] = prev[:, :, 1]  # x⁻ = Φ x + B u
-        P = np.empty((n, A, 3))
-        Pp = np.empty((n, A, 3))
-        for a in range(A):
-            Pa = np.empty((n, 3))
-            Ppa = np.empty((n, 3))
-            lam_a = np.ascontiguousarray(lam[:, a], dtype=np.float64)
-            cov(dt, lam_a, hm, e.phi, qa * e.q, qb * e.q, spec.r * e.r, self._p[a], Ppa, Pa)
-            P[:, a] = Pa
-            Pp[:, a] = Ppa
-        if n:
-            self._x_last = x[-1].copy()
-        self._dt.append(dt.copy())
+        rec = out.recorded
+        if rec is None:
+            raise ValueError("smoother: the filter bank did not record its covariances")
+        x = np.stack([np.asarray(out.x, dtype=float), np.asarray(out.bias, dtype=float)], axis=2)
+        self._dt.append(np.array(dt, dtype=np.float64))
         self._x.append(x)
-        self._xp.append(xp)
-        self._P.append(P)
-        self._Pp.append(Pp)
+        self._xp.append(np.array(rec.x_prior, dtype=np.float64))
+        self._P.append(_packed(rec.P_post))
+        self._Pp.append(_packed(rec.P_prior))
         self.samples += n
 
     def smooth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(v̂ (N, A) m/s, b̂ (N, A) m/s², P̂ (N, A, 3)) over everything added."""
-        _, rts = _loops()
+        rts = _rts()
         A = self.spec.n_axes
         dt = np.concatenate(self._dt) if self._dt else np.empty(0)
         N = dt.shape[0]
@@ -315,17 +221,11 @@ class SmoothedRun:
         if len(est) == 0:
             return
         for f in self.labels:
-            out = est.filters[f]
-            self._smoothers[f].add(
-                est.dt_s,
-                est.a_mps2,
-                est.still,
-                out.x,
-                out.bias,
-                out.lam,
-            )
-        # own copy of t: a reader's t_s may be a view that keeps its whole table alive
-        self._held.append(replace(est, t_s=np.array(est.t_s, dtype=np.float64)))
+            self._smoothers[f].add(est.dt_s, est.filters[f])
+        # own copy of t: a reader's t_s may be a view that keeps its whole table alive;
+        # the recorded covariances now live in the smoothers (packed), not twice
+        filters = {f: replace(out, recorded=None) for f, out in est.filters.items()}
+        self._held.append(replace(est, t_s=np.array(est.t_s, dtype=np.float64), filters=filters))
 
     def release(self) -> Iterator[Any]:
         """The held chunks, in order, with smoothed velocity and bias."""
