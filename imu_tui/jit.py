@@ -49,7 +49,9 @@ def compiled(fn: Callable, helpers: Iterable[Callable] = (), **options: object) 
     """``fn`` compiled with numba (``nogil=True``, cached) if available, else ``fn``.
 
     ``helpers``: functions ``fn`` calls (registered with ``register_jitable``
-    first). ``options``: further ``numba.njit`` options (e.g. ``error_model``).
+    first, not inlined: inlining at numba's IR level bought no speed here and
+    raised warnings). ``options``: further ``numba.njit`` options (e.g.
+    ``error_model``), for the helpers too.
     The result is memoised per ``fn``.
     """
     if fn in _COMPILED:

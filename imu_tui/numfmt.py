@@ -21,10 +21,11 @@ Method, per value x (finite, non-zero), precision P:
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 
 import numpy as np
+
+from imu_tui.jit import compiled, numba_available
 
 _POW10 = np.array([10.0**k for k in range(23)])  # exact doubles
 _POW10_INT = np.array([10**k for k in range(19)], dtype=np.int64)
@@ -187,28 +188,11 @@ def _rows_loop(
     return pos
 
 
-_KERNEL: Callable | None = None
-
-
 def _kernel() -> Callable | None:
     """The compiled loop (numba, cached on disk), or None without numba."""
-    global _KERNEL
-    if _KERNEL is None:
-        plain = os.environ.get("IMU_TUI_NO_NUMBA", "") not in ("", "0")
-        try:
-            if plain:
-                raise ImportError
-            import numba
-        except ImportError:
-            return None
-        else:
-            jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-            global _put_int, _put_digits, _put_value
-            _put_int = jit(_put_int)
-            _put_digits = jit(_put_digits)
-            _put_value = jit(_put_value)
-            _KERNEL = jit(_rows_loop)
-    return _KERNEL
+    if not numba_available():
+        return None
+    return compiled(_rows_loop, (_put_int, _put_digits, _put_value), error_model="numpy")
 
 
 def format_rows(table: np.ndarray, precisions: list[int] | np.ndarray) -> bytes:

@@ -38,7 +38,9 @@ with the length of the stream.
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -122,10 +124,8 @@ class PipelineConfig:
         p0 = _positive("--p0", args.p0)
         gravity = _positive("--gravity", args.gravity)
         qa, qb, stillness, notes = None, None, None, ()
-        if args.model == "zupt":  # zero-velocity engineer's hook (issue 7)
-            from imu_tui.estimation.zupt import zupt_options
-
-            qa, qb, stillness, notes = zupt_options(args, axes, gravity)
+        if args.model == "zupt":
+            qa, qb, stillness, notes = _zupt_options(args, axes, gravity)
         try:
             model = ModelSpec(
                 name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb
@@ -479,3 +479,66 @@ class Pipeline:
             v_true=None,
             still=None,
         )
+
+
+def _zupt_options(
+    args: Any, axes: tuple[str, ...], gravity_mps2: float
+) -> tuple[float | None, float | None, Any, tuple[str, ...]]:
+    """(qa, qb, StillnessConfig, notes) from the command line (``--model zupt``).
+
+    ``--noise-from ALLAN.json`` gives qa, qb (``noise_from_allan``); ``--qa`` /
+    ``--qb`` given directly win over it; unset ones stay None (the defaults). A
+    bad option raises ``UsageError`` naming it; an unusable Allan file a
+    ``DataError`` naming the file.
+    """
+    from imu_tui.calibration.noisefile import noise_from_allan
+    from imu_tui.estimation.stillness import StillnessConfig
+    from imu_tui.estimation.zupt import DEFAULT_QA, DEFAULT_QB
+
+    qa = qb = None
+    notes: list[str] = []
+    source = getattr(args, "noise_from", None)
+    if source:
+        try:
+            qa, qb, extra = noise_from_allan(source, axes)
+        except ValueError as exc:
+            raise DataError.at(source, None, str(exc)) from None
+        notes += extra
+    for key in ("qa", "qb"):
+        value = getattr(args, key, None)
+        if value is None:
+            continue
+        if not (math.isfinite(value) and value >= 0):
+            raise UsageError(f"--{key} must be a finite number >= 0, got {value}")
+        if key == "qa":
+            qa = float(value)
+        else:
+            qb = float(value)
+    qa_used = DEFAULT_QA if qa is None else qa
+    qb_used = DEFAULT_QB if qb is None else qb
+    origin = f"from {Path(source).name}" if source else "given"
+    if qa is None and qb is None:
+        origin = "defaults"
+    notes.append(
+        f"zupt noise ({origin}): qa = {qa_used:.3g} (m/s^2)^2/Hz, qb = {qb_used:.3g} (m/s^3)^2/Hz"
+    )
+    options = {
+        "window_s": ("--zupt-window", "zupt_window"),
+        "accel_std_mps2": ("--zupt-std", "zupt_std"),
+        "gravity_tol_mps2": ("--zupt-gtol", "zupt_gtol"),
+        "accel_tol_mps2": ("--zupt-atol", "zupt_atol"),
+        "gyro_radps": ("--zupt-gyro", "zupt_gyro"),
+        "hold_s": ("--zupt-hold", "zupt_hold"),
+    }
+    values: dict[str, float] = {"gravity_mps2": gravity_mps2}
+    for key, (flag, attr) in options.items():
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        try:
+            StillnessConfig(**{key: value})
+        except ValueError:
+            rule = ">= 0" if key == "hold_s" else "> 0"
+            raise UsageError(f"{flag} must be a finite number {rule}, got {value}") from None
+        values[key] = float(value)
+    return qa, qb, StillnessConfig(**values), tuple(notes)

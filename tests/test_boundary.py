@@ -32,3 +32,29 @@ def test_headless_core_does_not_load_textual():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert int(proc.stdout.strip()) >= 5
+
+
+def test_estimation_imports_nothing_above_it():
+    """The estimation core (models and filters) loads no CLI, pipeline, I/O, calibration,
+    TUI or plotting module: it is the bottom layer."""
+    code = textwrap.dedent(
+        """
+        import importlib, pkgutil, sys
+        pkg = importlib.import_module("imu_tui.estimation")
+        names = ["imu_tui.estimation"]
+        for info in pkgutil.walk_packages(pkg.__path__, "imu_tui.estimation."):
+            importlib.import_module(info.name)
+            names.append(info.name)
+        above = ("imu_tui.cli", "imu_tui.batch", "imu_tui.pipeline", "imu_tui.report",
+                 "imu_tui.termplot", "imu_tui.tui", "imu_tui.io", "imu_tui.calibration",
+                 "imu_tui.simulation", "imu_tui.errors")
+        loaded = sorted(m for m in sys.modules
+                        if m.startswith(above) or m.split(".")[0] in ("textual", "plotext",
+                                                                       "textual_plotext"))
+        print(len(names))
+        assert not loaded, loaded
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert int(proc.stdout.strip()) >= 8

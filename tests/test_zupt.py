@@ -7,8 +7,9 @@ import pytest
 from filterpy.kalman import KalmanFilter
 from scipy.linalg import expm
 
+from imu_tui.calibration.noisefile import noise_from_allan
 from imu_tui.estimation import FilterBank, FilterConfig, ModelError, ModelSpec, matrices
-from imu_tui.estimation.zupt import DEFAULT_QA, DEFAULT_QB, noise_from_allan, zupt_matrices
+from imu_tui.estimation.zupt import DEFAULT_QA, DEFAULT_QB, zupt_matrices
 
 POLICIES = ["kf", "ffkf", "afkf1", "afkf2"]
 

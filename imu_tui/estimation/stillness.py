@@ -47,6 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imu_tui.jit import compiled
+
 STANDARD_GRAVITY = 9.80665  # m/s², as imu_tui.io.profiles (kept local: no io import here)
 
 #: fraction of still samples above which the thresholds look too loose
@@ -210,21 +212,9 @@ def anchor_loop(
     st[10] = base_since
 
 
-_ANCHOR: Callable | None = None
-
-
 def _anchor_fn() -> Callable:
     """``anchor_loop``, compiled with numba when it is available."""
-    global _ANCHOR
-    if _ANCHOR is None:
-        from .kernels import numba_available
-
-        if not numba_available():
-            return anchor_loop
-        import numba
-
-        _ANCHOR = numba.njit(cache=True, nogil=True)(anchor_loop)
-    return _ANCHOR
+    return compiled(anchor_loop)
 
 
 class StillnessDetector:

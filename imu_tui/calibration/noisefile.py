@@ -1,0 +1,69 @@
+"""Filter noise settings read from an Allan summary (``imu-tui --allan FILE --json``).
+
+Reads the JSON file only (bounded, no numpy): the white-noise density N and the
+rate random walk K of each axis, as the zupt model's qa = N² and qb = K².
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+
+def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, float, list[str]]:
+    """(qa, qb, notes) from an ``imu-tui --allan FILE --json`` summary.
+
+    qa = N² (N: white-noise density, m/s²/√Hz), qb = K² (K: rate random walk,
+    m/s³/√Hz), each the largest over ``axes`` (one filter setting for all axes,
+    so the noisiest axis sets it). When K was not identified (no +½ slope in the
+    capture), qb = 3 B²/τ_B: a rate random walk K gives σ(τ) = K √(τ/3), and the
+    curve still at B at τ_B bounds it, K √(τ_B/3) ≤ B; a note says so. Raises
+    ``ValueError`` naming what is missing.
+    """
+    path = Path(path)
+    try:
+        doc: Any = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError("file not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"not an Allan summary (JSON): {exc}") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("axes"), dict):
+        raise ValueError('not an Allan summary: no "axes" object')
+    qa_all: list[float] = []
+    qb_all: list[float] = []
+    notes: list[str] = []
+    for a in axes:
+        ax = doc["axes"].get(a)
+        if not isinstance(ax, dict):
+            raise ValueError(f'no axis "{a}" in the Allan summary')
+        n = _number(ax, "white_noise_density", a)
+        if n is None:
+            raise ValueError(f'axis "{a}": white_noise_density is missing')
+        qa_all.append(n * n)
+        k = _number(ax, "random_walk", a)
+        if k is not None:
+            qb_all.append(k * k)
+            continue
+        b = _number(ax, "bias_instability", a)
+        tau = _number(ax, "tau_bias_instability_s", a)
+        if b is None or tau is None or tau <= 0:
+            raise ValueError(f'axis "{a}": neither random_walk nor bias_instability is usable')
+        qb_all.append(3.0 * b * b / tau)  # K² ≤ 3 B²/τ_B (σ_K(τ) = K √(τ/3))
+        notes.append(
+            f"{path.name}: axis {a} has no rate random walk; qb from bias instability "
+            f"3 B²/τ = 3·{b:.3g}²/{tau:.3g} s (an upper bound)"
+        )
+    return max(qa_all), max(qb_all), notes
+
+
+def _number(ax: dict, key: str, axis: str) -> float | None:
+    value = ax.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f'axis "{axis}": {key} must be a finite number, got {value!r}')
+    if value < 0:
+        raise ValueError(f'axis "{axis}": {key} must be >= 0, got {value}')
+    return float(value)
