@@ -149,6 +149,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
 
 
+def variances(text: str) -> float | tuple[float, ...]:
+    """``--q``/``--r``/``--p0``: one number, or a comma list of one per axis in ``--axes``
+    order (``1e-4,1e-2,1e-3``). Range checks are the pipeline's."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number or a comma list of numbers (one per axis), got {text!r}"
+        ) from None
+    return values[0] if len(values) == 1 else values
+
+
+def format_variances(value: float | tuple[float, ...]) -> str:
+    """The text ``variances`` reads back: ``1e-4`` or ``1e-4,0.01,0.001``."""
+    if isinstance(value, tuple):
+        return ",".join(f"{v:g}" for v in value)
+    return f"{value:g}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The one parser for every mode (options are shared where they make sense)."""
     p = _Parser(
@@ -215,18 +235,25 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--axes", default="x,y", help="axes to filter (default x,y, as in the thesis)")
     est.add_argument(
         "--q",
-        type=float,
+        type=variances,
         default=1.0,
-        help="process noise: white-acceleration variance per step, (m/s^2)^2 (default 1.0)",
+        help="process noise of velocity/joint: white-acceleration variance per step, "
+        "(m/s^2)^2 (default 1.0); one value, or one per axis in --axes order (1,0.5,2)",
     )
     est.add_argument(
         "--r",
-        type=float,
+        type=variances,
         default=1e-4,
-        help="measurement noise of the measured velocity, (m/s)^2 (default 1e-4)",
+        help="measurement noise variance, (m/s)^2: of the measured velocity (velocity, joint) "
+        "or of the zero-velocity update (zupt) (default 1e-4); velocity/joint: one per axis "
+        "allowed (1e-4,1e-2,1e-3)",
     )
     est.add_argument(
-        "--p0", type=float, default=1.0, help="initial variance of v, (m/s)^2 (default 1.0)"
+        "--p0",
+        type=variances,
+        default=1.0,
+        help="initial variance of v, (m/s)^2 (zupt: of the bias too, (m/s^2)^2) (default 1.0); "
+        "velocity/joint: one per axis allowed",
     )
     est.add_argument(
         "--lambda-max", type=float, default=1e6, help="cap on the fading factor (default 1e6)"

@@ -73,6 +73,13 @@ def _positive(name: str, value: float) -> float:
     return float(value)
 
 
+def _variances(name: str, value: float | tuple[float, ...]) -> float | tuple[float, ...]:
+    """``--q``/``--r``/``--p0``: each value finite and > 0 (one, or one per axis)."""
+    if isinstance(value, tuple):
+        return tuple(_positive(name, v) for v in value)
+    return _positive(name, value)
+
+
 @dataclass(frozen=True)
 class PipelineConfig:
     """Everything the pipeline needs, fixed for a run.
@@ -119,9 +126,9 @@ class PipelineConfig:
             error = ModelError.parse(args.model_error) if args.model_error else ModelError()
         except ValueError as exc:
             raise UsageError(f"--model-error: {exc}") from None
-        q = _positive("--q", args.q)
-        r = _positive("--r", args.r)
-        p0 = _positive("--p0", args.p0)
+        q = _variances("--q", args.q)
+        r = _variances("--r", args.r)
+        p0 = _variances("--p0", args.p0)
         gravity = _positive("--gravity", args.gravity)
         qa, qb, stillness, notes = None, None, None, ()
         if args.model == "zupt":

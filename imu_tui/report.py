@@ -133,8 +133,11 @@ def model_summary(model: Any) -> dict[str, Any]:
         for f in dataclasses.fields(error)
         if getattr(error, f.name) != getattr(default, f.name)
     }
-    out = {"name": model.name, "q": model.q, "r": model.r, "model_error": changed}
-    if model.name == "zupt":  # the noise densities the zupt filter used (issue 7)
+    def plain(v: Any) -> Any:  # per-axis values as JSON lists
+        return list(v) if isinstance(v, tuple) else v
+
+    out = {"name": model.name, "q": plain(model.q), "r": plain(model.r), "model_error": changed}
+    if model.name == "zupt":  # the noise densities the zupt filter used
         from imu_tui.estimation.zupt import noise_densities
 
         out["qa"], out["qb"] = noise_densities(model)
@@ -185,10 +188,17 @@ def _header_lines(summary: dict[str, Any], notes: list[str]) -> list[str]:
         f"rate: {_fmt(rate)} Hz",
         # zupt's process noise is qa, qb (its own note line), not the velocity model's q
         f"model: {m['name']}"
-        + ("" if m["name"] == "zupt" else f"  q={m['q']:g} (m/s^2)^2")
-        + f"  r={m['r']:g} (m/s)^2  model error: {err}",
+        + ("" if m["name"] == "zupt" else f"  q={_per_axis(m['q'])} (m/s^2)^2")
+        + f"  r={_per_axis(m['r'])} (m/s)^2  model error: {err}",
     ]
     return lines + notes
+
+
+def _per_axis(value: float | list[float]) -> str:
+    """``1e-4``, or one value per axis ``1e-4,0.01,0.001``."""
+    if isinstance(value, list | tuple):
+        return ",".join(f"{v:g}" for v in value)
+    return f"{value:g}"
 
 
 def _rows(summary: dict[str, Any]) -> list[list[str]]:

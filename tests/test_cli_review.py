@@ -26,7 +26,7 @@ def run(*args: str) -> subprocess.CompletedProcess:
         (("--bogus",), "unrecognized arguments: --bogus"),
         (("--batch", "a.csv", "--allan", "b.csv"), "not allowed with"),
         (("--model", "nope"), "invalid choice"),
-        (("--q", "abc"), "invalid float value"),
+        (("--q", "abc"), "argument --q: expected a number or a comma list"),
     ],
 )
 def test_argparse_errors_are_one_line(args, what):

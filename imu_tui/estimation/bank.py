@@ -89,11 +89,12 @@ class FilterBank:
                 check_observable(mats.Phi, mats.H, f.policy, model.name)
         if not fast:
             self._path = "generic"
-        elif model.name in ("velocity", "joint"):
+        elif model.name == "velocity" or (model.name == "joint" and model.isotropic):
             self._path = "velocity"
         else:
             self._path = "model"
-        # "velocity": kernels.velocity_loop (the isotropic velocity and joint models);
+        # "velocity": kernels.velocity_loop (velocity; joint with the same q, r, p0 on
+        # every axis);
         # "model": kernels.model_loop over per-Δt tables; "generic": kalman.step per sample
         self._kernel = kernels.velocity_kernel() if self._path == "velocity" else None
         self._model = kernels.model_kernel() if self._path == "model" else None
@@ -116,25 +117,25 @@ class FilterBank:
         for f in self.filters:
             if self._path == "model":
                 n, m = spec.state_dim, spec.meas_dim
-                P0 = initial_covariance(spec)
                 count = spec.n_axes if spec.per_axis else 1
                 self._mod[f.label] = [
                     (
                         *new_c0_state(m, f.c0_spec.window),  # λ(0) = 1, D1 = D2 = 0
                         np.zeros(n),
-                        np.array(P0, dtype=np.float64),
+                        np.array(initial_covariance(spec, a), dtype=np.float64),
                     )
-                    for _ in range(count)
+                    for a in range(count)
                 ]
             elif self._path == "generic":
                 n, m = spec.state_dim, spec.meas_dim
-                P0 = initial_covariance(spec)
                 count = spec.n_axes if spec.per_axis else 1
-                self._gen[f.label] = [init_state(np.zeros(n), P0, m, f) for _ in range(count)]
+                self._gen[f.label] = [
+                    init_state(np.zeros(n), initial_covariance(spec, a), m, f) for a in range(count)
+                ]
             elif spec.name == "velocity":
                 self._vel[f.label] = [
-                    kernels.new_velocity_state(spec.p0, f.c0_spec.window)
-                    for _ in range(spec.n_axes)
+                    kernels.new_velocity_state(spec.axis_value("p0", a), f.c0_spec.window)
+                    for a in range(spec.n_axes)
                 ]
             elif spec.name == "joint":
                 self._vel[f.label] = [
@@ -206,7 +207,12 @@ class FilterBank:
         N = dt.shape[0]
         self.skipped += int(np.count_nonzero(np.isnan(y[hm]).any(axis=1)))
         out: dict[str, FilterOutput] = {}
-        tables = self._tables(dt) if self._path == "model" and N else None
+        tables = None
+        if self._path == "model" and N:
+            if self.model.per_axis and not self.model.isotropic:  # each axis its own tables
+                tables = [self._tables(dt, a) for a in range(self.model.n_axes)]
+            else:
+                tables = [self._tables(dt, 0)] * (self.model.n_axes if self.model.per_axis else 1)
         for f in self.filters:
             if N == 0:
                 e = np.empty((0, self.model.n_axes))
@@ -230,17 +236,18 @@ class FilterBank:
         m = 1 if spec.name == "velocity" else spec.n_axes
         for a, (st, wbuf) in enumerate(self._vel[f.label]):
             self._kernel(
-                dt, y, hm, a * m, m, e.phi, spec.q * e.q, spec.r * e.r, f.beta,
+                dt, y, hm, a * m, m, e.phi, spec.axis_value("q", a) * e.q,
+                spec.axis_value("r", a) * e.r, f.beta,
                 f.policy_code, f.fading, f.lambda_max, f.c0_spec.code, f.c0_spec.b,
                 f.warmup, st, wbuf, x, lam, gain, nis,
             )  # fmt: skip
         return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
 
-    def _tables(self, dt: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _tables(self, dt: np.ndarray, axis: int) -> tuple[np.ndarray, ...]:
         """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n,c), R (U,m,m), H (m,n)) over the
-        U distinct Δt of the chunk; sample k uses model idx[k]."""
+        U distinct Δt of the chunk for the instance of ``axis``; sample k uses model idx[k]."""
         uniq, idx = np.unique(dt, return_inverse=True)
-        mm = matrices_many(self.model, uniq)
+        mm = matrices_many(self.model, uniq, axis)
         Phi = np.ascontiguousarray(mm.Phi, dtype=np.float64)
         GQG = np.ascontiguousarray(mm.G @ mm.Q @ np.swapaxes(mm.G, 1, 2), dtype=np.float64)
         if mm.B is None:
@@ -254,7 +261,7 @@ class FilterBank:
     def _run_model(
         self,
         f: FilterConfig,
-        tables: tuple[np.ndarray, ...],
+        tables: list[tuple[np.ndarray, ...]],
         y: np.ndarray,
         u: np.ndarray | None,
         hm: np.ndarray,
@@ -262,8 +269,7 @@ class FilterBank:
     ) -> FilterOutput:
         spec = self.model
         n_axes, n, m = spec.n_axes, spec.state_dim, spec.meas_dim
-        idx, Phi, GQG, B, R, H = tables
-        c = B.shape[2]
+        c = tables[0][3].shape[2]
         x, lam, gain, nis = (np.empty((N, n_axes)) for _ in range(4))
         bias = np.empty((N, n_axes)) if spec.name == "zupt" else None
         rows = N if self.record else 0
@@ -275,6 +281,7 @@ class FilterBank:
                       np.empty((count, rows, n, n)))  # fmt: skip
         no_u = np.zeros((N, 0))
         for a, (c0, D1, wsum, wbuf, xv, P) in enumerate(self._mod[f.label]):
+            idx, Phi, GQG, B, R, H = tables[a]
             cols = slice(a, a + 1) if per_axis else slice(0, n_axes)
             ya = np.ascontiguousarray(y[:, cols])
             if c == 0:
@@ -330,6 +337,8 @@ class FilterBank:
             mats = matrices(spec, dt[k])
             if spec.per_axis:
                 for a in range(n_axes):
+                    if a and not spec.isotropic:
+                        mats = matrices(spec, dt[k], a)
                     states[a], d = step(
                         states[a],
                         y[k, a : a + 1],

@@ -1,15 +1,16 @@
-"""State-space models, built per sample from the actual Δt, and their checks.
+"""The model registry, the model choice as a value, and the models' checks.
 
 Model: ``x[k+1] = Φ x[k] + B u[k] + G w[k]``, ``y[k] = H x[k] + v[k]``,
-``w ~ N(0, Q)``, ``v ~ N(0, R)``.
+``w ~ N(0, Q)``, ``v ~ N(0, R)``, built per sample from the actual Δt by the
+model's module (``modelbase.ModelKind``):
 
-- ``velocity`` (the thesis's model, one filter per axis): x = [v] (m/s),
-  Φ = 1, G = Δt (s), Q = q (white acceleration, (m/s²)² per step), H = 1,
-  R = r ((m/s)², noise of the measured velocity).
-- ``joint``: the same for 2 or 3 axes in one filter (x = [vx, vy(, vz)], one λ):
-  Φ = I, G = Δt I, Q = q I, H = I, R = r I.
-- ``zupt``: x = [v, b] per axis with acceleration as control input and
-  zero-velocity updates while still (``zupt.py``).
+- ``velocity``, ``joint`` (``velocity.py``): the thesis's x = [v] per axis, or
+  all axes in one filter with one λ;
+- ``zupt`` (``zupt.py``): x = [v, b] per axis with acceleration as control input
+  and zero-velocity updates while still.
+
+Adding a model: write its module (its ``ModelKind`` with the matrices for one
+Δt) and add it to ``MODEL_KINDS`` below.
 
 A deliberately wrong model (``ModelError``) scales Φ, Q and R, to reproduce the
 thesis's "wrong model" experiment. ``ModelError.bias_mps2`` is not applied by the
@@ -20,11 +21,33 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-MODELS: tuple[str, ...] = ("velocity", "joint", "zupt")
+from .modelbase import ModelKind, ModelMatrices, check_dt
+from .velocity import JOINT, VELOCITY
+from .zupt import ZUPT
+
+#: the registry: every model the filters can run, by ``--model`` name
+MODEL_KINDS: dict[str, ModelKind] = {k.name: k for k in (VELOCITY, JOINT, ZUPT)}
+MODELS: tuple[str, ...] = tuple(MODEL_KINDS)
+
+__all__ = [
+    "MODELS",
+    "MODEL_KINDS",
+    "ModelError",
+    "ModelKind",
+    "ModelMatrices",
+    "ModelSpec",
+    "check_dt",
+    "check_observable",
+    "initial_covariance",
+    "matrices",
+    "matrices_many",
+    "unobservable_directions",
+]
 
 
 @dataclass(frozen=True)
@@ -100,11 +123,17 @@ class ModelSpec:
     """Which model to build and its noise parameters (SI units).
 
     Attributes:
-        name: ``velocity`` | ``joint`` | ``zupt``.
+        name: a ``MODELS`` name (``velocity`` | ``joint`` | ``zupt``).
         n_axes: number of filtered axes (1–3; ``joint`` needs 2 or 3).
-        q: white-acceleration variance per step, (m/s²)², ≥ 0.
-        r: measured-velocity noise variance, (m/s)², > 0.
-        p0: initial variance of each velocity state, (m/s)², ≥ 0.
+        q: ``velocity``/``joint``: white-acceleration variance per step, (m/s²)²
+            (Q = q: the variance of the velocity change over one sample is q Δt²),
+            ≥ 0; one value, or one per axis (in ``--axes`` order).
+        r: variance of the measurement noise, > 0: ``velocity``/``joint``: of the
+            measured velocity, (m/s)²; ``zupt``: of the zero-velocity
+            pseudo-measurement, (m/s)². One value, or one per axis where the model
+            allows it (``ModelKind.per_axis_values``).
+        p0: initial variance of each velocity state, (m/s)², ≥ 0 (zupt: of the
+            bias state too, (m/s²)²). One value, or one per axis.
         error: deliberate mis-specification (Φ, Q, R scaled).
         qa: ``zupt``: accelerometer white-noise density², (m/s²)²/Hz.
         qb: ``zupt``: bias random-walk density², (m/s³)²/Hz.
@@ -112,120 +141,112 @@ class ModelSpec:
 
     name: str = "velocity"
     n_axes: int = 2
-    q: float = 1.0
-    r: float = 1e-4
-    p0: float = 1.0
+    q: float | tuple[float, ...] = 1.0
+    r: float | tuple[float, ...] = 1e-4
+    p0: float | tuple[float, ...] = 1.0
     error: ModelError = ModelError()
     qa: float | None = None
     qb: float | None = None
 
     def __post_init__(self) -> None:
-        if self.name not in MODELS:
+        if self.name not in MODEL_KINDS:
             raise ValueError(
                 f"model: unknown model {self.name!r} (choose from {', '.join(MODELS)})"
             )
+        kind = MODEL_KINDS[self.name]
         if isinstance(self.n_axes, bool) or int(self.n_axes) != self.n_axes:
             raise ValueError(f"n_axes: must be an integer, got {self.n_axes!r}")
         if not 1 <= self.n_axes <= 3:
             raise ValueError(f"n_axes: must be 1, 2 or 3, got {self.n_axes}")
-        if self.name == "joint" and self.n_axes < 2:
-            raise ValueError(f"n_axes: the joint model needs 2 or 3 axes, got {self.n_axes}")
+        if self.n_axes < kind.min_axes:
+            raise ValueError(
+                f"n_axes: the {self.name} model needs {kind.min_axes} or 3 axes, got {self.n_axes}"
+            )
+        object.__setattr__(self, "n_axes", int(self.n_axes))
         for key, strict in (("q", False), ("r", True), ("p0", False)):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise ValueError(f"{key}: the variance must be a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value) or value < 0 or (strict and value == 0):
-                rule = "> 0" if strict else ">= 0"
-                raise ValueError(f"{key}: the variance must be finite and {rule}, got {value}")
-            object.__setattr__(self, key, value)
+            object.__setattr__(self, key, self._variance(key, strict, kind))
         for key in ("qa", "qb"):
             value = getattr(self, key)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{key}: the noise density must be finite and >= 0, got {value}")
         if not isinstance(self.error, ModelError):
             raise ValueError(f"error: must be a ModelError, got {self.error!r}")
-        object.__setattr__(self, "n_axes", int(self.n_axes))
+
+    def _variance(self, key: str, strict: bool, kind: ModelKind) -> float | tuple[float, ...]:
+        """A checked q/r/p0: a float, or a tuple of one per axis (collapsed to a float
+        when every axis has the same value)."""
+        value = getattr(self, key)
+        many = isinstance(value, Sequence) and not isinstance(value, str)
+        values = list(value) if many else [value]
+        if many and len(values) != self.n_axes:
+            raise ValueError(
+                f"{key}: give one value or one per filtered axis ({self.n_axes}), got {len(values)}"
+            )
+        out = []
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                raise ValueError(f"{key}: the variance must be a number, got {v!r}")
+            v = float(v)
+            if not math.isfinite(v) or v < 0 or (strict and v == 0):
+                rule = "> 0" if strict else ">= 0"
+                raise ValueError(f"{key}: the variance must be finite and {rule}, got {v}")
+            out.append(v)
+        if len(set(out)) == 1:
+            return out[0]
+        if key not in kind.per_axis_values:
+            raise ValueError(f"{key}: the {self.name} model takes one value for every axis")
+        return tuple(out)
+
+    @property
+    def kind(self) -> ModelKind:
+        """The model's registry entry."""
+        return MODEL_KINDS[self.name]
+
+    def axis_value(self, key: str, axis: int) -> float:
+        """q, r or p0 of filtered axis number ``axis`` (0-based)."""
+        value = getattr(self, key)
+        return value[axis] if isinstance(value, tuple) else value
+
+    @property
+    def isotropic(self) -> bool:
+        """True when q, r and p0 are the same on every axis."""
+        return not any(isinstance(getattr(self, k), tuple) for k in ("q", "r", "p0"))
 
     @property
     def per_axis(self) -> bool:
         """True when each axis gets its own filter (velocity, zupt)."""
-        return self.name != "joint"
+        return self.kind.per_axis
 
     @property
     def state_dim(self) -> int:
         """Size n of the state of one filter instance."""
-        return {"velocity": 1, "joint": self.n_axes, "zupt": 2}[self.name]
+        return self.kind.state_dim(self.n_axes)
 
     @property
     def meas_dim(self) -> int:
         """Size m of the measurement of one filter instance."""
-        return self.n_axes if self.name == "joint" else 1
+        return self.kind.meas_dim(self.n_axes)
 
 
-@dataclass(frozen=True)
-class ModelMatrices:
-    """Φ (n,n), G (n,p), Q (p,p), H (m,n), R (m,m) and B (n,c) or None, for one Δt."""
-
-    Phi: np.ndarray
-    G: np.ndarray
-    Q: np.ndarray
-    H: np.ndarray
-    R: np.ndarray
-    B: np.ndarray | None = None
+def matrices(spec: ModelSpec, dt: float, axis: int = 0) -> ModelMatrices:
+    """The (possibly mis-specified) matrices of one filter instance for Δt (s);
+    ``axis``: the instance's axis for a per-axis model."""
+    return spec.kind.matrices(spec, check_dt(dt), axis)
 
 
-def check_dt(dt: float) -> float:
-    """Return Δt as a float; ``ValueError`` unless it is finite and > 0 (seconds)."""
-    value = float(dt)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"dt: the sample interval must be finite and > 0 s, got {dt}")
-    return value
-
-
-def matrices(spec: ModelSpec, dt: float) -> ModelMatrices:
-    """Build the (possibly mis-specified) matrices of one filter instance for Δt (s)."""
-    dt = check_dt(dt)
-    e = spec.error
-    if spec.name == "velocity":
-        return ModelMatrices(
-            Phi=np.array([[e.phi]]),  # Φ = 1 (× phi error)
-            G=np.array([[dt]]),  # G = Δt
-            Q=np.array([[spec.q * e.q]]),  # Q = σa² (× q error)
-            H=np.array([[1.0]]),  # H = 1
-            R=np.array([[spec.r * e.r]]),  # R = σv² (× r error)
-        )
-    if spec.name == "joint":
-        eye = np.eye(spec.n_axes)
-        return ModelMatrices(
-            Phi=e.phi * eye,
-            G=dt * eye,
-            Q=(spec.q * e.q) * eye,
-            H=eye.copy(),
-            R=(spec.r * e.r) * eye,
-        )
-    from .zupt import zupt_matrices  # x = [v, b] per axis (zupt.py, issue 7)
-
-    return zupt_matrices(spec, dt)
-
-
-def matrices_many(spec: ModelSpec, dt: np.ndarray) -> ModelMatrices:
+def matrices_many(spec: ModelSpec, dt: np.ndarray, axis: int = 0) -> ModelMatrices:
     """``matrices`` for many Δt at once: every field gets a leading axis of len(dt).
 
     Φ (U,n,n), G (U,n,p), Q (U,p,p), H (U,m,n), R (U,m,m), B (U,n,c) or None.
-    A model module may provide a vectorised ``<name>_matrices_many(spec, dt)``;
-    otherwise ``matrices`` is called once per value (same numbers, slower).
+    Uses the model's vectorised ``matrices_many`` where it has one; otherwise
+    ``matrices`` is called once per value (same numbers, slower).
     """
     dt = np.asarray(dt, dtype=float).reshape(-1)
     for value in dt[~(np.isfinite(dt) & (dt > 0))][:1]:
         check_dt(value)  # raises, naming dt
-    if spec.name == "zupt":
-        from . import zupt
-
-        many = getattr(zupt, "zupt_matrices_many", None)
-        if many is not None:
-            return many(spec, dt)
-    built = [matrices(spec, d) for d in dt]
+    if spec.kind.matrices_many is not None:
+        return spec.kind.matrices_many(spec, dt, axis)
+    built = [matrices(spec, d, axis) for d in dt]
     has_b = built[0].B is not None if built else False
     return ModelMatrices(
         Phi=np.stack([m.Phi for m in built]),
@@ -237,9 +258,11 @@ def matrices_many(spec: ModelSpec, dt: np.ndarray) -> ModelMatrices:
     )
 
 
-def initial_covariance(spec: ModelSpec) -> np.ndarray:
-    """P0 (n,n) of one filter instance: p0 on each velocity state."""
-    return spec.p0 * np.eye(spec.state_dim)
+def initial_covariance(spec: ModelSpec, axis: int = 0) -> np.ndarray:
+    """P0 (n,n) of one filter instance: p0 on each state (per axis where given)."""
+    if spec.per_axis:
+        return spec.axis_value("p0", axis) * np.eye(spec.state_dim)
+    return np.diag([spec.axis_value("p0", a) for a in range(spec.n_axes)])
 
 
 def unobservable_directions(Phi: np.ndarray, H: np.ndarray, tol: float = 1e-9) -> np.ndarray:

@@ -31,8 +31,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .modelbase import ModelKind, ModelMatrices
+
 if TYPE_CHECKING:
-    from .models import ModelMatrices, ModelSpec
+    from .models import ModelSpec
 
 #: default accelerometer white-noise density², (m/s²)²/Hz: (100 µg/√Hz)², a MinIMU-9 class part
 DEFAULT_QA = (100e-6 * 9.80665) ** 2
@@ -47,13 +49,11 @@ def noise_densities(spec: ModelSpec) -> tuple[float, float]:
     return qa, qb
 
 
-def zupt_matrices(spec: ModelSpec, dt: float) -> ModelMatrices:
+def zupt_matrices(spec: ModelSpec, dt: float, axis: int = 0) -> ModelMatrices:
     """Φ (2,2), G = I (2,2), Q (2,2), H (1,2), R (1,1), B (2,1) of one axis for Δt (s).
 
-    ``dt`` must already be checked (finite, > 0).
+    ``dt`` must already be checked (finite, > 0). Every axis has the same matrices.
     """
-    from .models import ModelMatrices
-
     qa, qb = noise_densities(spec)
     e = spec.error
     Phi = np.array([[e.phi, -dt], [0.0, 1.0]])  # Φ = [[1, −Δt], [0, 1]] (× phi on v)
@@ -69,14 +69,12 @@ def zupt_matrices(spec: ModelSpec, dt: float) -> ModelMatrices:
     return ModelMatrices(Phi=Phi, G=np.eye(2), Q=Q, H=H, R=R, B=B)
 
 
-def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray) -> ModelMatrices:
+def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray, axis: int = 0) -> ModelMatrices:
     """``zupt_matrices`` for U values of Δt at once (vectorised; same numbers).
 
     Φ (U,2,2), G (U,2,2), Q (U,2,2), H (U,1,2), R (U,1,1), B (U,2,1); ``dt`` (U,)
     must already be checked (finite, > 0).
     """
-    from .models import ModelMatrices
-
     qa, qb = noise_densities(spec)
     e = spec.error
     d = np.asarray(dt, dtype=float).reshape(-1)
@@ -96,3 +94,15 @@ def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray) -> ModelMatrices:
     R = np.full((U, 1, 1), spec.r * e.r)
     G = np.broadcast_to(np.eye(2), (U, 2, 2)).copy()
     return ModelMatrices(Phi=Phi, G=G, Q=Q, H=H, R=R, B=B)
+
+
+ZUPT = ModelKind(
+    name="zupt",
+    summary="x = [v, b] per axis, acceleration as input, zero-velocity updates while still",
+    per_axis=True,
+    min_axes=1,
+    state_dim=lambda n_axes: 2,
+    meas_dim=lambda n_axes: 1,
+    matrices=zupt_matrices,
+    matrices_many=zupt_matrices_many,
+)

@@ -41,8 +41,8 @@ class FilterSettings:
         model: ``velocity`` | ``joint`` | ``zupt``.
         error: model-error preset key of ``MODEL_ERRORS``, or ``"custom"`` for the
             command line's own ``--model-error`` spec.
-        q: white-acceleration variance per step, (m/s^2)^2.
-        r: measured-velocity noise variance, (m/s)^2.
+        q: white-acceleration variance per step, (m/s^2)^2 (one, or one per axis).
+        r: measured-velocity noise variance, (m/s)^2 (one, or one per axis).
         fading: constant fading factor c >= 1 of ``ffkf``.
         lambda_max: cap on λ.
         axis: axis shown in the plots (one of the filtered axes).
@@ -51,8 +51,8 @@ class FilterSettings:
     filters: tuple[str, ...] = ("kf", "afkf1", "afkf2")
     model: str = "velocity"
     error: str = "none"
-    q: float = 1.0
-    r: float = 1e-4
+    q: float | tuple[float, ...] = 1.0
+    r: float | tuple[float, ...] = 1e-4
     fading: float = 1.02
     lambda_max: float = 1e6
     axis: str = "x"
@@ -71,8 +71,8 @@ class FilterSettings:
             filters=filters,
             model=args.model,
             error=error,
-            q=float(args.q),
-            r=float(args.r),
+            q=args.q if isinstance(args.q, tuple) else float(args.q),
+            r=args.r if isinstance(args.r, tuple) else float(args.r),
             fading=float(args.fading),
             lambda_max=float(args.lambda_max),
             axis=axes[0],

@@ -3,6 +3,7 @@ with the ``zupt`` model, the stillness indicator and the bias estimates."""
 
 from __future__ import annotations
 
+from argparse import ArgumentTypeError
 from typing import Any
 
 from rich.text import Text
@@ -10,6 +11,7 @@ from textual.app import ComposeResult
 from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Checkbox, Input, Label, Select, Static
 
+from imu_tui.cli import format_variances, variances
 from imu_tui.tui.engine import FILTERS, MODEL_ERROR_LABELS, MODELS, FilterSettings
 from imu_tui.tui.zuptview import ZuptView
 
@@ -65,7 +67,7 @@ class FilterPanel(VerticalScroll):
         ):
             with Horizontal(classes="row"):
                 yield Label(label, classes="key")
-                yield Input(f"{value:g}", id=f"set-{key}", compact=True)
+                yield Input(format_variances(value), id=f"set-{key}", compact=True)
         with Horizontal(classes="row"):
             yield Label("axis", classes="key")
             yield Select(
@@ -99,6 +101,12 @@ class FilterPanel(VerticalScroll):
             ("lambda-max", "lambda_max"),
         ):
             text = self.query_one(f"#set-{key}", Input).value
+            if attr in ("q", "r"):  # one value, or one per filtered axis
+                try:
+                    values[attr] = variances(text)
+                except ArgumentTypeError:
+                    raise ValueError(f"{attr}: a number or one per axis, got {text!r}") from None
+                continue
             try:
                 values[attr] = float(text)
             except ValueError:
