@@ -49,6 +49,40 @@ Scenarios (``SCENARIOS``; parameters in :class:`Motion`):
   then back to +z and round again. During a turn from up-vector u_a to u_b the
   gyro truth is ω = −θ'(t) n with n = u_a × u_b.
 
+Scenarios that turn (``NAV_SCENARIOS``; parameters in :class:`NavMotion`) carry
+full navigation truth, in the nav frame of ``imu_tui.estimation.strapdown`` (local
+level, z up, x = the board's initial x axis projected on the horizontal, so the
+initial yaw is 0):
+
+- ``walk``: a foot-mounted IMU: stances of 0.15–0.35 s with the foot flat, swings of
+  0.75–0.95 s with the pitch going to ±40° (toe down, then toe up) and a little roll,
+  strides of 1.2–1.5 m, a closed rectangular loop (long sides of 5–8 strides, short
+  sides of 2–4, 90° turns done during a swing), a rest, then the next loop. The loop
+  closes exactly (the far sides mirror the near ones), so p returns to the start.
+  The board sits on the foot with a small fixed tilt (``walk_mount_rad``).
+- ``carry``: hand-held: stops of 1–3 s, then moves of 1–2.5 s of 0.3–1.2 m (and a
+  little up or down) while turning by up to ±90° in yaw and tilting by up to ±25°.
+- ``turntable``: rotation only (about body x, y, z, then random axes, by ±90°,
+  ±180° or 360°), rests between; v ≡ 0 and p ≡ 0.
+
+Their truth is a piecewise motion sampled exactly: over each interval
+(t_{k−1}, t_k] the body turns at the constant rate ω_k and the nav-frame
+acceleration is the constant a_n,k; the poses q_k (designed smooth, then
+ω_k = log(q_{k−1}* ⊗ q_k)/Δt) and velocities v_k are the designed ones, and::
+
+    a_n,k = (v_k − v_{k−1}) / Δt,      p_k = p_{k−1} + v_{k−1} Δt + ½ a_n,k Δt²
+    f_k   = C_mᵀ (a_n,k + g ẑ),        C_m = C(q_{k−1} ⊗ exp(½ ω_k Δt))
+
+i.e. the accelerometer sample is the body-frame specific force at the interval's
+midpoint and the gyro sample the interval's rate: the rules of
+``strapdown.nominal_step``, so a strapdown run on error-free samples reproduces
+p, v, q to rounding. ``vel_true_mps`` is then the nav-frame velocity;
+``pos_true_m``, ``quat_true`` (body → nav, [w, x, y, z]) and ``rpy_true_rad`` (ZYX)
+are set (they are NaN for the other scenarios, whose truth is in the sensor
+frame). Foot rates reach ~520 °/s and the specific force ~1.7 g: simulate ``walk``
+with a wide profile, e.g. ``SensorModel(profile="minimu9v5:accel=4g,gyro=1000dps")``
+(the default ±245 °/s clips).
+
 Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent
 generators for the motion (the bench plan, the white acceleration) and for
 each sensor noise, so each is drawn in stream order whatever the chunk sizes.
@@ -65,6 +99,7 @@ from pathlib import Path
 import numpy as np
 
 from imu_tui.errors import DataError, UsageError
+from imu_tui.estimation import strapdown as sd
 from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile, get_profile
 
 SCENARIOS: dict[str, str] = {
@@ -73,7 +108,13 @@ SCENARIOS: dict[str, str] = {
     "white-accel": "white-noise acceleration on x and y",
     "static": "long rest in one orientation",
     "six-position": "rest with each of +z, +x, +y, -z, -x, -y up in turn, turns between",
+    "walk": "foot-mounted gait: short stances, pitching swings, a closed rectangular loop",
+    "carry": "hand-held: moves of about a metre while turning and tilting, stops between",
+    "turntable": "rotation only about various axes, rests between; the board stays put",
 }
+
+#: scenarios with nav-frame truth (position, attitude) from a turning board
+NAV_SCENARIOS = ("walk", "carry", "turntable")
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 _G_MG = STANDARD_GRAVITY * 1e-3  # m/s^2 per mg
@@ -248,6 +289,76 @@ class Motion:
         return replace(self, **changes)
 
 
+@dataclass(frozen=True)
+class NavMotion:
+    """Parameters of the turning scenarios (``NAV_SCENARIOS``); (lo, hi) pairs are drawn
+    uniformly per stride / move.
+
+    Attributes:
+        rest_s: rest at the start (and, for walk, after each loop), s.
+        walk_stance_s: duration of a stance (foot flat, v = 0, ω = 0), s.
+        walk_swing_s: duration of a swing, s.
+        walk_stride_m: stride length (displacement of the foot per stride), m.
+        walk_pitch_deg: peak foot pitch in a swing (toe down, then toe up), °.
+        walk_roll_deg: peak foot roll in a swing, °.
+        walk_clearance_m: peak height of the foot in a swing, m.
+        walk_long_side: (lo, hi) strides on the long sides of the loop (integers).
+        walk_short_side: (lo, hi) strides on the short sides (integers).
+        walk_mount_rad: (roll, pitch) of the board on the foot, rad (yaw 0).
+        carry_stop_s: duration of a stop, s.
+        carry_move_s: duration of a move, s.
+        carry_dist_m: horizontal distance of a move, m.
+        carry_tilt_deg: largest roll and pitch of the hand-held board, °.
+        carry_turn_deg: largest yaw change in a move, °.
+        turntable_hold_s: rest between rotations, s.
+        turntable_turn_s: duration of a rotation, s.
+    """
+
+    rest_s: float = 2.0
+    walk_stance_s: tuple[float, float] = (0.15, 0.35)
+    walk_swing_s: tuple[float, float] = (0.75, 0.95)
+    walk_stride_m: tuple[float, float] = (1.2, 1.5)
+    walk_pitch_deg: float = 40.0
+    walk_roll_deg: float = 5.0
+    walk_clearance_m: float = 0.12
+    walk_long_side: tuple[int, int] = (5, 8)
+    walk_short_side: tuple[int, int] = (2, 4)
+    walk_mount_rad: tuple[float, float] = (0.05, -0.08)
+    carry_stop_s: tuple[float, float] = (1.0, 3.0)
+    carry_move_s: tuple[float, float] = (1.0, 2.5)
+    carry_dist_m: tuple[float, float] = (0.3, 1.2)
+    carry_tilt_deg: float = 25.0
+    carry_turn_deg: float = 90.0
+    turntable_hold_s: float = 2.0
+    turntable_turn_s: tuple[float, float] = (2.0, 4.0)
+
+    def __post_init__(self) -> None:
+        if not self.rest_s >= 0:
+            raise ValueError(f"rest_s must be >= 0 s, got {self.rest_s!r}")
+        for name in (
+            "walk_stance_s",
+            "walk_swing_s",
+            "walk_stride_m",
+            "carry_stop_s",
+            "carry_move_s",
+            "carry_dist_m",
+            "turntable_turn_s",
+        ):
+            _pair(getattr(self, name), name)
+        for name in ("walk_long_side", "walk_short_side"):
+            lo, hi = getattr(self, name)
+            if not (int(lo) == lo and int(hi) == hi and 1 <= lo <= hi):
+                raise ValueError(f"{name} must be integers (lo, hi), 1 <= lo <= hi")
+        if not self.turntable_hold_s >= 0:
+            raise ValueError("turntable_hold_s must be >= 0 s")
+        if len(self.walk_mount_rad) != 2:
+            raise ValueError("walk_mount_rad must be (roll, pitch) in rad")
+
+    def with_(self, **changes: object) -> NavMotion:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+
 @dataclass
 class SimChunk:
     """``n`` consecutive samples of the simulated IMU (all numpy arrays, n rows).
@@ -262,8 +373,15 @@ class SimChunk:
         gyro_radps: (n, 3) = profile.gyro_to_si(gyro_raw), rad/s (NaN without a gyro).
         accel_true_mps2: (n, 3) specific force free of sensor errors, m/s^2 (+g up).
         vel_true_mps: (n, 3) true velocity, m/s.
-        gyro_true_radps: (n, 3) true angular rate, rad/s.
+        gyro_true_radps: (n, 3) true angular rate, rad/s (body frame; for the
+            ``NAV_SCENARIOS`` the constant rate over (t_{k−1}, t_k]).
         still: (n,) bool, the board is at rest (v = 0, a = 0, ω = 0).
+        pos_true_m: (n, 3) nav-frame position, m, from 0 at t = 0 (``NAV_SCENARIOS``;
+            NaN for the others).
+        quat_true: (n, 4) attitude q = [w, x, y, z], body → nav, w >= 0 (NaN where
+            there is no nav truth).
+        rpy_true_rad: (n, 3) the same attitude as ZYX roll, pitch, yaw, rad (NaN where
+            there is no nav truth).
     """
 
     t_s: np.ndarray
@@ -276,6 +394,9 @@ class SimChunk:
     vel_true_mps: np.ndarray
     gyro_true_radps: np.ndarray
     still: np.ndarray
+    pos_true_m: np.ndarray
+    quat_true: np.ndarray
+    rpy_true_rad: np.ndarray
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -292,7 +413,8 @@ class _Segment:
     """A planned piece of motion: samples [k0, k0 + n) with per-sample truth arrays.
 
     ``accel``/``vel``/``omega`` are (n, 3); ``up`` is (n, 3); None means zero
-    (accel, vel, omega) or the scenario's constant up vector.
+    (accel, vel, omega) or the scenario's constant up vector. ``pos`` (n, 3),
+    ``quat`` (n, 4) and ``rpy`` (n, 3) are the nav truth (None: NaN).
     """
 
     k0: int
@@ -301,6 +423,9 @@ class _Segment:
     vel: np.ndarray | None = None
     up: np.ndarray | None = None
     omega: np.ndarray | None = None
+    pos: np.ndarray | None = None
+    quat: np.ndarray | None = None
+    rpy: np.ndarray | None = None
 
 
 class _Planner:
@@ -317,6 +442,11 @@ class _Planner:
         """(a (n,3) m/s^2, v (n,3) m/s, up (n,3), omega (n,3) rad/s) for samples k..k+n-1."""
         z = np.zeros((n, 3))
         return z, z.copy(), np.broadcast_to(self.up0, (n, 3)).copy(), z.copy()
+
+    def nav_pose(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p (n,3) m, q (n,4), rpy (n,3) rad) nav truth for samples k..k+n-1 (after
+        ``truth`` for the same samples); NaN where the scenario has none."""
+        return np.full((n, 3), np.nan), np.full((n, 4), np.nan), np.full((n, 3), np.nan)
 
 
 class _StaticPlanner(_Planner):
@@ -353,6 +483,18 @@ class _SegmentPlanner(_Planner):
                 if arr is not None:
                     out[dst] = arr[src]
         return a, v, up, w
+
+    def nav_pose(self, k: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p, q, rpy = super().nav_pose(k, n)
+        for seg in self.segments:
+            lo, hi = max(seg.k0, k), min(seg.k0 + seg.n, k + n)
+            if lo >= hi:
+                continue
+            src, dst = slice(lo - seg.k0, hi - seg.k0), slice(lo - k, hi - k)
+            for out, arr in ((p, seg.pos), (q, seg.quat), (rpy, seg.rpy)):
+                if arr is not None:
+                    out[dst] = arr[src]
+        return p, q, rpy
 
 
 class _BenchPlanner(_SegmentPlanner):
@@ -457,12 +599,230 @@ class _WhitePlanner(_Planner):
         return a, v, up, w
 
 
+class _NavPlanner(_SegmentPlanner):
+    """Base of the turning scenarios: segments built from designed poses q_k and nav
+    velocities v_k (module docstring), carrying p, v, q from one segment to the next."""
+
+    def __init__(
+        self,
+        rate_hz: float,
+        motion: Motion,
+        rng: np.random.Generator,
+        nav: NavMotion,
+        q0: np.ndarray,
+    ):
+        super().__init__(rate_hz, motion, rng)
+        self.nav = nav
+        self.p = np.zeros(3)
+        self.v = np.zeros(3)
+        self.q = sd.quat_normalize(q0, np.empty(4))
+        self.started = False
+
+    def _samples(self, seconds: float) -> int:
+        return max(1, int(round(seconds * self.rate_hz)))
+
+    def _start(self) -> list[_Segment]:
+        """The initial rest (once), else nothing."""
+        if self.started:
+            return []
+        self.started = True
+        return [self._hold(self.end, self._samples(self.nav.rest_s))] if self.nav.rest_s > 0 else []
+
+    def _hold(self, k0: int, n: int) -> _Segment:
+        """n samples at rest in the current pose: v = 0, ω = 0, f = Cᵀ g ẑ."""
+        c = sd.quat_to_dcm(self.q, np.empty((3, 3)))
+        rpy = sd.quat_to_euler(self.q, np.empty(3))
+
+        def rows(x: np.ndarray) -> np.ndarray:
+            return np.tile(x, (n, 1))
+
+        return _Segment(k0, n, up=rows(c[2]), pos=rows(self.p), quat=rows(self.q), rpy=rows(rpy))
+
+    def _move(self, k0: int, quats: np.ndarray, vels: np.ndarray) -> _Segment:
+        """Samples k0.. through the designed poses quats (n, 4) with the nav-frame
+        velocities vels (n, 3) (the last row 0 when the move ends at rest)."""
+        n, dt = quats.shape[0], self.dt
+        accel, up, omega, pos, rpy = (np.empty((n, 3)) for _ in range(5))
+        quat = np.empty((n, 4))
+        qc, qm, h, phi = np.empty(4), np.empty(4), np.empty(4), np.empty(3)
+        c = np.empty((3, 3))
+        q_prev, v_prev, p_prev = self.q, self.v, self.p
+        for j in range(n):
+            q = sd.quat_normalize(quats[j], np.empty(4))
+            sd.quat_log(sd.quat_mul(sd.quat_conj(q_prev, qc), q, qm), phi)  # ω Δt = log(q⁻* ⊗ q)
+            omega[j] = phi / dt
+            sd.quat_exp(0.5 * phi, h)
+            sd.quat_to_dcm(sd.quat_mul(q_prev, h, qm), c)  # C_m = C(q⁻ ⊗ exp(½ ω Δt))
+            a_n = (vels[j] - v_prev) / dt  # a_n = (v_k − v_{k−1}) / Δt
+            p_prev = p_prev + v_prev * dt + 0.5 * a_n * dt * dt  # p_k = p + v Δt + ½ a_n Δt²
+            accel[j] = a_n[0] * c[0] + a_n[1] * c[1] + a_n[2] * c[2]  # C_mᵀ a_n
+            up[j] = c[2]  # C_mᵀ ẑ: f = C_mᵀ (a_n + g ẑ)
+            pos[j], quat[j] = p_prev, q
+            sd.quat_to_euler(q, rpy[j])
+            q_prev, v_prev = q, vels[j].copy()
+        self.q, self.v, self.p = q_prev, v_prev, p_prev
+        return _Segment(
+            k0, n, accel=accel, vel=vels.copy(), up=up, omega=omega, pos=pos, quat=quat, rpy=rpy
+        )
+
+    def _ramp(self, seconds: float) -> tuple[int, np.ndarray]:
+        """(n, τ_j = j/n for j = 1..n) of a move lasting about ``seconds``."""
+        n = max(4, int(round(seconds * self.rate_hz)))
+        return n, np.arange(1, n + 1) / n
+
+    @staticmethod
+    def _euler_rows(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        out = np.empty((len(roll), 4))
+        for j in range(len(roll)):
+            sd.euler_to_quat(float(roll[j]), float(pitch[j]), float(yaw[j]), out[j])
+        return out
+
+
+_S_MAX = 3.0 * math.sqrt(3.0) / 8.0  # max of sin(2πτ) sin²(πτ), at τ = 1/3
+
+
+class _WalkPlanner(_NavPlanner):
+    def __init__(self, rate_hz: float, motion: Motion, rng: np.random.Generator, nav: NavMotion):
+        roll, pitch = nav.walk_mount_rad
+        self.mount = sd.euler_to_quat(float(roll), float(pitch), 0.0, np.empty(4))
+        super().__init__(rate_hz, motion, rng, nav, self.mount)
+        self.yaw = 0.0  # heading of the foot, rad
+
+    def _stride(self, k0: int, length: float, turn: float, seconds: float) -> _Segment:
+        """One swing: length m along the heading yaw + turn/2, the foot yawing by turn
+        rad, pitching to ±walk_pitch_deg and lifting by walk_clearance_m."""
+        nav = self.nav
+        n, tau = self._ramp(seconds)
+        T = n * self.dt
+        bump = np.sin(math.pi * tau) ** 2
+        pitch = math.radians(nav.walk_pitch_deg) * np.sin(2 * math.pi * tau) * bump / _S_MAX
+        roll = math.radians(nav.walk_roll_deg) * bump
+        yaw = self.yaw + turn * 0.5 * (1.0 - np.cos(math.pi * tau))
+        pitch[-1], roll[-1], yaw[-1] = 0.0, 0.0, self.yaw + turn  # the foot lands flat
+        foot = self._euler_rows(roll, pitch, yaw)
+        quats = np.empty_like(foot)
+        for j in range(n):
+            sd.quat_mul(foot[j], self.mount, quats[j])  # board = foot ⊗ mount
+        heading = self.yaw + 0.5 * turn
+        speed = (2.0 * length / T) * bump  # Σ Δt v = length (Σ_j sin²(πj/n) = n/2)
+        vels = np.stack(
+            [
+                speed * math.cos(heading),
+                speed * math.sin(heading),
+                (math.pi * nav.walk_clearance_m / T) * np.sin(2 * math.pi * tau),
+            ],
+            axis=1,
+        )
+        vels[-1] = 0.0
+        self.yaw += turn
+        return self._move(k0, quats, vels)
+
+    def _plan_next(self) -> list[_Segment]:
+        out = self._start()
+        if out:
+            return out
+        nav, rng = self.nav, self.rng
+        k0 = self.end
+        sign = 1.0 if rng.random() < 0.5 else -1.0  # left or right turns this loop
+        long = rng.uniform(
+            *nav.walk_stride_m, int(rng.integers(*nav.walk_long_side, endpoint=True))
+        )
+        short = rng.uniform(
+            *nav.walk_stride_m, int(rng.integers(*nav.walk_short_side, endpoint=True))
+        )
+        turn_len = float(rng.uniform(*nav.walk_stride_m))
+        # the far sides mirror the near ones and every turn stride has the same length,
+        # so the four sides and the four diagonal turn strides sum to exactly zero
+        for side in (long, short, long[::-1], short[::-1]):
+            strides = [(float(length), 0.0) for length in side] + [(turn_len, sign * math.pi / 2)]
+            for length, turn in strides:
+                stance = self._samples(float(rng.uniform(*nav.walk_stance_s)))
+                out.append(self._hold(k0, stance))
+                k0 += stance
+                out.append(self._stride(k0, length, turn, float(rng.uniform(*nav.walk_swing_s))))
+                k0 += out[-1].n
+        out.append(self._hold(k0, self._samples(nav.rest_s)))
+        return out
+
+
+class _CarryPlanner(_NavPlanner):
+    def __init__(self, rate_hz: float, motion: Motion, rng: np.random.Generator, nav: NavMotion):
+        tilt = math.radians(nav.carry_tilt_deg)
+        roll, pitch = (float(x) for x in rng.uniform(-0.4 * tilt, 0.4 * tilt, 2))
+        self.rpy = np.array([roll, pitch, 0.0])  # yaw 0 at the start: the nav x axis
+        super().__init__(rate_hz, motion, rng, nav, sd.euler_to_quat(roll, pitch, 0.0, np.empty(4)))
+
+    def _plan_next(self) -> list[_Segment]:
+        out = self._start()
+        if out:
+            return out
+        nav, rng = self.nav, self.rng
+        k0 = self.end
+        stop = self._hold(k0, self._samples(float(rng.uniform(*nav.carry_stop_s))))
+        n, tau = self._ramp(float(rng.uniform(*nav.carry_move_s)))
+        T = n * self.dt
+        dist = float(rng.uniform(*nav.carry_dist_m))
+        ang = float(rng.uniform(-math.pi, math.pi))
+        if math.hypot(self.p[0], self.p[1]) > 2.0:  # stay within a few metres of the start
+            ang = math.atan2(-self.p[1], -self.p[0]) + float(rng.uniform(-0.8, 0.8))
+        dz = float(rng.uniform(-0.2, 0.2)) - 0.5 * self.p[2]
+        dp = np.array([dist * math.cos(ang), dist * math.sin(ang), dz])
+        tilt, turn = math.radians(nav.carry_tilt_deg), math.radians(nav.carry_turn_deg)
+        end = np.array(
+            [
+                rng.uniform(-tilt, tilt),
+                rng.uniform(-tilt, tilt),
+                self.rpy[2] + rng.uniform(-turn, turn),
+            ]
+        )
+        blend = 0.5 * (1.0 - np.cos(math.pi * tau))
+        ang3 = self.rpy + (end - self.rpy) * blend[:, None]
+        ang3[-1] = end
+        quats = self._euler_rows(ang3[:, 0], ang3[:, 1], ang3[:, 2])
+        vels = dp * ((2.0 / T) * np.sin(math.pi * tau) ** 2)[:, None]  # Σ Δt v = dp
+        vels[-1] = 0.0
+        self.rpy = end
+        return [stop, self._move(k0 + stop.n, quats, vels)]
+
+
+class _TurntablePlanner(_NavPlanner):
+    def __init__(self, rate_hz: float, motion: Motion, rng: np.random.Generator, nav: NavMotion):
+        super().__init__(rate_hz, motion, rng, nav, np.array([1.0, 0.0, 0.0, 0.0]))
+        self.turns = 0
+
+    def _plan_next(self) -> list[_Segment]:
+        out = self._start()
+        if out:
+            return out
+        nav, rng = self.nav, self.rng
+        k0 = self.end
+        hold = self._hold(k0, self._samples(nav.turntable_hold_s))
+        if self.turns < 3:
+            axis = np.eye(3)[self.turns]  # body x, y, z first
+        else:
+            axis = rng.standard_normal(3)
+            axis /= np.linalg.norm(axis)
+        self.turns += 1
+        angle = float(rng.choice([math.pi / 2, -math.pi / 2, math.pi, -math.pi, 2 * math.pi]))
+        n, tau = self._ramp(float(rng.uniform(*nav.turntable_turn_s)))
+        blend = 0.5 * (1.0 - np.cos(math.pi * tau))
+        blend[-1] = 1.0
+        quats = np.empty((n, 4))
+        h = np.empty(4)
+        for j in range(n):
+            sd.quat_mul(self.q, sd.quat_exp(axis * (angle * blend[j]), h), quats[j])
+        return [hold, self._move(k0 + hold.n, quats, np.zeros((n, 3)))]
+
+
 _PLANNERS: dict[str, type[_Planner]] = {
     "bench": _BenchPlanner,
     "thesis-ramp": _RampPlanner,
     "white-accel": _WhitePlanner,
     "static": _StaticPlanner,
     "six-position": _SixPositionPlanner,
+    "walk": _WalkPlanner,
+    "carry": _CarryPlanner,
+    "turntable": _TurntablePlanner,
 }
 
 
@@ -476,6 +836,7 @@ class Simulator:
         sensor: the sensor's error model and profile.
         gravity: gravity magnitude, m/s^2.
         motion: scenario parameters.
+        nav_motion: parameters of the turning scenarios (``NAV_SCENARIOS``).
     """
 
     def __init__(
@@ -486,6 +847,7 @@ class Simulator:
         sensor: SensorModel | None = None,
         gravity: float = STANDARD_GRAVITY,
         motion: Motion | None = None,
+        nav_motion: NavMotion | None = None,
     ):
         if scenario not in SCENARIOS:
             raise ValueError(f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}")
@@ -498,11 +860,16 @@ class Simulator:
         self.seed = int(seed)
         self.sensor = sensor if sensor is not None else SensorModel()
         self.motion = motion if motion is not None else Motion()
+        self.nav_motion = nav_motion if nav_motion is not None else NavMotion()
         self.gravity = float(gravity)
         self.profile: SensorProfile = get_profile(self.sensor.profile)
         streams = np.random.SeedSequence(self.seed).spawn(6)
         rng = [np.random.default_rng(s) for s in streams]
-        self._planner = _PLANNERS[scenario](self.rate_hz, self.motion, rng[0])
+        planner = _PLANNERS[scenario]
+        if issubclass(planner, _NavPlanner):
+            self._planner: _Planner = planner(self.rate_hz, self.motion, rng[0], self.nav_motion)
+        else:
+            self._planner = planner(self.rate_hz, self.motion, rng[0])
         # rng[1] is spare (kept so that the sensor streams stay where they are)
         self._accel_noise, self._accel_rw, self._gyro_noise, self._gyro_rw = rng[2:]
         s = self.sensor
@@ -529,6 +896,7 @@ class Simulator:
         k = self._k
         s = self.sensor
         a, v, up, w = self._planner.truth(k, n)
+        pos, quat, rpy = self._planner.nav_pose(k, n)
         f_true = a + self.gravity * up  # specific force, m/s^2
         sq_rate = math.sqrt(self.rate_hz)
         b = self._bias_walk(self._bias, s.vec("bias_rw"), self._accel_rw, n)
@@ -561,6 +929,9 @@ class Simulator:
             vel_true_mps=v,
             gyro_true_radps=w,
             still=still,
+            pos_true_m=pos,
+            quat_true=quat,
+            rpy_true_rad=rpy,
         )
 
 
@@ -577,17 +948,27 @@ def simulate(
     sensor: SensorModel | None = None,
     gravity: float = STANDARD_GRAVITY,
     motion: Motion | None = None,
+    nav_motion: NavMotion | None = None,
 ) -> SimChunk:
     """A whole run as one chunk: ``round(duration_s * rate_hz)`` samples from t = 0."""
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be > 0, got {duration_s!r}")
-    sim = Simulator(scenario, rate_hz, seed, sensor=sensor, gravity=gravity, motion=motion)
+    sim = Simulator(
+        scenario,
+        rate_hz,
+        seed,
+        sensor=sensor,
+        gravity=gravity,
+        motion=motion,
+        nav_motion=nav_motion,
+    )
     return sim.next(int(round(duration_s * rate_hz)))
 
 
 def sidecar_meta(sim: Simulator, duration_s: float | None = None) -> dict:
-    """The recording sidecar entries describing a simulated run."""
-    return {
+    """The recording sidecar entries describing a simulated run (the turning scenarios
+    add ``simulated.nav_motion``)."""
+    meta = {
         "sensor": sim.profile.name,
         "port": None,
         "baud": None,
@@ -602,6 +983,9 @@ def sidecar_meta(sim: Simulator, duration_s: float | None = None) -> dict:
             "motion": asdict(sim.motion),
         },
     }
+    if sim.scenario in NAV_SCENARIOS:
+        meta["simulated"]["nav_motion"] = asdict(sim.nav_motion)
+    return meta
 
 
 CHUNK_ROWS = 65536
@@ -649,4 +1033,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["SCENARIOS", "Motion", "SensorModel", "SimChunk", "Simulator", "run", "simulate"]
+__all__ = [
+    "NAV_SCENARIOS",
+    "SCENARIOS",
+    "Motion",
+    "NavMotion",
+    "SensorModel",
+    "SimChunk",
+    "Simulator",
+    "run",
+    "simulate",
+]
