@@ -79,9 +79,10 @@ midpoint and the gyro sample the interval's rate: the rules of
 p, v, q to rounding. ``vel_true_mps`` is then the nav-frame velocity;
 ``pos_true_m``, ``quat_true`` (body → nav, [w, x, y, z]) and ``rpy_true_rad`` (ZYX)
 are set (they are NaN for the other scenarios, whose truth is in the sensor
-frame). Foot rates reach ~520 °/s and the specific force ~1.7 g: simulate ``walk``
-with a wide profile, e.g. ``SensorModel(profile="minimu9v5:accel=4g,gyro=1000dps")``
-(the default ±245 °/s clips).
+frame). Foot rates reach ~520 °/s, beyond a real ±245 °/s gyro (the profiles
+clip only the accelerometer, so the default profile passes them on), and the specific
+force stays under 1.8 g; for realism simulate ``walk`` with a wide profile, e.g.
+``SensorModel(profile="minimu9v5:accel=4g,gyro=1000dps")``.
 
 Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent
 generators for the motion (the bench plan, the white acceleration) and for

@@ -100,6 +100,15 @@ def test_small_angle_series_is_continuous_at_the_switch():
     np.testing.assert_allclose(below, above, rtol=0, atol=1e-16)
 
 
+@pytest.mark.parametrize("pitch", [math.pi / 2, -math.pi / 2, math.pi / 2 - 1e-10, 1.5707])
+def test_euler_at_and_near_gimbal_lock_gives_the_same_rotation(pitch):
+    for roll, yaw in ((0.0, 0.0), (0.3, -1.2), (-2.0, 2.5), (math.pi, 0.1)):
+        q = sd.euler_to_quat(roll, pitch, yaw, np.empty(4))
+        rpy = sd.quat_to_euler(q, np.empty(3))
+        assert abs(rpy[1] - pitch) < 1e-9
+        assert _angle_between(sd.euler_to_quat(*rpy, np.empty(4)), q) < 1e-9
+
+
 def test_euler_round_trip_and_zyx_order():
     rng = np.random.default_rng(4)
     for _ in range(200):

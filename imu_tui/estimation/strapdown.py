@@ -170,13 +170,22 @@ def quat_log(q: np.ndarray, out: np.ndarray) -> np.ndarray:
 
 def quat_to_euler(q: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Unit q (4,) → [roll φ, pitch θ, yaw ψ] (3,), rad, ZYX (C = R_z(ψ) R_y(θ) R_x(φ));
-    φ, ψ in (−π, π], θ in [−π/2, π/2]."""
+    φ, ψ in [−π, π], θ in [−π/2, π/2]. From C: θ = atan2(−C₂₀, √(C₂₁² + C₂₂²))
+    (accurate near ±90°), φ = atan2(C₂₁, C₂₂), ψ = atan2(C₁₀, C₀₀); within 1e-9 rad
+    of θ = ±90° (gimbal lock: only ψ ∓ φ is defined) φ = 0 and ψ = 2 atan2(z, w)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
-    out[0] = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = 2.0 * (w * y - z * x)
-    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    out[1] = math.asin(s)
-    out[2] = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    c20 = 2.0 * (x * z - w * y)
+    c21 = 2.0 * (y * z + w * x)
+    c22 = 1.0 - 2.0 * (x * x + y * y)
+    cp = math.sqrt(c21 * c21 + c22 * c22)
+    out[1] = math.atan2(-c20, cp)
+    if cp < 1e-9:
+        out[0] = 0.0
+        yaw = 2.0 * math.atan2(z, w)
+        out[2] = math.atan2(math.sin(yaw), math.cos(yaw))
+    else:
+        out[0] = math.atan2(c21, c22)
+        out[2] = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
     return out
 
 
