@@ -117,6 +117,19 @@ SCENARIOS: dict[str, str] = {
 #: scenarios with nav-frame truth (position, attitude) from a turning board
 NAV_SCENARIOS = ("walk", "carry", "turntable")
 
+#: recording columns of ``SimChunk.nav_truth()`` (after the writer's six truth columns)
+NAV_TRUTH_COLUMNS: tuple[str, ...] = (
+    "gx_true_radps",
+    "gy_true_radps",
+    "gz_true_radps",
+    "px_true_m",
+    "py_true_m",
+    "pz_true_m",
+    "roll_true_rad",
+    "pitch_true_rad",
+    "yaw_true_rad",
+)
+
 _AXIS = {"x": 0, "y": 1, "z": 2}
 _G_MG = STANDARD_GRAVITY * 1e-3  # m/s^2 per mg
 _DPS = math.pi / 180.0  # rad/s per °/s
@@ -401,6 +414,11 @@ class SimChunk:
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
+
+    def nav_truth(self) -> np.ndarray:
+        """(n, 9) the columns ``NAV_TRUTH_COLUMNS``: true body rate (rad/s), nav
+        position (m) and ZYX roll, pitch, yaw (rad); NaN where there is no nav truth."""
+        return np.hstack([self.gyro_true_radps, self.pos_true_m, self.rpy_true_rad])
 
     @staticmethod
     def concat(chunks: list[SimChunk]) -> SimChunk:
@@ -1036,6 +1054,7 @@ def run(args: argparse.Namespace) -> int:
 
 __all__ = [
     "NAV_SCENARIOS",
+    "NAV_TRUTH_COLUMNS",
     "SCENARIOS",
     "Motion",
     "NavMotion",

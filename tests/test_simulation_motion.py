@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from imu_tui.estimation import strapdown as sd
 from imu_tui.simulation import (
     NAV_SCENARIOS,
+    NAV_TRUTH_COLUMNS,
     SCENARIOS,
     NavMotion,
     SensorModel,
@@ -62,6 +63,22 @@ def test_other_scenarios_have_no_nav_truth():
     assert "nav_motion" not in sidecar_meta(Simulator("bench"))["simulated"]
     meta = sidecar_meta(Simulator("walk", nav_motion=NavMotion(walk_pitch_deg=30.0)))
     assert meta["simulated"]["nav_motion"]["walk_pitch_deg"] == 30.0
+
+
+def test_nav_truth_columns_line_up_with_the_fields(walk100):
+    cols = walk100.nav_truth()
+    assert cols.shape == (len(walk100), len(NAV_TRUTH_COLUMNS))
+    expect = {
+        **{f"g{a}_true_radps": walk100.gyro_true_radps[:, i] for i, a in enumerate("xyz")},
+        **{f"p{a}_true_m": walk100.pos_true_m[:, i] for i, a in enumerate("xyz")},
+        **{
+            f"{a}_true_rad": walk100.rpy_true_rad[:, i]
+            for i, a in enumerate(("roll", "pitch", "yaw"))
+        },
+    }
+    assert set(expect) == set(NAV_TRUTH_COLUMNS)
+    for i, name in enumerate(NAV_TRUTH_COLUMNS):
+        np.testing.assert_array_equal(cols[:, i], expect[name], err_msg=name)
 
 
 def test_bad_nav_motion_is_refused():

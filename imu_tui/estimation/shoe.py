@@ -19,10 +19,13 @@ Defaults (``ShoeConfig``) are OpenShoe's: σ_a = 0.01 m/s², σ_ω = 0.1 °/s,
 γ = 3e4, with the window given in seconds (0.05 s: W = 5 at 100 Hz, 10 at
 200 Hz, 50 at 1 kHz; at least 3 samples). With them γ stands for a rate of
 ‖ω‖ ≈ √(γ) σ_ω ≈ 0.30 rad/s (17 °/s) alone, or a specific-force deviation of
-√(γ) σ_a ≈ 1.7 m/s² alone: far above a MEMS part's noise and its uncalibrated
-gyro bias of ~1 °/s (T ≈ 300 at rest), far below a swing (T > 1e6). They catch
-the 0.15–0.35 s stances of the ``walk`` simulation at 100–1000 Hz with no tuning
-(tests/test_shoe.py).
+√(γ) σ_a ≈ 1.7 m/s² alone: above a MEMS part's noise and its uncalibrated errors
+(with the simulator's default sensor, ‖f‖ off g by ~0.4 m/s² and ~1 °/s of gyro
+bias, T ≈ 2200 at rest), far below a swing (T > 1e6). They catch the 0.15–0.35 s
+stances of the ``walk`` simulation at 100, 200 and 1000 Hz with no tuning, and
+every labelled stance of a real foot-mounted walk at 204.8 Hz (tests/test_shoe.py).
+A specific force that is steady in direction over the window (a constant push) is
+not seen by the test: it suits a foot, where stances end in rotation.
 
 Streaming: ``ShoeDetector.process`` keeps the last W − 1 samples between calls
 and every window sum is taken over its own W samples in the same order, so the
