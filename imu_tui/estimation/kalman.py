@@ -202,7 +202,9 @@ def step(
     nis = rec.gain(P_prior, H, R, z, PHt, S, K, np.empty((m, m)), np.empty(m))  # (9)
     x_post, P_post = np.empty(n), np.empty((n, n))
     rec.correct_state(x_prior, K, z, x_post)  # x = x⁻ + K z
-    rec.joseph(P_prior, K, H, R, T, P_post)  # Joseph form, symmetrised
+    rec.joseph(
+        P_prior, K, H, R, T, np.empty((m, n)), np.empty((n, m)), P_post
+    )  # Joseph form, symmetrised
     new_state = replace(
         state,
         x=x_post,

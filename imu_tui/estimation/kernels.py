@@ -252,6 +252,8 @@ def model_loop(
     K = np.zeros((n, m))
     L = np.zeros((m, m))
     w = np.zeros(m)
+    HP = np.zeros((m, n))
+    TH = np.zeros((n, m))
     skipped = 0
     for k in range(idx.shape[0]):
         j = idx[k]
@@ -311,7 +313,7 @@ def model_loop(
                     Pp_out[k, i, l] = Pp[i, l]
         nis = gain(Pp, H, R[j], z, PHt, S, K, L, w)  # (9) S, K = P⁻ Hᵀ S⁻¹
         correct_state(xp, K, z, x)  # x = x⁻ + K z
-        joseph(Pp, K, H, R[j], T, P)  # P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ
+        joseph(Pp, K, H, R[j], T, HP, TH, P)  # P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ
         for i in range(n):
             x_out[k, i] = x[i]
             for a in range(m):

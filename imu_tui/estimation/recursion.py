@@ -17,6 +17,7 @@ One step, in this order (λk needs yk)::
     (15) λ  = max(1, tr(N M⁻¹)/m)  (algorithm 1)          fading_factor
     (18) λ  = max(1, tr N / tr M)  (algorithm 2)          fading_factor
     (7)  P⁻ = λ Φ P Φᵀ + G Q Gᵀ                           prior_covariance
+         (or λ on the observable block only)              prior_covariance_masked
     (9)  S  = H P⁻ Hᵀ + R,  K = P⁻ Hᵀ S⁻¹                 gain
          x  = x⁻ + K z                                    correct_state
          P  = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ, symmetrised   joseph
@@ -73,18 +74,30 @@ def predict_state(Phi: np.ndarray, x: np.ndarray, B: np.ndarray, u: np.ndarray, 
 
 
 def phi_p_phit(Phi: np.ndarray, P: np.ndarray, T: np.ndarray, A: np.ndarray) -> None:
-    """A = Φ P Φᵀ (n, n), with T = Φ P as scratch (n, n)."""
+    """A = Φ P Φᵀ (n, n), with T = Φ P as scratch (n, n).
+
+    Here and below, terms with a zero entry of Φ or H are skipped (they add
+    nothing): the strapdown Φ and the selection matrices H are mostly zeros."""
     n = P.shape[0]
+    cols = np.empty((n, n), dtype=np.int64)  # the non-zero columns of each row of Φ
+    count = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        for q in range(n):
+            if Phi[i, q] != 0.0:
+                cols[i, count[i]] = q
+                count[i] += 1
     for i in range(n):  # T = Φ P
         for j in range(n):
             s = 0.0
-            for q in range(n):
+            for c in range(count[i]):
+                q = cols[i, c]
                 s += Phi[i, q] * P[q, j]
             T[i, j] = s
     for i in range(n):  # A = T Φᵀ
         for j in range(n):
             s = 0.0
-            for q in range(n):
+            for c in range(count[j]):
+                q = cols[j, c]
                 s += T[i, q] * Phi[j, q]
             A[i, j] = s
 
@@ -95,7 +108,9 @@ def innovation(y: np.ndarray, H: np.ndarray, xp: np.ndarray, z: np.ndarray) -> f
     for j in range(z.shape[0]):
         s = 0.0
         for i in range(xp.shape[0]):
-            s += H[j, i] * xp[i]
+            h = H[j, i]
+            if h != 0.0:
+                s += h * xp[i]
         z[j] = y[j] - s
         zz += z[j] * z[j]
     return zz
@@ -186,14 +201,25 @@ def mn_matrices(
     H (m, n); A = Φ P Φᵀ and GQG = G Q Gᵀ (n, n); C0, R (m, m).
     """
     m, n = H.shape
+    cols = np.empty((m, n), dtype=np.int64)  # the non-zero columns of each row of H
+    count = np.zeros(m, dtype=np.int64)
+    for j in range(m):
+        for i in range(n):
+            if H[j, i] != 0.0:
+                cols[j, count[j]] = i
+                count[j] += 1
     for j in range(m):
         for k in range(m):
             s = 0.0
             g = 0.0
-            for i in range(n):
-                for q in range(n):
-                    s += H[j, i] * A[i, q] * H[k, q]
-                    g += H[j, i] * GQG[i, q] * H[k, q]
+            for c in range(count[j]):
+                i = cols[j, c]
+                hji = H[j, i]
+                for d in range(count[k]):
+                    q = cols[k, d]
+                    hkq = H[k, q]
+                    s += hji * A[i, q] * hkq
+                    g += hji * GQG[i, q] * hkq
             M[j, k] = s
             N[j, k] = C0[j, k] - g - beta * R[j, k]
 
@@ -324,6 +350,23 @@ def prior_covariance(lam: float, A: np.ndarray, GQG: np.ndarray, Pp: np.ndarray)
             Pp[i, j] = lam * A[i, j] + GQG[i, j]
 
 
+def prior_covariance_masked(
+    lam: float, fade: np.ndarray, A: np.ndarray, GQG: np.ndarray, Pp: np.ndarray
+) -> None:
+    """(7) on the faded block only: P⁻ = Λ^½ Φ P Φᵀ Λ^½ + G Q Gᵀ into Pp (n, n), with
+    Λ = diag(λ where fade[i] > 0, else 1) (fade (n,) of 0/1). For a model whose states
+    are not all observable (strapdown: position, yaw): λ inflates only the block the
+    measurements correct, so the unobserved covariance is not multiplied every step.
+    A congruence, so P⁻ stays symmetric positive semi-definite."""
+    n = A.shape[0]
+    root = np.sqrt(lam)
+    for i in range(n):
+        si = root if fade[i] > 0 else 1.0
+        for j in range(n):
+            sj = root if fade[j] > 0 else 1.0
+            Pp[i, j] = si * sj * A[i, j] + GQG[i, j]
+
+
 def _cholesky_solve(S: np.ndarray, b: np.ndarray, L: np.ndarray, out: np.ndarray) -> None:
     """out = S⁻¹ b for a symmetric positive definite S (m, m) and b (m,); L scratch."""
     m = S.shape[0]
@@ -366,13 +409,17 @@ def gain(
         for j in range(m):
             s = 0.0
             for q in range(n):
-                s += Pp[i, q] * H[j, q]
+                h = H[j, q]
+                if h != 0.0:
+                    s += Pp[i, q] * h
             PHt[i, j] = s
     for j in range(m):  # S = R + H (P⁻ Hᵀ)
         for k in range(m):
             s = R[j, k]
             for i in range(n):
-                s += H[j, i] * PHt[i, k]
+                h = H[j, i]
+                if h != 0.0:
+                    s += h * PHt[i, k]
             S[j, k] = s
     if m == 1:
         for i in range(n):
@@ -399,30 +446,52 @@ def correct_state(xp: np.ndarray, K: np.ndarray, z: np.ndarray, x: np.ndarray) -
 
 
 def joseph(
-    Pp: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, T: np.ndarray, P: np.ndarray
+    Pp: np.ndarray,
+    K: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    T: np.ndarray,
+    HP: np.ndarray,
+    TH: np.ndarray,
+    P: np.ndarray,
 ) -> None:
     """P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ, then symmetrised, into P (n, n).
 
-    Pp (n, n) is overwritten (scratch); T (n, n) scratch.
+    Computed as T = P⁻ − K (H P⁻), then T − (T Hᵀ) Kᵀ + K R Kᵀ: O(n² m).
+    Pp (n, n) is overwritten (scratch); T (n, n), HP (m, n), TH (n, m) scratch.
     """
     n, m = K.shape
-    for i in range(n):  # T = (I − K H) P⁻
+    for a in range(m):  # H P⁻
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                h = H[a, q]
+                if h != 0.0:
+                    s += h * Pp[q, j]
+            HP[a, j] = s
+    for i in range(n):  # T = (I − K H) P⁻ = P⁻ − K (H P⁻)
         for j in range(n):
             s = Pp[i, j]
-            for q in range(n):
-                for a in range(m):
-                    s -= K[i, a] * H[a, q] * Pp[q, j]
+            for a in range(m):
+                s -= K[i, a] * HP[a, j]
             T[i, j] = s
-    for i in range(n):  # Pp = T (I − K H)ᵀ + K R Kᵀ
+    for i in range(n):  # T Hᵀ
+        for a in range(m):
+            s = 0.0
+            for q in range(n):
+                h = H[a, q]
+                if h != 0.0:
+                    s += T[i, q] * h
+            TH[i, a] = s
+    for i in range(n):  # Pp = T (I − K H)ᵀ + K R Kᵀ = T − (T Hᵀ) Kᵀ + K R Kᵀ
         for j in range(n):
             s = T[i, j]
-            for q in range(n):
-                for a in range(m):
-                    s -= T[i, q] * H[a, q] * K[j, a]
+            for a in range(m):
+                s -= TH[i, a] * K[j, a]
             r = K[i, 0] * R[0, 0] * K[j, 0]
             for a in range(m):
                 for c in range(m):
-                    if a + c > 0:
+                    if a + c > 0 and R[a, c] != 0.0:
                         r += K[i, a] * R[a, c] * K[j, c]
             Pp[i, j] = s + r
     for i in range(n):  # symmetrise
@@ -443,6 +512,7 @@ HELPERS = (
     fading_factor,
     fading_factor_of,
     prior_covariance,
+    prior_covariance_masked,
     _cholesky_solve,
     gain,
     correct_state,

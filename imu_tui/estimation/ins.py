@@ -1,0 +1,438 @@
+"""The strapdown model (``ins``): navigation for a board that turns (algorithms.md §7).
+
+Per sample k (Δt from the timestamps), for every filter of the bank:
+
+1. nominal step (``strapdown.nominal_step``): q ← q ⊗ exp((ω − b_g) Δt),
+   a_n = C_m (f − b_a) − g ẑ, v ← v + a_n Δt, p ← p + v Δt + ½ a_n Δt²;
+2. the 15-state error model δx = [δp, δv, δθ, δb_a, δb_g] of that step:
+   Φ = I + F Δt + F² Δt²/2 (``strapdown.error_transition``) and
+   Q_d = G diag(N_a², N_g², K_a², K_g²) Gᵀ Δt (``strapdown.process_noise``);
+3. the one recursion (``recursion``) with δx⁻ = Φ δx = 0 (closed loop):
+   predict-only while moving; on the samples the stance detector marks still,
+   the zero-velocity update y = 0 − v, H = [0, I, 0, 0, 0], R = σ_zupt² I
+   (m = 3), with the C0 estimate and the fading factor λ of the filter's
+   policy computed from these innovations (Xia's algorithms 1 and 2 differ
+   here: M = H Φ P Φᵀ Hᵀ is a full 3×3 matrix);
+4. the estimate δx is injected into the nominal state (p, v, q ⊗ δθ, biases)
+   and reset to 0 (the reset Jacobian is taken as I: δθ is small);
+5. at long rests (``zaru_after_s``), a zero angular-rate update
+   y = 0 − (ω − b_g), H = [0, 0, 0, 0, −I], R = σ_zaru² I follows as a second,
+   unfaded update, then its own injection.
+
+Observability: position and yaw (and the gyro bias about the vertical) are not
+observable from zero-velocity updates. A fading factor on them would multiply
+their covariance by λ every stance without bound, so λ inflates only the
+block the updates correct quickly: δv and the roll/pitch part of δθ
+(``FADE``: ``recursion.prior_covariance_masked``). The other states grow only
+by Q_d, as in the plain Kalman filter.
+
+Initial alignment (``InsBank``): the filters start on the first rest that the
+detector holds for ``align_s``: roll and pitch from the mean specific force,
+yaw 0, the gyro bias from the mean rate (``strapdown.alignment``); position 0.
+Samples before that are NaN in the output.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from imu_tui.jit import compiled
+
+from . import recursion, strapdown
+from .policies import FilterConfig, unique_labels
+from .recursion import (
+    C0_LAM,
+    C0_NUPD,
+    c0_update,
+    correct_state,
+    fading_factor_of,
+    gain,
+    joseph,
+    mn_matrices,
+    new_c0_state,
+    phi_p_phit,
+    prior_covariance,
+    prior_covariance_masked,
+)
+from .strapdown import (
+    I_TH,
+    I_V,
+    STATE_DIM,
+    alignment,
+    error_transition,
+    inject,
+    nominal_step,
+    process_noise,
+    quat_to_euler,
+    zaru_measurement,
+    zupt_measurement,
+)
+
+#: the error states λ inflates: δv (3) and δθ about the level axes x, y
+FADE = np.zeros(STATE_DIM)
+FADE[I_V : I_V + 3] = 1.0
+FADE[I_TH : I_TH + 2] = 1.0
+
+_DEG = math.pi / 180.0
+
+
+def _vec3(value: float | Sequence[float], name: str, low: float = 0.0) -> tuple[float, ...]:
+    """A per-axis value (3,) from one number or three; each finite and > low."""
+    values = (
+        [value] * 3 if not isinstance(value, Sequence) else list(value)
+    )  # one for all axes, or one per body axis
+    if len(values) != 3:
+        raise ValueError(f"{name}: give one value or three (x, y, z), got {len(values)}")
+    out = []
+    for v in values:
+        v = float(v)
+        if not (math.isfinite(v) and v > low):
+            raise ValueError(f"{name}: must be finite and > {low:g}, got {v}")
+        out.append(v)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class InsConfig:
+    """Noise, updates and alignment of the strapdown filter (SI units).
+
+    Attributes:
+        accel_noise: N_a, accelerometer white noise density (velocity random walk),
+            m/s²/√Hz; one value or one per body axis. The default is larger than a
+            MEMS datasheet's (≈ 1e-3) to cover vibration, impacts and scale errors.
+        gyro_noise: N_g, gyro white noise density (angle random walk), rad/s/√Hz.
+        accel_bias_walk: K_a, accelerometer bias random walk, m/s³/√Hz.
+        gyro_bias_walk: K_g, gyro bias random walk, rad/s²/√Hz.
+        zupt_sigma: σ_zupt, standard deviation of the zero velocity at a stance, m/s.
+        zaru_sigma: σ_zaru, standard deviation of the zero rate at rest, rad/s.
+        zaru_after_s: the zero-rate update runs once a rest has lasted this long, s
+            (``inf``: never).
+        align_s: the rest the initial alignment needs, s.
+        gravity_mps2: g, m/s².
+        sigma0_att_rad: initial standard deviation of roll and pitch (yaw: 1e-3 of it
+            is defined 0 at the start), rad.
+        sigma0_accel_bias: initial standard deviation of b_a, m/s².
+        sigma0_gyro_bias: initial standard deviation of b_g after the alignment, rad/s.
+    """
+
+    accel_noise: float | tuple[float, ...] = 0.05
+    gyro_noise: float | tuple[float, ...] = 1e-3
+    accel_bias_walk: float | tuple[float, ...] = 1e-3
+    gyro_bias_walk: float | tuple[float, ...] = 1e-5
+    zupt_sigma: float = 0.01
+    zaru_sigma: float = 2e-3
+    zaru_after_s: float = 1.0
+    align_s: float = 0.5
+    gravity_mps2: float = 9.80665
+    sigma0_att_rad: float = 1.0 * _DEG
+    sigma0_accel_bias: float = 0.1
+    sigma0_gyro_bias: float = 0.05 * _DEG
+    noise: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        rows = [
+            _vec3(getattr(self, name), name)
+            for name in ("accel_noise", "gyro_noise", "accel_bias_walk", "gyro_bias_walk")
+        ]
+        object.__setattr__(self, "noise", np.array(rows) ** 2)  # (4, 3) densities²
+        for name in (
+            "zupt_sigma",
+            "zaru_sigma",
+            "align_s",
+            "gravity_mps2",
+            "sigma0_att_rad",
+            "sigma0_accel_bias",
+            "sigma0_gyro_bias",
+        ):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: must be finite and > 0, got {value}")
+        if not (self.zaru_after_s > 0):  # inf allowed: never
+            raise ValueError(f"zaru_after_s: must be > 0 (inf: off), got {self.zaru_after_s}")
+
+    def initial_covariance(self) -> np.ndarray:
+        """P0 (15, 15) just after the alignment (diagonal)."""
+        d = np.empty(STATE_DIM)
+        d[0:3] = 1e-6  # δp: the start defines the origin (m²)
+        d[3:6] = self.zupt_sigma**2  # δv at rest
+        d[6:8] = self.sigma0_att_rad**2  # roll, pitch
+        d[8] = (1e-3 * self.sigma0_att_rad) ** 2  # yaw: 0 by definition at the start
+        d[9:12] = self.sigma0_accel_bias**2
+        d[12:15] = self.sigma0_gyro_bias**2
+        return np.diag(d)
+
+
+def ins_loop(
+    dt: np.ndarray,
+    f: np.ndarray,
+    w: np.ndarray,
+    still: np.ndarray,
+    zaru: np.ndarray,
+    gravity: float,
+    noise: np.ndarray,
+    r_zupt: float,
+    r_zaru: float,
+    fade: np.ndarray,
+    beta: float,
+    policy: int,
+    fading: float,
+    lambda_max: float,
+    c0_kind: int,
+    c0_b: float,
+    warmup: int,
+    nom: np.ndarray,
+    P: np.ndarray,
+    c0: np.ndarray,
+    D1: np.ndarray,
+    wsum: np.ndarray,
+    wbuf: np.ndarray,
+    nav_out: np.ndarray,
+    lam_out: np.ndarray,
+    nis_out: np.ndarray,
+) -> None:
+    """One strapdown filter over N samples (the module doc's steps 1–5).
+
+    dt (N,) s; f (N, 3) specific force, m/s²; w (N, 3) rate, rad/s; still, zaru
+    (N,) bool: zero-velocity / zero-rate update on that sample. noise (4, 3):
+    N_a², N_g², K_a², K_g² per body axis; r_zupt (m/s)², r_zaru (rad/s)²; fade
+    (15,) 0/1: the states λ inflates. The state, updated in place: nom (16,) =
+    [p (3) m, v (3) m/s, q (4), b_a (3) m/s², b_g (3) rad/s], P (15, 15), and the
+    C0 state c0, D1, wsum (3, 3), wbuf (3, 3, W). Writes nav_out (N, 16) = nom
+    after each sample, λ (N,) and NIS (N,) of the zero-velocity update (NaN
+    without one).
+    """
+    n = STATE_DIM
+    nan = np.nan
+    p = nom[0:3].copy()
+    v = nom[3:6].copy()
+    q = nom[6:10].copy()
+    ba = nom[10:13].copy()
+    bg = nom[13:16].copy()
+    C = np.zeros((3, 3))
+    Phi = np.zeros((n, n))
+    Qd = np.zeros((n, n))
+    A = np.zeros((n, n))
+    T = np.zeros((n, n))
+    Pp = np.zeros((n, n))
+    H = np.zeros((3, n))
+    R = np.zeros((3, 3))
+    Rg = np.zeros((3, 3))
+    for i in range(3):
+        R[i, i] = r_zupt
+        Rg[i, i] = r_zaru
+    y = np.zeros(3)
+    zz = np.zeros((3, 3))
+    C0 = np.zeros((3, 3))
+    M = np.zeros((3, 3))
+    N = np.zeros((3, 3))
+    PHt = np.zeros((n, 3))
+    S = np.zeros((3, 3))
+    K = np.zeros((n, 3))
+    L = np.zeros((3, 3))
+    w3 = np.zeros(3)
+    HP = np.zeros((3, n))
+    TH = np.zeros((n, 3))
+    zero = np.zeros(n)
+    dx = np.zeros(n)
+    for k in range(dt.shape[0]):
+        h = dt[k]
+        nominal_step(p, v, q, f[k], w[k], ba, bg, h, gravity, p, v, q, C)  # step 1
+        error_transition(C, f[k], ba, h, Phi)  # Φ = I + F Δt + F² Δt²/2
+        process_noise(C, h, noise[0], noise[1], noise[2], noise[3], Qd)  # Q_d
+        phi_p_phit(Phi, P, T, A)  # A = Φ P Φᵀ  (δx⁻ = Φ 0 = 0)
+        lam = nan
+        nis = nan
+        if not still[k]:  # predict only: P⁻ = Φ P Φᵀ + Q_d, symmetrised
+            prior_covariance(1.0, A, Qd, T)
+            for i in range(n):
+                for j in range(n):
+                    P[i, j] = (T[i, j] + T[j, i]) / 2.0
+        else:
+            zupt_measurement(v, H, y)  # (8) z = y − H δx⁻ = 0 − v
+            for a in range(3):
+                for b in range(3):
+                    zz[a, b] = y[a] * y[b]
+            c0_update(zz, c0_kind, c0_b, c0, D1, wsum, wbuf, C0)  # (11)-(14)
+            mn_matrices(H, A, Qd, C0, R, beta, M, N)  # (16), (17)
+            lam = fading_factor_of(policy, fading, lambda_max, warmup, c0, M, N, R)
+            prior_covariance_masked(lam, fade, A, Qd, Pp)  # (7) on the faded block
+            nis = gain(Pp, H, R, y, PHt, S, K, L, w3)  # (9) S, K = P⁻ Hᵀ S⁻¹
+            correct_state(zero, K, y, dx)  # δx = 0 + K z
+            joseph(Pp, K, H, R, T, HP, TH, P)  # Joseph form, symmetrised
+            inject(p, v, q, ba, bg, dx)  # step 4, then δx = 0
+            c0[C0_LAM] = lam
+            c0[C0_NUPD] += 1
+            if zaru[k]:  # step 5: zero angular rate, unfaded
+                zaru_measurement(w[k], bg, H, y)
+                for i in range(n):
+                    for j in range(n):
+                        Pp[i, j] = P[i, j]
+                gain(Pp, H, Rg, y, PHt, S, K, L, w3)
+                correct_state(zero, K, y, dx)
+                joseph(Pp, K, H, Rg, T, HP, TH, P)
+                inject(p, v, q, ba, bg, dx)
+        lam_out[k] = lam
+        nis_out[k] = nis
+        for i in range(3):
+            nav_out[k, i] = p[i]
+            nav_out[k, 3 + i] = v[i]
+            nav_out[k, 10 + i] = ba[i]
+            nav_out[k, 13 + i] = bg[i]
+        for i in range(4):
+            nav_out[k, 6 + i] = q[i]
+    nom[0:3] = p
+    nom[3:6] = v
+    nom[6:10] = q
+    nom[10:13] = ba
+    nom[13:16] = bg
+
+
+def ins_kernel() -> Callable:
+    """The compiled ``ins_loop`` (numba) if available, else the plain one."""
+    return compiled(ins_loop, recursion.HELPERS + strapdown.PER_SAMPLE)
+
+
+@dataclass(frozen=True)
+class InsOutput:
+    """One filter's per-sample navigation for a chunk of N samples (NaN before alignment).
+
+    p (N, 3) m and v (N, 3) m/s in the nav frame (level, z up, x the initial
+    heading); rpy (N, 3) roll, pitch, yaw, rad (ZYX); q (N, 4) attitude b→n;
+    accel_bias (N, 3) m/s² and gyro_bias (N, 3) rad/s, body frame; lam (N,) and
+    nis (N,) of the zero-velocity updates (NaN elsewhere).
+    """
+
+    p: np.ndarray
+    v: np.ndarray
+    q: np.ndarray
+    rpy: np.ndarray
+    accel_bias: np.ndarray
+    gyro_bias: np.ndarray
+    lam: np.ndarray
+    nis: np.ndarray
+
+
+def _euler(q: np.ndarray) -> np.ndarray:
+    """(N, 3) roll, pitch, yaw of (N, 4) quaternions (NaN rows stay NaN)."""
+    out = np.full((q.shape[0], 3), np.nan)
+    e = np.empty(3)
+    for k in range(q.shape[0]):
+        if np.isfinite(q[k, 0]):
+            out[k] = quat_to_euler(q[k], e)
+    return out
+
+
+class InsBank:
+    """Runs ``filters`` on the strapdown model; streaming, alignment shared by all.
+
+    ``process(dt, f, w, still)`` returns ``{label: InsOutput}`` for the chunk's
+    rows. Until the first rest of ``config.align_s`` the rows are NaN
+    (``aligned_at`` stays None); then every filter starts from the same
+    alignment.
+    """
+
+    def __init__(self, config: InsConfig, filters: Sequence[FilterConfig]) -> None:
+        filters = tuple(filters)
+        if not filters:
+            raise ValueError("filters: at least one filter is needed")
+        unique_labels(filters)
+        self.config = config
+        self.filters = filters
+        self._kernel = ins_kernel()
+        self.reset()
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(f.label for f in self.filters)
+
+    def reset(self) -> None:
+        """Forget everything: not aligned, no rest seen."""
+        self.aligned_at: int | None = None  # sample index where navigation started
+        self.alignment_gravity: float | None = None  # |mean f| of the aligning rest, m/s²
+        self._seen = 0  # samples processed
+        self._rest_s = 0.0  # duration of the current rest, s
+        self._rest_f: list[np.ndarray] = []
+        self._rest_w: list[np.ndarray] = []
+        self._state: dict[str, tuple[np.ndarray, ...]] = {}
+
+    def _align(self, f_mean: np.ndarray, w_mean: np.ndarray) -> None:
+        q0, bg0 = alignment(f_mean, w_mean)
+        self.alignment_gravity = float(np.linalg.norm(f_mean))
+        for flt in self.filters:
+            nom = np.zeros(16)
+            nom[6:10] = q0
+            nom[13:16] = bg0
+            self._state[flt.label] = (
+                nom,
+                self.config.initial_covariance(),
+                *new_c0_state(3, flt.c0_spec.window),
+            )
+
+    def process(
+        self, dt: np.ndarray, f: np.ndarray, w: np.ndarray, still: np.ndarray
+    ) -> dict[str, InsOutput]:
+        """Filter one chunk: dt (N,) s, f (N, 3) m/s², w (N, 3) rad/s, still (N,) bool."""
+        dt = np.ascontiguousarray(dt, dtype=np.float64)
+        f = np.ascontiguousarray(f, dtype=np.float64)
+        w = np.ascontiguousarray(w, dtype=np.float64)
+        still = np.ascontiguousarray(still, dtype=np.bool_)
+        N = dt.shape[0]
+        start = 0 if self.aligned_at is not None else self._find_rest(dt, f, w, still)
+        # rest durations per sample (for the zero-rate update at long rests)
+        zaru = np.zeros(N, dtype=np.bool_)
+        run = self._rest_s if self.aligned_at is not None else 0.0
+        for k in range(start, N):
+            run = run + dt[k] if still[k] else 0.0
+            zaru[k] = still[k] and run >= self.config.zaru_after_s
+        if self.aligned_at is not None:
+            self._rest_s = run
+        nav = np.full((N, 16), np.nan)
+        lam = np.full(N, np.nan)
+        nis = np.full(N, np.nan)
+        out: dict[str, InsOutput] = {}
+        cfg = self.config
+        for flt in self.filters:
+            if start < N:
+                nom, P, c0, D1, wsum, wbuf = self._state[flt.label]
+                self._kernel(
+                    dt[start:], f[start:], w[start:], still[start:], zaru[start:],
+                    cfg.gravity_mps2, cfg.noise, cfg.zupt_sigma**2, cfg.zaru_sigma**2, FADE,
+                    flt.beta, flt.policy_code, flt.fading, flt.lambda_max, flt.c0_spec.code,
+                    flt.c0_spec.b, flt.warmup, nom, P, c0, D1, wsum, wbuf,
+                    nav[start:], lam[start:], nis[start:],
+                )  # fmt: skip
+            out[flt.label] = InsOutput(
+                p=nav[:, 0:3].copy(),
+                v=nav[:, 3:6].copy(),
+                q=nav[:, 6:10].copy(),
+                rpy=_euler(nav[:, 6:10]),
+                accel_bias=nav[:, 10:13].copy(),
+                gyro_bias=nav[:, 13:16].copy(),
+                lam=lam.copy(),
+                nis=nis.copy(),
+            )
+        self._seen += N
+        return out
+
+    def _find_rest(self, dt: np.ndarray, f: np.ndarray, w: np.ndarray, still: np.ndarray) -> int:
+        """Before the alignment: follow the current rest; align once it has lasted
+        ``align_s`` and return the index of the first sample to navigate (N if not yet)."""
+        N = dt.shape[0]
+        for k in range(N):
+            if not still[k]:
+                self._rest_s = 0.0
+                self._rest_f, self._rest_w = [], []
+                continue
+            self._rest_s += dt[k]
+            self._rest_f.append(f[k])
+            self._rest_w.append(w[k])
+            if self._rest_s >= self.config.align_s:
+                self._align(np.mean(self._rest_f, axis=0), np.mean(self._rest_w, axis=0))
+                self.aligned_at = self._seen + k + 1
+                self._rest_f, self._rest_w = [], []
+                return k + 1
+        return N
