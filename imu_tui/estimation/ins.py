@@ -17,7 +17,9 @@ Per sample k (Δt from the timestamps), for every filter of the bank:
    and reset to 0 (the reset Jacobian is taken as I: δθ is small);
 5. at long rests (``zaru_after_s``), a zero angular-rate update
    y = 0 − (ω − b_g), H = [0, 0, 0, 0, −I], R = σ_zaru² I follows as a second,
-   unfaded update, then its own injection.
+   unfaded update, then its own injection; it is skipped when its NIS exceeds
+   ``zaru_gate`` (χ²₃ at 0.999 by default): a stance detector also passes slow
+   turns (the board at rest on a turning table has v = 0 but ω ≠ 0).
 
 Observability: position and yaw (and the gyro bias about the vertical) are not
 observable from zero-velocity updates. A fading factor on them would multiply
@@ -111,6 +113,8 @@ class InsConfig:
         zaru_sigma: σ_zaru, standard deviation of the zero rate at rest, rad/s.
         zaru_after_s: the zero-rate update runs once a rest has lasted this long, s
             (``inf``: never).
+        zaru_gate: the zero-rate update is skipped when its NIS zᵀ S⁻¹ z exceeds this
+            (χ² with 3 degrees of freedom; 16.27 is its 0.999 quantile).
         align_s: the rest the initial alignment needs, s.
         gravity_mps2: g, m/s².
         sigma0_att_rad: initial standard deviation of roll and pitch (yaw: 1e-3 of it
@@ -126,6 +130,7 @@ class InsConfig:
     zupt_sigma: float = 0.01
     zaru_sigma: float = 2e-3
     zaru_after_s: float = 1.0
+    zaru_gate: float = 16.27
     align_s: float = 0.5
     gravity_mps2: float = 9.80665
     sigma0_att_rad: float = 1.0 * _DEG
@@ -142,6 +147,7 @@ class InsConfig:
         for name in (
             "zupt_sigma",
             "zaru_sigma",
+            "zaru_gate",
             "align_s",
             "gravity_mps2",
             "sigma0_att_rad",
@@ -176,6 +182,7 @@ def ins_loop(
     noise: np.ndarray,
     r_zupt: float,
     r_zaru: float,
+    zaru_gate: float,
     fade: np.ndarray,
     beta: float,
     policy: int,
@@ -198,7 +205,8 @@ def ins_loop(
 
     dt (N,) s; f (N, 3) specific force, m/s²; w (N, 3) rate, rad/s; still, zaru
     (N,) bool: zero-velocity / zero-rate update on that sample. noise (4, 3):
-    N_a², N_g², K_a², K_g² per body axis; r_zupt (m/s)², r_zaru (rad/s)²; fade
+    N_a², N_g², K_a², K_g² per body axis; r_zupt (m/s)², r_zaru (rad/s)²; the zero-rate
+    update is skipped when its NIS exceeds zaru_gate (the board still turns); fade
     (15,) 0/1: the states λ inflates. The state, updated in place: nom (16,) =
     [p (3) m, v (3) m/s, q (4), b_a (3) m/s², b_g (3) rad/s], P (15, 15), and the
     C0 state c0, D1, wsum (3, 3), wbuf (3, 3, W). Writes nav_out (N, 16) = nom
@@ -266,15 +274,15 @@ def ins_loop(
             inject(p, v, q, ba, bg, dx)  # step 4, then δx = 0
             c0[C0_LAM] = lam
             c0[C0_NUPD] += 1
-            if zaru[k]:  # step 5: zero angular rate, unfaded
+            if zaru[k]:  # step 5: zero angular rate, unfaded, gated
                 zaru_measurement(w[k], bg, H, y)
                 for i in range(n):
                     for j in range(n):
                         Pp[i, j] = P[i, j]
-                gain(Pp, H, Rg, y, PHt, S, K, L, w3)
-                correct_state(zero, K, y, dx)
-                joseph(Pp, K, H, Rg, T, HP, TH, P)
-                inject(p, v, q, ba, bg, dx)
+                if gain(Pp, H, Rg, y, PHt, S, K, L, w3) <= zaru_gate:  # NIS: still turning?
+                    correct_state(zero, K, y, dx)
+                    joseph(Pp, K, H, Rg, T, HP, TH, P)
+                    inject(p, v, q, ba, bg, dx)
         lam_out[k] = lam
         nis_out[k] = nis
         for i in range(3):
@@ -400,7 +408,8 @@ class InsBank:
                 nom, P, c0, D1, wsum, wbuf = self._state[flt.label]
                 self._kernel(
                     dt[start:], f[start:], w[start:], still[start:], zaru[start:],
-                    cfg.gravity_mps2, cfg.noise, cfg.zupt_sigma**2, cfg.zaru_sigma**2, FADE,
+                    cfg.gravity_mps2, cfg.noise, cfg.zupt_sigma**2, cfg.zaru_sigma**2,
+                    cfg.zaru_gate, FADE,
                     flt.beta, flt.policy_code, flt.fading, flt.lambda_max, flt.c0_spec.code,
                     flt.c0_spec.b, flt.warmup, nom, P, c0, D1, wsum, wbuf,
                     nav[start:], lam[start:], nis[start:],
