@@ -148,6 +148,11 @@ _CSV_LAYOUT = {
 }
 
 
+def count_values(text: str) -> int:
+    """How many values a plain-number line holds (``"1, 2 3"`` -> 3)."""
+    return len(_RE_SPLIT.split(text.strip()))
+
+
 def _split_numbers(text: str) -> list[float] | None:
     """Plain numbers: 3 = a; 4 = t,a; 6 = a,g; 7 = t,a,g; 9 = a,g,m; 10 = t,a,g,m;
     11 or more = a,g,m then extra columns (ignored; e.g. the device times at the end
@@ -336,7 +341,7 @@ class LineParser:
             if self.fmt is None:
                 self.fmt = parsed.fmt
             if self.fmt == "csv":
-                n = len(_RE_SPLIT.split(parsed.text.strip()))
+                n = count_values(parsed.text)
                 if self.n_values is None:
                     self.n_values = n
                 elif n != self.n_values:

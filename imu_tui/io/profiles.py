@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imu_tui.errors import UsageError
+
 STANDARD_GRAVITY = 9.80665  # m/s^2, the datasheets' "g"
 _MG = STANDARD_GRAVITY / 1000.0  # m/s^2 per mg
 _MDPS = math.pi / 180.0 / 1000.0  # rad/s per mdps
@@ -178,3 +180,17 @@ def get_profile(spec: str) -> SensorProfile:
     if opts:
         raise ValueError(f"sensor profile {spec!r}: unknown option(s) {', '.join(opts)}")
     return prof
+
+
+def sensor_option(sensor: str | SensorProfile | None) -> SensorProfile | None:
+    """The ``--sensor`` option as a profile: a profile as it is, a spec built by
+    ``get_profile`` (UsageError ``--sensor: ...`` when it names none), None or
+    ``""`` -> None (the caller's default applies)."""
+    if isinstance(sensor, SensorProfile):
+        return sensor
+    if sensor:
+        try:
+            return get_profile(sensor)
+        except ValueError as exc:
+            raise UsageError(f"--sensor: {exc}") from None
+    return None
