@@ -5,9 +5,9 @@ lines) is read through the same :class:`~imu_tui.io.framing.LineFramer` and
 :class:`~imu_tui.io.parsers.LineParser` as the serial source, so every line
 format of interfaces.md is accepted: ``lsm6`` ``A: … G: …``, ``lsm303``
 ``A: … M: …``, ``ahrs`` ``!ANG:…,AN:…``, plain numbers (``csv``) and Serial
-Plotter pairs. ``open_table`` hands such a file to :class:`RawLogReader`;
-iterating it yields the same :class:`~imu_tui.io.table.TableChunk` fields as a
-CSV.
+Plotter pairs. ``open_table`` hands such a file (``imu_tui.io.sniff.is_raw_log``)
+to :class:`RawLogReader`; iterating it yields the same
+:class:`~imu_tui.io.chunk.TableChunk` fields as a CSV.
 
 Rules:
 
@@ -50,77 +50,17 @@ from typing import Any
 
 import numpy as np
 
-from imu_tui.errors import DataError, UsageError
+from imu_tui.errors import DataError
+from imu_tui.io.chunk import TableChunk, check_reader_args, concat_chunks
 from imu_tui.io.framing import LineFramer
-from imu_tui.io.parsers import _RE_SPLIT, DEFAULT_PROFILE, LineParser, ParsedLine, parse_line
-from imu_tui.io.profiles import SensorProfile, get_profile
-from imu_tui.io.table import _HEADER_MAX, TableChunk, _Stream, load_sidecar
+from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
+from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
+from imu_tui.io.sidecar import load_sidecar
+from imu_tui.io.textstream import HEADER_MAX, LineStream
 
-SNIFF_LINES = 200  # non-blank lines looked at to tell a raw log from a CSV
 VOTE_LINES = 50  # data lines whose most common format is the stream's
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
-_RE_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
-_KNOWN_HEADER = re.compile(
-    r"^(t_s|time|t|time_s|t_ms|time_ms|seq|[ag][xyz]_(mps2|g|raw|radps|dps)|"
-    r"[av][xyz]_true_mps2?)$"
-)
-
-
-def _header_cells(text: str) -> list[str]:
-    sep = "," if "," in text else "\t" if "\t" in text else ";" if ";" in text else ","
-    return [c.strip().strip('"').strip("'").strip().lower() for c in text.split(sep)]
-
-
-def _csv_header(text: str, cells: list[str]) -> bool:
-    """A separated line of names (``Time,AccX,AccY``), not a device line."""
-    if len(cells) < 2 or not any(sep in text for sep in ",;\t"):
-        return False
-    if parse_line(text).kind == "data":
-        return False
-    return all(c and _RE_NUMBER.fullmatch(c) is None for c in cells)
-
-
-def is_raw_log(path: str | os.PathLike) -> bool:
-    """True when ``path`` holds device lines rather than a CSV with a header.
-
-    A raw log: the first non-blank line names no column of a recording (t_s,
-    ax_mps2, ...) and is no separated row of names (another tool's header, left
-    to the CSV reader's "no acceleration column" message), and either one of
-    the first ``SNIFF_LINES`` non-blank lines is a device data line, or the
-    first line is a device message without separators (a banner, ``Failed
-    to detect…``). Anything else is left to the CSV reader and its messages.
-    DataError only for a missing or unreadable file.
-    """
-    stream = _Stream(Path(path), [])
-    try:
-        first: bytes | None = None
-        seen = 0
-        while seen < SNIFF_LINES:
-            line = stream.readline(_HEADER_MAX)
-            if not line:
-                break
-            if not line.strip():
-                continue
-            seen += 1
-            line = line.rstrip(b"\r\n")
-            if first is None:
-                first = line
-                text = line.decode("utf-8", errors="replace").lstrip("\ufeff").strip()
-                cells = _header_cells(text)
-                if any(_KNOWN_HEADER.match(c) for c in cells):
-                    return False
-                if _csv_header(text, cells):
-                    return False  # another tool's header: the CSV reader names what is missing
-            if parse_line(line).kind == "data":
-                return True
-        if first is None:
-            return False
-        p = parse_line(first)
-        text = first.decode("utf-8", errors="replace")
-        return p.kind == "message" and not any(s in text for s in ",;\t")
-    finally:
-        stream.close()
 
 
 class RawLogReader:
@@ -152,10 +92,7 @@ class RawLogReader:
     ):
         self.path = Path(path)
         self._where = str(path)
-        if rate_hz is not None and not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
-        if chunk_rows < 1:
-            raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+        check_reader_args(rate_hz, chunk_rows)
         self.rate_hz = rate_hz
         self.chunk_rows = int(chunk_rows)
         self.warnings: list[str] = []
@@ -179,19 +116,19 @@ class RawLogReader:
         does not set the stream to the wrong format.
         """
         framer = LineFramer()
-        stream = _Stream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings)
         found: list[tuple[str, int, ParsedLine, int]] = []  # (fmt, count, line, length)
         lines = messages = errors = 0
         try:
             while len(found) < VOTE_LINES:
-                raw = stream.readline(_HEADER_MAX)
+                raw = stream.readline(HEADER_MAX)
                 if not raw:
                     break
                 lines += 1
                 for line in framer.feed(raw if raw.endswith(b"\n") else raw + b"\n"):
                     p = parse_line(line)
                     if p.kind == "data":
-                        count = len(_RE_SPLIT.split(p.text.strip())) if p.fmt == "csv" else 0
+                        count = count_values(p.text) if p.fmt == "csv" else 0
                         found.append((str(p.fmt), count, p, len(raw)))
                     elif p.kind == "message":
                         messages += 1
@@ -258,14 +195,9 @@ class RawLogReader:
         }
 
     def _profile(self, sensor: str | SensorProfile | None) -> SensorProfile:
-        if isinstance(sensor, SensorProfile):
-            return sensor
-        if sensor:
-            try:
-                return get_profile(sensor)
-            except ValueError as exc:
-                raise UsageError(f"--sensor: {exc}") from None
-        return get_profile(DEFAULT_PROFILE[self.fmt])
+        """``--sensor`` when given, else the line format's default profile."""
+        given = sensor_option(sensor)
+        return given if given is not None else get_profile(DEFAULT_PROFILE[self.fmt])
 
     # -- reading ------------------------------------------------------------
     def __iter__(self) -> Iterator[TableChunk]:
@@ -276,7 +208,7 @@ class RawLogReader:
         self._t_last: float | None = None
         framer, parser = LineFramer(), LineParser(self.fmt)
         parser.n_values = self.n_values
-        stream = _Stream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings)
         block_bytes = self.chunk_rows * max(self._first_len, 8)
         line_no = 0
         try:
@@ -295,9 +227,7 @@ class RawLogReader:
 
     def read_all(self) -> TableChunk:
         """Every row as one chunk (for small files and tests)."""
-        from imu_tui.io.table import TableReader
-
-        return TableReader.read_all(self)  # type: ignore[arg-type]
+        return concat_chunks(list(self))
 
     def _skip(self, line_no: int, what: str) -> None:
         self.malformed += 1

@@ -1,0 +1,60 @@
+"""The block of rows every reader yields (:class:`TableChunk`), and joining them."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class TableChunk:
+    """About ``chunk_rows`` consecutive rows of a table, in SI units.
+
+    Attributes:
+        t_s: (n,) time, s.
+        accel_mps2: (n, 3) specific force, m/s^2 (NaN for an axis the file lacks).
+        gyro_radps: (n, 3) angular rate, rad/s (all NaN without gyro columns).
+        accel_raw: (n, 3) raw counts as float when the acceleration is read from
+            ``a?_raw`` columns (or with ``extras=True``), else None.
+        gyro_raw: (n, 3) raw gyro counts likewise, or None.
+        seq: (n,) the ``seq`` column with ``extras=True``, else None.
+        vel_true_mps: (n, 3) true velocity, m/s, or None without truth columns.
+        accel_true_mps2: (n, 3) true specific force, m/s^2, or None.
+        first_line: 1-based file line of row 0 (the header is line 1).
+        lines: (n,) 1-based file line of every row.
+    """
+
+    t_s: np.ndarray
+    accel_mps2: np.ndarray
+    gyro_radps: np.ndarray
+    accel_raw: np.ndarray | None
+    gyro_raw: np.ndarray | None
+    seq: np.ndarray | None
+    vel_true_mps: np.ndarray | None
+    accel_true_mps2: np.ndarray | None
+    first_line: int
+    lines: np.ndarray = field(repr=False)
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+def concat_chunks(chunks: list[TableChunk]) -> TableChunk:
+    """Consecutive chunks (at least one) as one; an optional field is None when
+    the first chunk's is."""
+    names = ("t_s", "accel_mps2", "gyro_radps", "lines")
+    out = {k: np.concatenate([getattr(c, k) for c in chunks]) for k in names}
+    for k in ("accel_raw", "gyro_raw", "seq", "vel_true_mps", "accel_true_mps2"):
+        parts = [getattr(c, k) for c in chunks]
+        out[k] = None if parts[0] is None else np.concatenate(parts)
+    return TableChunk(first_line=chunks[0].first_line, **out)
+
+
+def check_reader_args(rate_hz: float | None, chunk_rows: int) -> None:
+    """ValueError unless ``rate_hz`` (Hz) is None or finite > 0 and ``chunk_rows`` >= 1."""
+    if rate_hz is not None and not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+    if chunk_rows < 1:
+        raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")

@@ -1,0 +1,316 @@
+"""Reading a recording or another tool's CSV table, in chunks, strictly.
+
+``TableReader(path, rate_hz=None, sensor=None)`` reads the header (what the
+columns mean: ``imu_tui.io.columns``); iterating it yields :class:`TableChunk`
+blocks of about ``chunk_rows`` rows, so memory stays bounded however long the
+file is (a 1 GB file is never loaded whole). Accepted (interfaces.md
+"Recordings"):
+
+- one header row, comma separated (tab or semicolon when the header has no
+  comma), names case-insensitive; unknown columns are ignored;
+- time in s or ms, strictly increasing; or no time column and ``rate_hz``
+  (then t_k = k / rate_hz, k from 0);
+- acceleration in m/s^2, g, or raw counts with a sensor profile (argument,
+  else the sidecar's ``sensor``); a missing axis reads as NaN;
+- gyro (optional) in rad/s, °/s or counts; NaN cells are accepted in gyro
+  columns (a profile without a gyro records NaN);
+- truth (optional): ``ax_true_mps2``..., ``vx_true_mps``...;
+- gzip-compressed files (``imu_tui.io.textstream``);
+- a sidecar ``FILE.meta.json`` when present (``reader.meta``).
+
+Bad input raises ``DataError`` ``file:line: what``: missing or unreadable
+file, empty file, header only, no acceleration column, raw counts without a
+profile, text (or an empty cell) in a used numeric column, NaN/inf, binary
+data, a ragged row, time going backwards or repeating. Nothing before a bad
+line is lost: the iteration yields the rows before it (as a last, shorter
+chunk) and raises the DataError on the next step. A last line without its
+newline that does not parse (a recording killed mid-write) is dropped with a
+warning in ``reader.warnings``.
+
+Speed: each block (about ``chunk_rows`` whole lines of bytes) is parsed by one
+``numpy.loadtxt`` call (``imu_tui.io.csvblocks``); ``benchmarks/table_io.py``
+measures it against ``loadtxt``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imu_tui.errors import DataError
+from imu_tui.io.chunk import TableChunk, check_reader_args, concat_chunks
+from imu_tui.io.columns import map_columns
+from imu_tui.io.csvblocks import BlockParser
+from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
+from imu_tui.io.sidecar import load_sidecar, sidecar_path
+from imu_tui.io.sniff import looks_like_raw_log, looks_numeric
+from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
+
+
+class TableReader:
+    """A CSV table opened for chunked reading (see the module docstring).
+
+    Attributes:
+        path: the file.
+        header: the column names as written (stripped).
+        columns: what was found, e.g. ``{"time": "t_s", "accel": "mps2", "gyro":
+            "radps", "truth": True, "raw": True}`` (``"time": None`` with a rate).
+        meta: the sidecar dict, or {}.
+        rate_hz: the given rate (used only without a time column).
+        sensor: the sensor profile used for raw columns, or None.
+        warnings: messages about the file (dropped truncated line, ...).
+        rows: data rows read so far (after a full iteration: all).
+        bytes_total: size of the file on disk; ``bytes_read``: position in it.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        rate_hz: float | None = None,
+        sensor: str | SensorProfile | None = None,
+        chunk_rows: int = 65536,
+        extras: bool = False,
+    ):
+        self.path = Path(path)
+        self.extras = bool(extras)
+        self._where = str(path)
+        check_reader_args(rate_hz, chunk_rows)
+        self.rate_hz = rate_hz
+        self.chunk_rows = int(chunk_rows)
+        self.warnings: list[str] = []
+        self.rows = 0
+        self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
+        self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
+        self.bytes_read = 0
+        stream = LineStream(self.path, self.warnings)
+        try:
+            self._read_header(stream)
+            self._first_len = self._peek_first_row(stream)
+        finally:
+            stream.close()
+        self._map_columns(sensor)
+
+    # -- opening ------------------------------------------------------------
+    def _read_header(self, stream: LineStream) -> None:
+        line = stream.readline(HEADER_MAX)
+        while line and not line.strip():  # leading blank lines are not a header
+            line = stream.readline(HEADER_MAX)
+        if not line:
+            raise DataError.at(self._where, None, "empty file (no header row)")
+        if is_binary(line) or (len(line) >= HEADER_MAX and not line.endswith(b"\n")):
+            raise DataError.at(self._where, 1, "binary data, not a CSV text file")
+        text = line.decode("utf-8").lstrip("\ufeff").strip()
+        self.delimiter, self.header = split_header(text)
+        if looks_like_raw_log(text):
+            self._raw_log_hook()
+        if all(looks_numeric(c) for c in self.header if c):
+            raise DataError.at(
+                self._where,
+                1,
+                "no header row (the first line is numbers); "
+                "add one, e.g. t_s,ax_mps2,ay_mps2,az_mps2",
+            )
+
+    def _raw_log_hook(self) -> None:
+        """A first line of device shape that ``open_table`` did not hand to the raw
+        log reader (``imu_tui.io.rawlog``): none of the first lines fits a device
+        line format, e.g. 5 or 8 plain numbers per line. Say so, not guess."""
+        raise DataError.at(
+            self._where,
+            1,
+            "looks like a raw serial log, but no line fits a device line format "
+            "(lsm6 'A: ... G: ...', lsm303, ahrs '!ANG:...', or plain numbers: "
+            "3, 4, 6, 7, 9, 10 or 11+ per line); or add a CSV header row",
+        )
+
+    def _peek_first_row(self, stream: LineStream) -> int:
+        for _ in range(1000):
+            line = stream.readline(HEADER_MAX)
+            if not line:
+                break
+            if line.strip():
+                return len(line)
+        raise DataError.at(self._where, 1, "header only: no data rows")
+
+    def _map_columns(self, sensor: str | SensorProfile | None) -> None:
+        m = map_columns(self.header, self.extras)
+        if m.time is None and self.rate_hz is None:
+            raise DataError.at(self._where, 1, "no time column (t_s, time or t): give --rate HZ")
+        if m.time is not None and self.rate_hz is not None:
+            self.warnings.append(
+                f"{self._where}: --rate ignored, the file has a time column {m.time}"
+            )
+        if m.accel is None:
+            raise DataError.at(
+                self._where,
+                1,
+                "no acceleration column (ax_mps2, ax_g or ax_raw, ...): found "
+                + ", ".join(self.header[:12]),
+            )
+        self.sensor: SensorProfile | None = None
+        if m.need_profile:
+            self.sensor = self._profile(sensor)
+        elif isinstance(sensor, SensorProfile):
+            self.sensor = sensor
+        self.columns = m.summary()
+        self._cols = m.cols
+
+    def _profile(self, sensor: str | SensorProfile | None) -> SensorProfile:
+        given = sensor_option(sensor)
+        if given is not None:
+            return given
+        spec = self.meta.get("sensor")
+        if isinstance(spec, str) and spec:
+            try:
+                return get_profile(spec)
+            except ValueError as exc:
+                raise DataError.at(str(sidecar_path(self.path)), None, str(exc)) from None
+        raise DataError.at(
+            self._where,
+            1,
+            "the data are raw counts (ax_raw, ...): give --sensor PROFILE to convert them",
+        )
+
+    # -- reading ------------------------------------------------------------
+    def __iter__(self) -> Iterator[TableChunk]:
+        """Chunks from the start of the file (each iteration reads the file anew)."""
+        self.rows = 0
+        stream = LineStream(self.path, self.warnings)
+        try:
+            yield from self._chunks(stream)
+        finally:
+            stream.close()
+
+    def read_all(self) -> TableChunk:
+        """Every row as one chunk (for small files and tests)."""
+        return concat_chunks(list(self))
+
+    def _chunks(self, stream: LineStream) -> Iterator[TableChunk]:
+        # header and leading blank lines
+        line_no = 0
+        while True:
+            line = stream.readline(HEADER_MAX)
+            line_no += 1
+            if line.strip():
+                break
+        block_bytes = self.chunk_rows * max(self._first_len, 8)
+        self._t_last: float | None = None
+        parser = BlockParser(
+            self._where, self.delimiter, len(self.header), self._cols, self.warnings
+        )
+        while True:
+            data = stream.block(block_bytes)
+            self.bytes_read = stream.raw.tell()
+            if not data:
+                return
+            values, lines, n_lines, error = parser.parse(data, line_no + 1, stream.cut)
+            line_no += n_lines
+            if values.shape[0]:
+                good, bad = self._validate(values, lines)
+                if bad is not None:  # NaN/inf or time going backwards: earlier than `error`
+                    values, lines, error = values[:good], lines[:good], bad
+                if values.shape[0]:
+                    # the rows before a bad line are delivered; the error comes next
+                    yield self._make_chunk(values, lines)
+            if error is not None:
+                raise error
+
+    def _validate(self, values: np.ndarray, lines: np.ndarray) -> tuple[int, DataError | None]:
+        """(number of leading good rows, DataError of the first bad row or None).
+
+        Bad: NaN/inf in a column that does not allow NaN, time not strictly
+        increasing (also across chunks). Only the first bad row is named.
+        """
+        n = values.shape[0]
+        first, error = n, None
+        bad = ~np.isfinite(values)
+        if bad.any():
+            for j, col in enumerate(self._cols):
+                if col.allow_nan:
+                    bad[:, j] &= ~np.isnan(values[:, j])
+            if bad.any():
+                i, j = np.argwhere(bad)[0]
+                first = int(i)
+                error = DataError.at(
+                    self._where,
+                    int(lines[i]),
+                    f"{self._cols[j].name} is {float(values[i, j])}: NaN and inf are not accepted",
+                )
+        tcol = next((j for j, c in enumerate(self._cols) if c.kind == "time"), None)
+        if tcol is not None and first > 0:
+            col = self._cols[tcol]
+            t = values[:first, tcol] * col.scale
+            prev = np.concatenate([[-np.inf if self._t_last is None else self._t_last], t[:-1]])
+            back = np.flatnonzero(t <= prev)
+            if back.size:
+                i = int(back[0])
+                what = "repeats" if t[i] == prev[i] else "goes backwards"
+                name = self.columns["time"]
+                first = i
+                error = DataError.at(
+                    self._where,
+                    int(lines[i]),
+                    f"time {what}: {name}={t[i]:.9g} after {prev[i]:.9g} (must increase)",
+                )
+        return first, error
+
+    def _make_chunk(self, values: np.ndarray, lines: np.ndarray) -> TableChunk:
+        """Rows already checked by ``_validate`` -> a TableChunk in SI units."""
+        n = values.shape[0]
+        nan3 = lambda: np.full((n, 3), np.nan)  # noqa: E731
+        out: dict[str, np.ndarray | None] = {
+            "accel": nan3(),
+            "gyro": nan3(),
+            "accel_raw": None,
+            "gyro_raw": None,
+            "vtrue": None,
+            "atrue": None,
+            "seq": None,
+        }
+        t = None
+        for j, col in enumerate(self._cols):
+            v = values[:, j]
+            if col.kind == "time":
+                t = v * col.scale if col.scale != 1.0 else v.copy()
+            elif col.kind == "seq":
+                out["seq"] = v.astype(np.int64)
+            else:
+                key = {
+                    "accel_raw_extra": "accel_raw",
+                    "gyro_raw_extra": "gyro_raw",
+                    "accel_raw": "accel_raw",
+                    "gyro_raw": "gyro_raw",
+                }.get(col.kind, col.kind)
+                if out[key] is None:
+                    out[key] = nan3()
+                target = out[key]
+                assert target is not None
+                target[:, col.axis] = v * col.scale if col.scale != 1.0 else v
+        if self.columns["accel"] == "raw":
+            assert self.sensor is not None and out["accel_raw"] is not None
+            out["accel"] = self.sensor.accel_to_si(out["accel_raw"])
+        if self.columns["gyro"] == "raw":
+            assert self.sensor is not None and out["gyro_raw"] is not None
+            out["gyro"] = self.sensor.gyro_to_si(out["gyro_raw"])
+        if t is None:
+            assert self.rate_hz is not None
+            t = np.arange(self.rows, self.rows + n) / self.rate_hz
+        else:
+            self._t_last = float(t[-1])
+        self.rows += n
+        return TableChunk(
+            t_s=t,
+            accel_mps2=out["accel"],  # type: ignore[arg-type]
+            gyro_radps=out["gyro"],  # type: ignore[arg-type]
+            accel_raw=out["accel_raw"],
+            gyro_raw=out["gyro_raw"],
+            seq=out["seq"],
+            vel_true_mps=out["vtrue"],
+            accel_true_mps2=out["atrue"],
+            first_line=int(lines[0]),
+            lines=lines,
+        )

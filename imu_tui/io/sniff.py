@@ -1,0 +1,88 @@
+"""Telling a raw serial log from a CSV table by its first lines.
+
+``is_raw_log(path)`` decides which reader ``open_table`` uses;
+``looks_like_raw_log(text)`` and ``looks_numeric(text)`` let the CSV reader
+explain a first line that is no header.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from imu_tui.io.columns import is_known_column
+from imu_tui.io.parsers import parse_line
+from imu_tui.io.textstream import HEADER_MAX, LineStream, split_header
+
+SNIFF_LINES = 200  # non-blank lines looked at to tell a raw log from a CSV
+_RE_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_RAW_LOG_STARTS = ("A:", "G:", "G X:", "!ANG", "M:")
+
+
+def looks_numeric(text: str) -> bool:
+    """``float(text)`` succeeds (``"1e3"``, ``" -2 "``, ``"nan"``)."""
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def looks_like_raw_log(text: str) -> bool:
+    """A device line (``A: 1 2 3  G: ...``, ``!ANG:...``) or whitespace-separated numbers."""
+    if text.startswith(_RAW_LOG_STARTS):
+        return True
+    tokens = text.replace(",", " ").split()
+    return len(tokens) >= 3 and "," not in text and all(looks_numeric(t) for t in tokens)
+
+
+def _csv_header(text: str, cells: list[str]) -> bool:
+    """A separated line of names (``Time,AccX,AccY``), not a device line."""
+    if len(cells) < 2 or not any(sep in text for sep in ",;\t"):
+        return False
+    if parse_line(text).kind == "data":
+        return False
+    return all(c and _RE_NUMBER.fullmatch(c) is None for c in cells)
+
+
+def is_raw_log(path: str | os.PathLike) -> bool:
+    """True when ``path`` holds device lines rather than a CSV with a header.
+
+    A raw log: the first non-blank line names no column of a recording (t_s,
+    ax_mps2, ...) and is no separated row of names (another tool's header, left
+    to the CSV reader's "no acceleration column" message), and either one of
+    the first ``SNIFF_LINES`` non-blank lines is a device data line, or the
+    first line is a device message without separators (a banner, ``Failed
+    to detect…``). Anything else is left to the CSV reader and its messages.
+    DataError only for a missing or unreadable file.
+    """
+    stream = LineStream(Path(path), [])
+    try:
+        first: bytes | None = None
+        seen = 0
+        while seen < SNIFF_LINES:
+            line = stream.readline(HEADER_MAX)
+            if not line:
+                break
+            if not line.strip():
+                continue
+            seen += 1
+            line = line.rstrip(b"\r\n")
+            if first is None:
+                first = line
+                text = line.decode("utf-8", errors="replace").lstrip("\ufeff").strip()
+                cells = [c.lower() for c in split_header(text)[1]]
+                if any(is_known_column(c) for c in cells):
+                    return False
+                if _csv_header(text, cells):
+                    return False  # another tool's header: the CSV reader names what is missing
+            if parse_line(line).kind == "data":
+                return True
+        if first is None:
+            return False
+        p = parse_line(first)
+        text = first.decode("utf-8", errors="replace")
+        return p.kind == "message" and not any(s in text for s in ",;\t")
+    finally:
+        stream.close()
