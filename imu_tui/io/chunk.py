@@ -1,11 +1,18 @@
-"""The block of rows every reader yields (:class:`TableChunk`), and joining them."""
+"""The block of rows every reader yields (:class:`TableChunk`), joining blocks,
+and what the readers share (:class:`ChunkReader`)."""
 
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from imu_tui.io.sidecar import load_sidecar
 
 
 @dataclass
@@ -58,3 +65,41 @@ def check_reader_args(rate_hz: float | None, chunk_rows: int) -> None:
         raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
     if chunk_rows < 1:
         raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+
+
+class ChunkReader:
+    """A file read in chunks: the state both readers share (subclasses iterate).
+
+    Attributes:
+        path: the file.
+        meta: the sidecar dict (``FILE.meta.json``), or {}.
+        rate_hz: the given rate, Hz (used only without a time column).
+        chunk_rows: about this many rows per chunk.
+        warnings: messages about the file.
+        rows: data rows read so far (after a full iteration: all).
+        bytes_total: size of the file on disk; ``bytes_read``: position in it.
+    """
+
+    def __init__(self, path: str | os.PathLike, rate_hz: float | None, chunk_rows: int):
+        self.path = Path(path)
+        self._where = str(path)
+        check_reader_args(rate_hz, chunk_rows)
+        self.rate_hz = rate_hz
+        self.chunk_rows = int(chunk_rows)
+        self.warnings: list[str] = []
+        self.rows = 0
+        self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
+        self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
+        self.bytes_read = 0
+
+    def __iter__(self) -> Iterator[TableChunk]:
+        raise NotImplementedError
+
+    def read_all(self) -> TableChunk:
+        """Every row as one chunk (for small files and tests)."""
+        return concat_chunks(list(self))
+
+    def _rate_times(self, n: int) -> np.ndarray:
+        """(n,) times, s, of the next ``n`` rows from the rate: t_k = k / rate_hz."""
+        assert self.rate_hz is not None
+        return np.arange(self.rows, self.rows + n) / self.rate_hz

@@ -36,35 +36,28 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from imu_tui.errors import DataError
-from imu_tui.io.chunk import TableChunk, check_reader_args, concat_chunks
+from imu_tui.io.chunk import ChunkReader, TableChunk
 from imu_tui.io.columns import map_columns
 from imu_tui.io.csvblocks import BlockParser
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
-from imu_tui.io.sidecar import load_sidecar, sidecar_path
+from imu_tui.io.sidecar import sidecar_path
 from imu_tui.io.sniff import looks_like_raw_log, looks_numeric
 from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
 
 
-class TableReader:
+class TableReader(ChunkReader):
     """A CSV table opened for chunked reading (see the module docstring).
 
-    Attributes:
-        path: the file.
-        header: the column names as written (stripped).
+    Attributes (besides :class:`ChunkReader`'s):
+        header: the column names as written (stripped); ``delimiter``: their separator.
         columns: what was found, e.g. ``{"time": "t_s", "accel": "mps2", "gyro":
             "radps", "truth": True, "raw": True}`` (``"time": None`` with a rate).
-        meta: the sidecar dict, or {}.
-        rate_hz: the given rate (used only without a time column).
         sensor: the sensor profile used for raw columns, or None.
         warnings: messages about the file (dropped truncated line, ...).
-        rows: data rows read so far (after a full iteration: all).
-        bytes_total: size of the file on disk; ``bytes_read``: position in it.
     """
 
     def __init__(
@@ -75,17 +68,8 @@ class TableReader:
         chunk_rows: int = 65536,
         extras: bool = False,
     ):
-        self.path = Path(path)
+        super().__init__(path, rate_hz, chunk_rows)
         self.extras = bool(extras)
-        self._where = str(path)
-        check_reader_args(rate_hz, chunk_rows)
-        self.rate_hz = rate_hz
-        self.chunk_rows = int(chunk_rows)
-        self.warnings: list[str] = []
-        self.rows = 0
-        self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
-        self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
-        self.bytes_read = 0
         stream = LineStream(self.path, self.warnings)
         try:
             self._read_header(stream)
@@ -184,10 +168,6 @@ class TableReader:
             yield from self._chunks(stream)
         finally:
             stream.close()
-
-    def read_all(self) -> TableChunk:
-        """Every row as one chunk (for small files and tests)."""
-        return concat_chunks(list(self))
 
     def _chunks(self, stream: LineStream) -> Iterator[TableChunk]:
         # header and leading blank lines
@@ -297,8 +277,7 @@ class TableReader:
             assert self.sensor is not None and out["gyro_raw"] is not None
             out["gyro"] = self.sensor.gyro_to_si(out["gyro_raw"])
         if t is None:
-            assert self.rate_hz is not None
-            t = np.arange(self.rows, self.rows + n) / self.rate_hz
+            t = self._rate_times(n)
         else:
             self._t_last = float(t[-1])
         self.rows += n

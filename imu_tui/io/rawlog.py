@@ -45,17 +45,15 @@ import os
 import re
 from collections import Counter
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from imu_tui.errors import DataError
-from imu_tui.io.chunk import TableChunk, check_reader_args, concat_chunks
+from imu_tui.io.chunk import ChunkReader, TableChunk
 from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
-from imu_tui.io.sidecar import load_sidecar
 from imu_tui.io.textstream import HEADER_MAX, LineStream
 
 VOTE_LINES = 50  # data lines whose most common format is the stream's
@@ -63,24 +61,19 @@ COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
 _INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
 
 
-class RawLogReader:
+class RawLogReader(ChunkReader):
     """A raw serial log opened for chunked reading (see the module docstring).
 
-    Attributes:
-        path: the file.
+    Attributes (besides :class:`ChunkReader`'s):
         fmt: the detected line format (``"lsm6"``, ``"csv"``, ...).
         columns: what was found, e.g. ``{"time": None, "accel": "raw", "gyro":
             "raw", "truth": False, "raw": True, "format": "lsm6", "raw_log": True}``
             (``"time"``: None with a rate, else ``"t_s"`` / ``"t_ms"``, the unit
             assumed for the lines' leading time column); ``accel``/``gyro`` are
             ``"mps2"``/``"radps"`` with the ``si`` profile.
-        meta: the sidecar dict (``FILE.meta.json``), or {}.
-        rate_hz: the given rate (used only without a time column).
         sensor: the sensor profile used.
         warnings: messages about the file (skipped lines, ignored options).
-        rows: data rows read so far; ``malformed``, ``messages``: lines skipped
-            by the last iteration.
-        bytes_total: size of the file on disk; ``bytes_read``: position in it.
+        malformed, messages: lines skipped by the last iteration.
     """
 
     def __init__(
@@ -90,18 +83,9 @@ class RawLogReader:
         sensor: str | SensorProfile | None = None,
         chunk_rows: int = 65536,
     ):
-        self.path = Path(path)
-        self._where = str(path)
-        check_reader_args(rate_hz, chunk_rows)
-        self.rate_hz = rate_hz
-        self.chunk_rows = int(chunk_rows)
-        self.warnings: list[str] = []
-        self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
-        self.rows = 0
+        super().__init__(path, rate_hz, chunk_rows)
         self.malformed = 0
         self.messages = 0
-        self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
-        self.bytes_read = 0
         self._sensor_arg = sensor
         self._counts_checked = sensor is not None
         self._open()
@@ -225,10 +209,6 @@ class RawLogReader:
             stream.close()
         self._report()
 
-    def read_all(self) -> TableChunk:
-        """Every row as one chunk (for small files and tests)."""
-        return concat_chunks(list(self))
-
     def _skip(self, line_no: int, what: str) -> None:
         self.malformed += 1
         if self._bad is None:
@@ -287,8 +267,7 @@ class RawLogReader:
         if not self._counts_checked:
             self._check_counts(accel_raw, int(lines[0]))
         if self._time_scale is None:
-            assert self.rate_hz is not None
-            t = np.arange(self.rows, self.rows + n) / self.rate_hz
+            t = self._rate_times(n)
         else:
             t = np.fromiter((r[3] for r in rows), dtype=np.float64, count=n)
         self.rows += n
