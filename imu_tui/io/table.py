@@ -35,7 +35,7 @@ def open_table(
     sensor: str | SensorProfile | None = None,
     chunk_rows: int = 65536,
     extras: bool = False,
-) -> TableReader:
+) -> TableReader | RawLogReader:
     """Open a CSV table (or a raw serial log) for chunked reading; DataError
     ``file:line: what`` on bad input.
 
@@ -55,5 +55,5 @@ def open_table(
     """
     check_reader_args(rate_hz, chunk_rows)
     if is_raw_log(path):
-        return RawLogReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows)  # type: ignore[return-value]
+        return RawLogReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows)
     return TableReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows, extras=extras)
