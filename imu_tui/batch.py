@@ -1,9 +1,11 @@
 """``imu-tui --batch FILE``: filter a recording headless, print a summary, write estimates.
 
 Streaming: reader chunks -> ``Pipeline.process`` -> estimates writer and running
-metrics, so memory does not depend on the file's length. ``--out`` is written to
-a temporary name in the same folder and renamed only when the whole file went
-through, so an interrupted or failed run never leaves a complete-looking file.
+metrics, so memory does not depend on the file's length. ``--out`` goes through
+``imu_tui.io.outfile``: checked before the work (never an input, a device, a
+folder or a FIFO), streamed into a hidden temporary in the same folder and renamed
+only when the whole file went through, so an interrupted or failed run never
+leaves a partial or complete-looking file.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
@@ -85,54 +87,48 @@ def estimate_table(
 
 
 class EstimatesWriter:
-    """Writes the estimates CSV to ``.NAME.partial-PID`` and renames it on ``commit``."""
+    """Streams the estimates CSV into an :class:`~imu_tui.io.outfile.OutputFile`
+    (a hidden temporary beside ``path``), renamed over ``path`` on ``commit``."""
 
     BLOCK_ROWS = 16384
 
-    def __init__(self, path: str, axes: tuple[str, ...], labels: tuple[str, ...], model: str):
+    def __init__(
+        self,
+        path: str,
+        axes: tuple[str, ...],
+        labels: tuple[str, ...],
+        model: str,
+        inputs: tuple[str, ...] = (),
+    ):
+        from imu_tui.io.outfile import OutputFile
+
         self.path = Path(path)
         self.axes, self.labels, self.model = axes, labels, model
         cols = estimate_columns(axes, labels, model)
         # "%.12g" -> 12, "%d" -> 0: the precisions numfmt.format_rows takes
         self._precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
-        self._tmp = self.path.with_name(f".{self.path.name}.partial-{os.getpid()}")
-        try:
-            self._fh: IO[bytes] | None = open(self._tmp, "wb")  # noqa: SIM115
-        except OSError as exc:  # name the file the user gave, not the temporary one
-            raise DataError.at(str(path), None, f"cannot write: {exc.strerror}") from None
-        self._fh.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
+        self._out = OutputFile(path, inputs)
+        self._out.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
 
     def write(self, est: EstimateChunk) -> None:
         """Append one chunk of estimates (``numfmt.format_rows``: printf's digits, fast)."""
         n = len(est)
-        if n == 0 or self._fh is None:
+        if n == 0:
             return
         table = estimate_table(est, self.axes, self.labels, self.model)
         table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
         # blocks of rows bound the Python floats alive at once (~25 MB per block)
         for lo in range(0, n, self.BLOCK_ROWS):
             block = table[lo : lo + self.BLOCK_ROWS]
-            self._fh.write(format_rows(block, self._precisions))
+            self._out.write(format_rows(block, self._precisions))
 
     def commit(self) -> None:
-        """Flush, close and rename to the final name."""
-        if self._fh is None:
-            return
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-        self._fh.close()
-        self._fh = None
-        os.replace(self._tmp, self.path)
+        """Flush, fsync and rename to the final name."""
+        self._out.commit()
 
     def abort(self) -> None:
-        """Close and delete the temporary file (the final name is never created)."""
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
-        try:
-            self._tmp.unlink()
-        except FileNotFoundError:
-            pass
+        """Delete the temporary file (the final name is left as it was)."""
+        self._out.abort()
 
 
 class _Progress:
@@ -185,15 +181,21 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def _check_out(args: argparse.Namespace) -> None:
-    if args.out and Path(args.out).resolve() == Path(args.batch).resolve():
-        raise UsageError("--out must not be the input file")
+def _inputs(args: argparse.Namespace) -> tuple[str, ...]:
+    """Every file ``--batch`` reads: the recording, its sidecar, --calibration, --noise-from."""
+    from imu_tui.io.recording import sidecar_path
+
+    files = (args.batch, str(sidecar_path(args.batch)), args.calibration, args.noise_from)
+    return tuple(f for f in files if f)
 
 
 def run(args: argparse.Namespace) -> int:
     """The ``--batch`` mode; returns the exit code (errors are raised for cli.py)."""
     config = PipelineConfig.from_args(args)
-    _check_out(args)
+    if args.out:  # a refused --out fails before any work
+        from imu_tui.io.outfile import check_target
+
+        check_target(args.out, _inputs(args))
     smoother = _smoother(args, config)  # --smooth (zupt): hold, smooth, then consume
     from imu_tui.io.table import open_table
 
@@ -208,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
     plot = PlotData(config.axes, config.labels) if args.plot else None
     show_progress = not args.quiet and sys.stderr.isatty()
     writer = (
-        EstimatesWriter(args.out, config.axes, config.labels, config.model.name)
+        EstimatesWriter(args.out, config.axes, config.labels, config.model.name, _inputs(args))
         if args.out
         else None
     )

@@ -610,7 +610,8 @@ CHUNK_ROWS = 65536
 def run(args: argparse.Namespace) -> int:
     """``imu-tui --simulate SCENARIO --out FILE [--duration S] [--rate HZ] [--seed N]
     [--sensor P]``: write a recording with truth columns (+ FILE.meta.json)."""
-    from imu_tui.io.recording import RecordingWriter  # keeps `import simulation` light
+    from imu_tui.io.outfile import check_target  # keeps `import simulation` light
+    from imu_tui.io.recording import RecordingWriter, sidecar_path
 
     scenario = args.simulate
     if scenario not in SCENARIOS:
@@ -629,16 +630,19 @@ def run(args: argparse.Namespace) -> int:
     if total < 1:
         raise UsageError(f"--duration {duration:g} s at --rate {rate:g} Hz gives no samples")
     out = Path(args.out)
-    if not out.parent.is_dir():
-        raise DataError.at(str(out), None, f"cannot write: no directory {out.parent}")
+    for path in (out, sidecar_path(out)):  # a refused --out fails before any work
+        check_target(path)
     meta = sidecar_meta(sim, duration)
-    with RecordingWriter(out, meta, truth=True, flush_interval_s=None, atomic=True) as w:
-        done = 0
-        while done < total:
-            c = sim.next(min(CHUNK_ROWS, total - done))
-            truth = np.hstack([c.accel_true_mps2, c.vel_true_mps])
-            w.write(c.t_s, c.seq, c.accel_raw, c.gyro_raw, c.accel_mps2, c.gyro_radps, truth)
-            done += len(c)
+    try:
+        with RecordingWriter(out, meta, truth=True, flush_interval_s=None, atomic=True) as w:
+            done = 0
+            while done < total:
+                c = sim.next(min(CHUNK_ROWS, total - done))
+                truth = np.hstack([c.accel_true_mps2, c.vel_true_mps])
+                w.write(c.t_s, c.seq, c.accel_raw, c.gyro_raw, c.accel_mps2, c.gyro_radps, truth)
+                done += len(c)
+    except OSError as exc:  # disk full: name the user's file, not the temporary
+        raise DataError.at(str(out), None, f"cannot write: {exc.strerror}") from None
     if not getattr(args, "quiet", False):
         print(
             f"imu-tui: wrote {out} ({total} samples, {duration:g} s at {rate:g} Hz, "

@@ -3,7 +3,8 @@
 ``imu-tui --calibrate FILE [FILE ...] --out CAL.json``: finds the still poses
 in each capture (one long capture, or one file per pose), fits the model
 (``--fit``), prints the result and the residual per pose, writes CAL.json
-(atomically; nothing is written on any error).
+(through ``imu_tui.io.outfile``: never over an input; nothing is written on any
+error).
 
 ``imu-tui --allan FILE [--json] [--plot]``: overlapping Allan deviation of a
 static capture per axis, the noise terms read off it, and the filter settings
@@ -184,18 +185,28 @@ def _choose_fit(kind: str, poses: np.ndarray, gravity: float, sources: list[str]
     return fit_full(poses, gravity, sources)
 
 
-def _check_out_dir(out: str | None) -> None:
-    """DataError ``OUT: cannot write: no directory D`` before any work, not after."""
-    if out and not Path(out).parent.is_dir():
-        raise DataError.at(out, None, f"cannot write: no directory {Path(out).parent}")
+def _inputs(files: list[str], calibration: str | None = None) -> list[str]:
+    """The files a run reads: each capture, its sidecar, and ``--calibration``."""
+    from imu_tui.io.recording import sidecar_path
+
+    return [*files, *(str(sidecar_path(f)) for f in files), *([calibration] if calibration else [])]
+
+
+def _check_out(out: str | None, inputs: list[str]) -> None:
+    """A refused ``--out`` (no folder, an input, a device...) fails before any work."""
+    if out:
+        from imu_tui.io.outfile import check_target
+
+        check_target(out, inputs)
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """``--calibrate FILE [FILE ...] --out CAL.json``; returns the exit code."""
     _check_still_options(args)
-    _check_out_dir(args.out)
     out = Path(args.out)
     files = list(args.calibrate)
+    inputs = _inputs(files)
+    _check_out(args.out, inputs)
     captures = [read_capture(f, args.rate, args.sensor) for f in files]
     _check_same(captures)
     segments: list[tuple[Capture, StaticSegment]] = []
@@ -228,7 +239,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     for n in notes:
         _warn(n)
 
-    cal.save(out)  # last: nothing is written on an error above
+    cal.save(out, inputs)  # last: nothing is written on an error above
     if args.json:
         doc = {
             "calibration": cal.to_dict(),
@@ -404,15 +415,15 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
 def run_allan(args: argparse.Namespace) -> int:
     """``--allan FILE [--json] [--plot]``; returns the exit code."""
     _check_still_options(args)
-    _check_out_dir(args.out)
+    inputs = _inputs([args.allan], args.calibration)
+    _check_out(args.out, inputs)
     cap = _allan_capture(args)
     res = allan_deviation(cap.accel_mps2, cap.rate_hz)
     doc = allan_summary(cap, res)
     if args.out:
-        out = Path(args.out)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-        tmp.replace(out)
+        from imu_tui.io.outfile import write_atomic
+
+        write_atomic(args.out, json.dumps(doc, indent=2) + "\n", inputs)
     if args.json:
         print(json.dumps(doc, indent=2))
     else:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -186,12 +187,13 @@ class Calibration:
         """Indented JSON text (floats at full precision, so a round trip is exact)."""
         return json.dumps(self.to_dict(), indent=2) + "\n"
 
-    def save(self, path: str | os.PathLike) -> None:
-        """Write the JSON file atomically (temporary file + rename: never half a file)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(self.to_json(), encoding="utf-8")
-        os.replace(tmp, path)
+    def save(self, path: str | os.PathLike, inputs: Iterable[str | os.PathLike] = ()) -> None:
+        """Write the JSON file through ``imu_tui.io.outfile`` (a hidden temporary renamed
+        when complete: never half a file; never over one of ``inputs``, a device or a
+        folder; DataError naming ``path``)."""
+        from imu_tui.io.outfile import write_atomic
+
+        write_atomic(path, self.to_json(), inputs)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Calibration:
