@@ -18,6 +18,7 @@ from typing import NoReturn
 
 from imu_tui import __version__
 from imu_tui.errors import DataError, UsageError
+from imu_tui.io import outfile
 
 # options only --model zupt uses: (dest, flag); one that differs from its default was given
 ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
@@ -58,7 +59,7 @@ _ESTIMATION = frozenset(
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
     "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth"},
-    "record": frozenset({"port", "baud", "sensor", "duration"}),
+    "record": frozenset({"port", "baud", "sensor", "duration", "force"}),
     "calibrate": frozenset(
         {
             "sensor",
@@ -104,6 +105,7 @@ _MODE_FLAGS = {
     "simulate": "--simulate",
     "list_ports": "--list-ports",
 }
+_FILE_MODES = frozenset({"batch", "calibrate", "allan", "simulate"})  # write through outfile
 _MODE_DESTS = frozenset(
     {"demo", "replay", "batch", "record", "calibrate", "allan", "emulate", "simulate", "list_ports"}
 )
@@ -137,7 +139,10 @@ modes (at most one; without one the TUI starts):
   imu-tui --list-ports             print the serial ports found
 
 units: acceleration m/s^2, velocity m/s, time s, q in (m/s^2)^2, r and p0 in (m/s)^2.
-exit codes: 0 success, 1 data or runtime error, 2 usage error.
+exit codes: 0 success, 1 data or runtime error, 2 usage error, 128+N stopped by
+  signal N (143 SIGTERM, 129 SIGHUP; --record stops cleanly on them instead, exit 0).
+output files are never written over an input, a device, a folder or a FIFO; they
+  are written to a hidden temporary beside them and renamed when complete.
 """
 
 
@@ -189,6 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PROFILE",
         help="counts -> SI profile: minimu9v2, minimu9v5, minimu9-ahrs, analog, si; "
         "ranges as minimu9v5:accel=8g,gyro=500dps (default: from the line format)",
+    )
+    dev.add_argument(
+        "--force",
+        action="store_true",
+        help="--record: overwrite an existing FILE and FILE.meta.json "
+        "(default: refuse them); never one another --record is writing",
     )
     dev.add_argument(
         "--duration",
@@ -483,7 +494,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         _check_usage(args, mode)
         module_name, func_name = MODES[mode].split(":")
         func = getattr(importlib.import_module(module_name), func_name)
+        if mode in _FILE_MODES:  # SIGTERM/SIGHUP: remove unfinished outputs, exit 128+N
+            outfile.install_signal_cleanup()
         return int(func(args) or 0)
+    except outfile.Stopped as exc:
+        print(f"imu-tui: {exc}", file=sys.stderr)
+        return exc.exit_code
     except UsageError as exc:
         if args.debug:
             raise

@@ -170,7 +170,7 @@ def test_unwritable_output_is_refused_before_opening(tmp_path):
         text=True,
         timeout=60,
     )
-    assert proc.returncode == 1 and "does not exist" in proc.stderr
+    assert proc.returncode == 1 and "cannot write: no directory" in proc.stderr
 
 
 def test_silent_device_says_so(tmp_path):

@@ -13,8 +13,11 @@ Headless capture for bench work over SSH: a ``SerialSource`` feeds a
   ``kill -9`` loses at most the last half second and leaves a file the
   table reader accepts (a cut last line is dropped with a warning).
 - A lost link is not the end: the source reconnects; ``seq`` keeps counting.
-- The file is created at the first data line (the sensor profile then known
-  from the line format), or at once when ``--sensor`` is given.
+- Never overwrites by accident: an existing FILE or FILE.meta.json is refused
+  unless ``--force``; the file is opened only at the first data line (the sensor
+  profile then known), so a start that fails (port missing, device silent) leaves
+  an existing file untouched; while recording it is held under an exclusive
+  ``flock``, so a second ``--record`` of it fails at once ("in use").
 """
 
 from __future__ import annotations
@@ -54,14 +57,21 @@ def _status(path: Path, stats: SourceStats, samples: int, elapsed: float) -> str
     return ", ".join(parts)
 
 
-def _check_writable(path: Path) -> None:
-    parent = path.parent if str(path.parent) else Path(".")
-    if path.is_dir():
-        raise DataError.at(str(path), None, "is a directory; give a file name for --record")
-    if not parent.is_dir():
-        raise DataError.at(str(path), None, f"directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise DataError.at(str(path), None, f"cannot write in {parent} (permission denied)")
+def check_target(path: Path, force: bool) -> None:
+    """Refuse, before the port opens: a target ``outfile.check_target`` refuses (no
+    folder, a directory, a device, a FIFO), one another recording holds, and without
+    ``force`` an existing recording or sidecar."""
+    from imu_tui.io import outfile
+    from imu_tui.io.recording import in_use, sidecar_path
+
+    for p in (path, sidecar_path(path)):
+        outfile.check_target(p)
+    if in_use(path):
+        raise DataError.at(str(path), None, "in use: another recording is writing it")
+    if not force:
+        for p in (path, sidecar_path(path)):
+            if os.path.lexists(p):
+                raise DataError.at(str(p), None, "exists; --force overwrites it")
 
 
 class Recorder:
@@ -71,6 +81,8 @@ class Recorder:
         path: recording CSV to write. src: an unstarted SerialSource.
         duration_s: stop after this long (s since the port opened), None: until stopped.
         quiet: no status on stderr.
+        force: overwrite an existing file; else one that appeared since the start
+            (created by another process) is refused with a DataError.
     """
 
     def __init__(
@@ -79,6 +91,7 @@ class Recorder:
         src: SerialSource,
         duration_s: float | None = None,
         quiet: bool = False,
+        force: bool = False,
     ) -> None:
         from imu_tui.io.recording import RecordingWriter
 
@@ -87,6 +100,7 @@ class Recorder:
         self.src = src
         self.duration_s = duration_s
         self.quiet = quiet
+        self.force = force
         self.writer = None
         self.samples = 0
         self.stopping = False
@@ -103,7 +117,14 @@ class Recorder:
                 "calibration": None,
                 "recorded_by": "imu-tui --record",
             }
-            self.writer = self._writer_cls(self.path, meta, flush_interval_s=FLUSH_S)
+            try:
+                self.writer = self._writer_cls(
+                    self.path, meta, flush_interval_s=FLUSH_S, exclusive=not self.force
+                )
+            except FileExistsError:
+                raise DataError.at(
+                    str(self.path), None, "exists (created since the start); --force overwrites it"
+                ) from None
 
     def _write(self, batch: SampleBatch) -> None:
         for m in batch.messages:
@@ -141,10 +162,9 @@ class Recorder:
     def run(self) -> int:
         """Record until the duration or a stop; returns the number of samples written."""
         self.src.start()  # DataError with advice when the port will not open
-        if self.src.profile is not None:
-            self._ensure_writer(self.src.profile.name)
         t0 = self.src.t0
         next_status = time.monotonic() + (STATUS_TTY_S if self._tty else STATUS_LOG_S)
+        failed = True
         try:
             while not self.stopping:
                 now = time.monotonic()
@@ -159,14 +179,18 @@ class Recorder:
                     line = _status(self.path, self.src.stats, self.samples, now - t0)
                     self._print(line, status=True)
                     next_status = now + (STATUS_TTY_S if self._tty else STATUS_LOG_S)
+            failed = False
         except KeyboardInterrupt:
-            pass
+            failed = False
         finally:
             elapsed = time.monotonic() - t0
             self.src.stop()
-            self._write(self.src.read_batch(0.0))  # what arrived before the stop
-            if self.writer is not None:
-                self.writer.close()
+            try:
+                if not failed:  # (after a refused file, nothing more to write)
+                    self._write(self.src.read_batch(0.0))  # what arrived before the stop
+            finally:
+                if self.writer is not None:
+                    self.writer.close()
         st = self.src.stats
         if self.samples == 0:
             advice = st.warning or st.last_error or "no lines at all"
@@ -185,12 +209,12 @@ class Recorder:
 def run(args: argparse.Namespace) -> int:
     """The ``--record`` mode: returns 0, or raises DataError (exit 1)."""
     path = Path(args.record)
-    _check_writable(path)
+    check_target(path, args.force)
     try:
         src = SerialSource(args.port, baud=args.baud, sensor=args.sensor)
     except ValueError as exc:
         raise UsageError(f"--sensor/--baud: {exc}") from None
-    rec = Recorder(path, src, duration_s=args.duration, quiet=args.quiet)
+    rec = Recorder(path, src, duration_s=args.duration, quiet=args.quiet, force=args.force)
 
     def _stop(signum, frame):  # noqa: ARG001
         rec.stopping = True

@@ -15,9 +15,9 @@ Crash safety: with ``flush_interval_s`` (default 0.5 s) a background thread
 flushes the buffer to the OS and fsyncs it whenever rows have waited that
 long, so a ``kill -9`` of the writing process loses at most the last
 half second of rows (the last line may be cut; the reader drops it with a
-warning). ``atomic=True`` instead writes to a temporary name and renames the
-file (and writes the sidecar) only at :meth:`close`, so an interrupted run
-leaves nothing that looks complete.
+warning). ``atomic=True`` instead writes to a hidden temporary
+(``imu_tui.io.outfile``) and renames it (and writes the sidecar) only at
+:meth:`close`, so an interrupted run leaves nothing behind.
 
 The sidecar ``FILE.meta.json`` holds ``format_version``, ``tool_version``,
 ``sensor``, ``port``, ``baud``, ``start_utc`` (ISO 8601 UTC), ``calibration``
@@ -28,16 +28,19 @@ The sidecar ``FILE.meta.json`` holds ``format_version``, ``tool_version``,
 from __future__ import annotations
 
 import datetime as _dt
+import fcntl
 import json
 import os
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 from imu_tui import __version__
+from imu_tui.errors import DataError
+from imu_tui.io.outfile import OutputFile, write_atomic
 
 FORMAT_VERSION = 1
 
@@ -81,13 +84,42 @@ def utc_now_iso() -> str:
 
 
 def _write_json_atomic(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(data, f, indent=2, sort_keys=False, allow_nan=False)
-        f.write("\n")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
+def in_use(path: str | os.PathLike) -> bool:
+    """True while another writer holds the recording's lock (see ``RecordingWriter``)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)  # also releases a lock we took
+    return False
+
+
+def _open_locked(path: Path, exclusive: bool) -> IO[str]:
+    """Open ``path`` for writing under an exclusive flock, then empty it.
+
+    Nothing is truncated before the lock is ours, so a second writer (refused with
+    a DataError) never damages the first one's file. ``exclusive``: create only,
+    FileExistsError if the path exists.
+    """
+    flags = os.O_WRONLY | os.O_CREAT | (os.O_EXCL if exclusive else 0)
+    fd = os.open(path, flags, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise DataError.at(str(path), None, "in use: another recording is writing it") from None
+    os.ftruncate(fd, 0)
+    return os.fdopen(fd, "w", encoding="ascii", newline="\n")
 
 
 def _col(a: Any, n: int, width: int, name: str) -> np.ndarray:
@@ -108,7 +140,13 @@ class RecordingWriter:
         truth: also write the six ``TRUTH_COLUMNS``.
         flush_interval_s: flush + fsync rows that have waited this long (s);
             None: only at close.
-        atomic: write to a temporary name, rename (and write the sidecar) at close.
+        atomic: write to a hidden temporary (``imu_tui.io.outfile``), rename it (and
+            write the sidecar) at close.
+        exclusive: (not atomic) create the file, FileExistsError if it exists.
+
+    Not atomic, the file is written in place under an exclusive ``flock`` held
+    until close: a second writer of the same file gets a DataError ("in use")
+    before anything is truncated.
     """
 
     def __init__(
@@ -118,6 +156,7 @@ class RecordingWriter:
         truth: bool = False,
         flush_interval_s: float | None = 0.5,
         atomic: bool = False,
+        exclusive: bool = False,
     ):
         if flush_interval_s is not None and not flush_interval_s > 0:
             raise ValueError(f"flush_interval_s must be > 0 s or None, got {flush_interval_s!r}")
@@ -139,11 +178,13 @@ class RecordingWriter:
         self.meta["columns"] = list(self.columns)
         self.samples = 0
         self._closed = False
-        self._target = self.path
-        self._file_path = (
-            self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}") if atomic else self.path
-        )
-        self._f = open(self._file_path, "w", encoding="ascii", newline="\n")
+        self._out: OutputFile | None = None
+        if atomic:
+            self._out = OutputFile(self.path, encoding="ascii")
+            assert self._out.file is not None
+            self._f: IO[str] = self._out.file
+        else:
+            self._f = _open_locked(self.path, exclusive)
         self._lock = threading.Lock()
         self._dirty_since: float | None = None
         self._f.write(",".join(self.columns) + "\n")
@@ -249,25 +290,24 @@ class RecordingWriter:
         if not self._end():
             return
         with self._lock:
-            self._f.flush()
-            os.fsync(self._f.fileno())
-            self._f.close()
-        if self.atomic:
-            os.replace(self._file_path, self._target)
+            if self._out is not None:
+                self._out.commit()
+            else:
+                self._f.flush()
+                os.fsync(self._f.fileno())
+                self._f.close()
         self.meta["samples"] = self.samples
-        _write_json_atomic(sidecar_path(self._target), self.meta)
+        _write_json_atomic(sidecar_path(self.path), self.meta)
 
     def abort(self) -> None:
         """Stop writing; an atomic writer removes its temporary file."""
         if not self._end():
             return
         with self._lock:
-            self._f.close()
-        if self.atomic:
-            try:
-                os.unlink(self._file_path)
-            except FileNotFoundError:
-                pass
+            if self._out is not None:
+                self._out.abort()
+            else:
+                self._f.close()
 
     def __enter__(self) -> RecordingWriter:
         return self

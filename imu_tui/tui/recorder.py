@@ -8,6 +8,8 @@ file (what was written stays on disk) and comes back as a one-line message.
 
 from __future__ import annotations
 
+import itertools
+import os
 import threading
 import time
 from pathlib import Path
@@ -39,23 +41,30 @@ class Recorder:
         return self._writer is not None
 
     def start(self, meta: dict, name: str | None = None) -> Path:
-        """Open ``folder/imu-YYYYmmdd-HHMMSS.csv`` (+ ``.meta.json``); OSError if it cannot."""
-        from imu_tui.io.recording import RecordingWriter
+        """Open ``folder/imu-YYYYmmdd-HHMMSS.csv`` (+ ``.meta.json``); OSError if it cannot.
+
+        Never over an existing recording or sidecar: the file is created exclusively,
+        and a taken name gets ``-1``, ``-2``... instead.
+        """
+        from imu_tui.io.recording import RecordingWriter, sidecar_path
 
         with self._lock:
             if self._writer is not None:
                 return self.path  # type: ignore[return-value]
             self.folder.mkdir(parents=True, exist_ok=True)
             stem = name or time.strftime("imu-%Y%m%d-%H%M%S", time.gmtime())
-            path = self.folder / f"{stem}.csv"
-            k = 1
-            while path.exists():
-                path = self.folder / f"{stem}-{k}.csv"
-                k += 1
             meta = dict(meta)
             if self.calibration is not None:
                 meta["calibration"] = self.calibration.to_dict()
-            self._writer = RecordingWriter(path, meta)
+            for k in itertools.count():
+                path = self.folder / (f"{stem}.csv" if k == 0 else f"{stem}-{k}.csv")
+                if os.path.lexists(sidecar_path(path)):
+                    continue
+                try:
+                    self._writer = RecordingWriter(path, meta, exclusive=True)
+                except FileExistsError:
+                    continue
+                break
             self.path, self.rows = path, 0
             self._t0: float | None = None
             return path
