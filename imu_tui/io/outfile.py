@@ -94,7 +94,10 @@ def _refuse(user: str, target: Path, inputs: Iterable[StrPath]) -> os.stat_resul
         raise DataError.at(user, None, f"cannot write: {exc.strerror}") from None
     kind = _kind(st.st_mode)
     if kind is not None:
-        raise DataError.at(user, None, f"is {kind}, not a regular file; refusing to write to it")
+        via = "" if os.path.abspath(user) == str(target) else f" (a link to {target})"
+        raise DataError.at(
+            user, None, f"is {kind}{via}, not a regular file; refusing to write to it"
+        )
     for inp in inputs:
         try:
             other = os.stat(inp)

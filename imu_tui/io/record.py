@@ -62,12 +62,12 @@ def check_target(path: Path, force: bool) -> None:
     folder, a directory, a device, a FIFO), one another recording holds, and without
     ``force`` an existing recording or sidecar."""
     from imu_tui.io import outfile
-    from imu_tui.io.recording import in_use, sidecar_path
+    from imu_tui.io.recording import IN_USE, in_use, sidecar_path
 
     for p in (path, sidecar_path(path)):
         outfile.check_target(p)
     if in_use(path):
-        raise DataError.at(str(path), None, "in use: another recording is writing it")
+        raise DataError.at(str(path), None, IN_USE)
     if not force:
         for p in (path, sidecar_path(path)):
             if os.path.lexists(p):
@@ -121,10 +121,15 @@ class Recorder:
                 self.writer = self._writer_cls(
                     self.path, meta, flush_interval_s=FLUSH_S, exclusive=not self.force
                 )
-            except FileExistsError:
-                raise DataError.at(
-                    str(self.path), None, "exists (created since the start); --force overwrites it"
-                ) from None
+            except FileExistsError:  # created by another process since the start
+                from imu_tui.io.recording import IN_USE, in_use
+
+                what = (
+                    IN_USE
+                    if in_use(self.path)
+                    else "exists (created since the start); --force overwrites it"
+                )
+                raise DataError.at(str(self.path), None, what) from None
 
     def _write(self, batch: SampleBatch) -> None:
         for m in batch.messages:

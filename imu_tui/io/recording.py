@@ -87,6 +87,9 @@ def _write_json_atomic(path: Path, data: dict) -> None:
     write_atomic(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
+IN_USE = "in use: another recording is writing it"
+
+
 def in_use(path: str | os.PathLike) -> bool:
     """True while another writer holds the recording's lock (see ``RecordingWriter``)."""
     try:
@@ -117,7 +120,7 @@ def _open_locked(path: Path, exclusive: bool) -> IO[str]:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        raise DataError.at(str(path), None, "in use: another recording is writing it") from None
+        raise DataError.at(str(path), None, IN_USE) from None
     os.ftruncate(fd, 0)
     return os.fdopen(fd, "w", encoding="ascii", newline="\n")
 

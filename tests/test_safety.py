@@ -1,0 +1,384 @@
+"""Nothing lost, nothing overwritten, nothing left behind, no traceback: every mode
+that writes a file, in subprocesses, against devices, FIFOs, symlinks, its own
+inputs, an existing recording, a second writer and SIGTERM/SIGHUP."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import select
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import time
+import tty
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CMD = [sys.executable, "-m", "imu_tui"]
+RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
+
+
+def run(*args: object, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([*CMD, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+def snapshot(folder: Path) -> dict[str, tuple[str, str]]:
+    """Every entry of ``folder`` (hidden ones too): kind and content hash or link target."""
+    out = {}
+    for name in sorted(os.listdir(folder)):
+        p = folder / name
+        st = os.lstat(p)
+        if stat.S_ISLNK(st.st_mode):
+            out[name] = ("link", os.readlink(p))
+        elif stat.S_ISREG(st.st_mode):
+            out[name] = ("file", hashlib.sha256(p.read_bytes()).hexdigest())
+        else:
+            out[name] = ("other", oct(stat.S_IFMT(st.st_mode)))
+    return out
+
+
+def one_error_line(proc: subprocess.CompletedProcess, code: int = 1) -> str:
+    assert proc.returncode == code, (proc.returncode, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    return lines[0]
+
+
+def copy_input(tmp_path: Path, name: str) -> Path:
+    dest = tmp_path / name
+    shutil.copyfile(RECORDINGS / name, dest)
+    return dest
+
+
+# each writing mode with its inputs copied into the test folder: (argv before --out)
+def mode_argv(tmp_path: Path, mode: str) -> list[object]:
+    if mode == "batch":
+        return ["--batch", copy_input(tmp_path, "bench.csv"), "-q"]
+    if mode == "allan":
+        return ["--allan", copy_input(tmp_path, "static.csv"), "-q"]
+    if mode == "calibrate":
+        return ["--calibrate", copy_input(tmp_path, "six-position.csv"), "-q"]
+    return ["--simulate", "static", "--duration", "20", "-q"]
+
+
+MODES = ["batch", "allan", "calibrate", "simulate"]
+
+
+# -- defect 1: a device, a FIFO, a folder, a symlink as --out ------------------------
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("target", ["link-to-dev-null", "fifo", "directory"])
+def test_out_is_never_a_device_a_fifo_or_a_folder(tmp_path, mode, target):
+    """`--out /dev/null` (as root) replaced the device with a regular file; here a
+    symlink to /dev/null stands for it, so a wrong answer cannot hurt the machine."""
+    argv = mode_argv(tmp_path, mode)
+    out = tmp_path / "out"
+    if target == "link-to-dev-null":
+        out.symlink_to("/dev/null")
+    elif target == "fifo":
+        os.mkfifo(out)
+    else:
+        out.mkdir()
+    before = snapshot(tmp_path)
+    line = one_error_line(run(*argv, "--out", out))
+    what = {"link-to-dev-null": "character device", "fifo": "FIFO", "directory": "directory"}
+    assert line.startswith(f"imu-tui: {out}: is a") and what[target] in line, line
+    assert snapshot(tmp_path) == before  # nothing replaced, nothing left behind
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_out_writes_through_a_symlink_to_a_regular_file(tmp_path):
+    """A symlink given as --out was replaced by the new file; now its target gets it."""
+    argv = mode_argv(tmp_path, "allan")
+    real = tmp_path / "real.json"
+    real.write_text("earlier\n")
+    os.chmod(real, 0o640)
+    link = tmp_path / "link.json"
+    link.symlink_to(real.name)
+    proc = run(*argv, "--out", link)
+    assert proc.returncode == 0, proc.stderr
+    assert os.readlink(link) == real.name  # still the link
+    assert json.loads(real.read_text())["samples"] > 0  # the target holds the result
+    assert stat.S_IMODE(real.stat().st_mode) == 0o640  # and keeps its permissions
+    assert sorted(os.listdir(tmp_path)) == ["link.json", "real.json", "static.csv"]
+
+
+def test_a_new_out_file_gets_the_usual_permissions(tmp_path):
+    """The hidden temporary is created 0600; the finished file must not stay so."""
+    argv = mode_argv(tmp_path, "batch")
+    out = tmp_path / "est.csv"
+    proc = subprocess.run(
+        ["sh", "-c", 'umask 022 && exec "$@"', "sh", *CMD, *map(str, argv), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644
+
+
+# -- defect 2: --out of an input -------------------------------------------------------
+@pytest.mark.parametrize("mode", ["batch", "allan", "calibrate"])
+@pytest.mark.parametrize("how", ["same-name", "hard-link", "symlink"])
+def test_out_that_is_an_input_is_refused(tmp_path, mode, how):
+    argv = mode_argv(tmp_path, mode)
+    src = Path(argv[1])
+    out = {"same-name": src, "hard-link": tmp_path / "other.csv", "symlink": tmp_path / "l.csv"}[
+        how
+    ]
+    if how == "hard-link":
+        os.link(src, out)
+    elif how == "symlink":
+        out.symlink_to(src.name)
+    before = snapshot(tmp_path)
+    line = one_error_line(run(*argv, "--out", out))
+    assert line.startswith(f"imu-tui: {out}: is an input of this run"), line
+    assert snapshot(tmp_path) == before
+
+
+def test_batch_out_of_its_calibration_file_is_refused(tmp_path):
+    rec = copy_input(tmp_path, "six-position.csv")
+    cal = tmp_path / "cal.json"
+    assert run("--calibrate", rec, "--out", cal, "-q").returncode == 0
+    before = snapshot(tmp_path)
+    line = one_error_line(run("--batch", rec, "--calibration", cal, "--out", cal, "-q"))
+    assert f"{cal}: is an input of this run" in line
+    assert snapshot(tmp_path) == before
+
+
+def test_out_in_a_missing_folder_names_the_users_path(tmp_path):
+    argv = mode_argv(tmp_path, "batch")
+    out = tmp_path / "no" / "est.csv"
+    before = snapshot(tmp_path)
+    line = one_error_line(run(*argv, "--out", out))
+    assert line == f"imu-tui: {out}: cannot write: no directory {out.parent}"
+    assert snapshot(tmp_path) == before
+
+
+# -- defect 6: SIGTERM / SIGHUP while writing --------------------------------------------
+@pytest.fixture(scope="module")
+def long_recording(tmp_path_factory) -> Path:
+    """1.2M rows (about 4 s of --batch --out here): long enough to be stopped mid-way."""
+    path = tmp_path_factory.mktemp("long") / "long.csv"
+    n = 1_200_000
+    rng = np.random.default_rng(11)
+    a = rng.normal(0, 0.1, (n, 3)) + [0, 0, 9.8]
+    rows = np.column_stack([np.arange(n) / 100.0, a])
+    header = "t_s,ax_mps2,ay_mps2,az_mps2"
+    np.savetxt(path, rows, fmt="%.2f", delimiter=",", header=header, comments="")
+    return path
+
+
+def wait_for_temporary(folder: Path, proc: subprocess.Popen, timeout: float = 60) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        hidden = [n for n in os.listdir(folder) if n.startswith(".") and n.endswith(".tmp")]
+        if hidden:
+            return hidden[0]
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.005)
+    raise AssertionError("no temporary appeared")
+
+
+@pytest.mark.parametrize("mode", ["batch", "simulate"])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_a_signal_while_writing_leaves_no_partial_file(tmp_path, long_recording, mode, sig):
+    """Each SIGTERM/SIGHUP left a hidden partial file (227 MB) behind."""
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    out = out_dir / "result.csv"
+    if mode == "batch":
+        argv = ["--batch", long_recording, "--out", out, "-q"]
+    else:  # a day at 1 kHz: never done before the signal
+        argv = ["--simulate", "bench", "--duration", "86400", "--rate", "1000", "--out", out]
+    proc = subprocess.Popen([*CMD, *map(str, argv)], stderr=subprocess.PIPE, text=True)
+    try:
+        tmp = wait_for_temporary(out_dir, proc)
+        assert tmp.startswith(".result.csv.")
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + sig, err
+    name = signal.Signals(sig).name
+    assert err.splitlines() == [f"imu-tui: stopped by {name}; not written: {out}"], err
+    assert os.listdir(out_dir) == []
+
+
+def test_an_existing_out_survives_a_signal(tmp_path, long_recording):
+    out = tmp_path / "est.csv"
+    out.write_text("an earlier result\n")
+    proc = subprocess.Popen(
+        [*CMD, "--batch", str(long_recording), "--out", str(out), "-q"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        wait_for_temporary(tmp_path, proc)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143 and len(err.splitlines()) == 1, err
+    assert out.read_text() == "an earlier result\n"
+    assert os.listdir(tmp_path) == ["est.csv"]
+
+
+@pytest.mark.parametrize("mode", ["allan", "calibrate"])
+def test_allan_and_calibrate_leave_no_temporary(tmp_path, mode):
+    """They wrote a fixed, visible OUT.tmp: left on failure, shared between runs."""
+    argv = mode_argv(tmp_path, mode)
+    out = tmp_path / "result.json"
+    proc = run(*argv, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(os.listdir(tmp_path)) == sorted([Path(argv[1]).name, "result.json"])
+    json.loads(out.read_text())
+
+
+# -- defects 3 and 4: --record --------------------------------------------------------
+def start_emulator(*extra: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen(
+        [*CMD, "--emulate", "--listen", "127.0.0.1:0", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    ready, _, _ = select.select([proc.stdout], [], [], 30)
+    if not ready:
+        proc.kill()
+        raise AssertionError("emulator printed no URL within 30 s")
+    return proc, proc.stdout.readline().strip()
+
+
+def stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    return err or ""
+
+
+def rows_in(path: Path, n: int, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_bytes().count(b"\n") > n:
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"{path} did not reach {n} rows")
+
+
+def earlier_recording(tmp_path: Path) -> Path:
+    rec = tmp_path / "run.csv"
+    rec.write_text("t_s,ax_mps2,ay_mps2,az_mps2\n0,0,0,9.8\n0.01,0,0,9.8\n")
+    (tmp_path / "run.csv.meta.json").write_text('{"format_version": 1}\n')
+    return rec
+
+
+@pytest.mark.parametrize("which", ["recording", "sidecar"])
+def test_record_refuses_an_existing_recording_without_force(tmp_path, which):
+    rec = earlier_recording(tmp_path)
+    if which == "sidecar":
+        rec.unlink()
+    before = snapshot(tmp_path)
+    line = one_error_line(run("--record", rec, "--port", "loop://", "--duration", "1"))
+    shown = rec if which == "recording" else rec.with_name("run.csv.meta.json")
+    assert line == f"imu-tui: {shown}: exists; --force overwrites it"
+    assert snapshot(tmp_path) == before
+
+
+def test_a_failed_start_leaves_an_existing_recording_untouched(tmp_path):
+    """With --force and a silent port, the recording was cut to a header."""
+    rec = earlier_recording(tmp_path)
+    before = snapshot(tmp_path)
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        proc = run("--record", rec, "--port", os.ttyname(slave), "--duration", "0.5", "--force")
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert "no data lines in" in one_error_line(proc)
+    assert snapshot(tmp_path) == before
+
+
+def test_force_overwrites_an_existing_recording(tmp_path):
+    rec = earlier_recording(tmp_path)
+    emu, url = start_emulator("--rate", "200")
+    try:
+        proc = run("--record", rec, "--port", url, "--duration", "1", "--force", "-q")
+    finally:
+        stop(emu)
+    assert proc.returncode == 0, proc.stderr
+    rows = rec.read_text().splitlines()
+    assert rows[0].startswith("t_s,seq,") and len(rows) > 50
+    assert json.loads(rec.with_name("run.csv.meta.json").read_text())["samples"] == len(rows) - 1
+    assert sorted(os.listdir(tmp_path)) == ["run.csv", "run.csv.meta.json"]
+
+
+@pytest.mark.parametrize("force", [False, True], ids=["plain", "force"])
+def test_a_second_record_of_one_file_fails_at_once(tmp_path, force):
+    """Two --record on one file both exited 0, leaving NUL holes and a wrong count."""
+    out = tmp_path / "cap.csv"
+    emu, url = start_emulator("--rate", "500")
+    emu2, url2 = start_emulator("--rate", "500")
+    first = subprocess.Popen([*CMD, "--record", str(out), "--port", url, "-q"])
+    try:
+        rows_in(out, 100)
+        extra = ["--force"] if force else []
+        second = run("--record", out, "--port", url2, "--duration", "5", *extra, timeout=20)
+        line = one_error_line(second)
+        assert line == f"imu-tui: {out}: in use: another recording is writing it"
+        rows_in(out, 200)  # the first goes on
+        first.send_signal(signal.SIGTERM)
+        assert first.wait(timeout=30) == 0
+    finally:
+        if first.poll() is None:
+            first.kill()
+        stop(emu)
+        stop(emu2)
+    data = out.read_bytes()
+    assert b"\0" not in data
+    rows = data.count(b"\n") - 1
+    assert json.loads(out.with_name("cap.csv.meta.json").read_text())["samples"] == rows
+    summary = run("--batch", out, "--json", "-q")
+    assert summary.returncode == 0, summary.stderr
+    assert json.loads(summary.stdout)["samples"] == rows
+    assert sorted(os.listdir(tmp_path)) == ["cap.csv", "cap.csv.meta.json"]
+
+
+def test_two_records_started_together_leave_one_valid_file(tmp_path):
+    """Neither file exists at the start: the first to receive data takes the file,
+    the other is refused then (exit 1, one line), and never writes into it."""
+    out = tmp_path / "cap.csv"
+    emus = [start_emulator("--rate", "500") for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [*CMD, "--record", str(out), "--port", url, "--duration", "2", "-q"],
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _, url in emus
+    ]
+    try:
+        results = [(p.wait(timeout=60), p.communicate()[1]) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+        for emu, _ in emus:
+            stop(emu)
+    codes = sorted(code for code, _ in results)
+    assert codes == [0, 1], results
+    err = next(e for code, e in results if code == 1).strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"imu-tui: {out}: "), err
+    assert "in use" in err[0] or "exists" in err[0], err
+    rows = out.read_bytes().count(b"\n") - 1
+    assert json.loads(out.with_name("cap.csv.meta.json").read_text())["samples"] == rows > 0
+    assert run("--batch", out, "-q").returncode == 0
