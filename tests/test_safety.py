@@ -7,7 +7,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import select
 import shutil
 import signal
 import stat
@@ -19,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_record import finish, rows_in, start_emulator  # (tests/ is on sys.path)
 
 CMD = [sys.executable, "-m", "imu_tui"]
 RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
@@ -244,36 +244,6 @@ def test_allan_and_calibrate_leave_no_temporary(tmp_path, mode):
 
 
 # -- defects 3 and 4: --record --------------------------------------------------------
-def start_emulator(*extra: str) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen(
-        [*CMD, "--emulate", "--listen", "127.0.0.1:0", *extra],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    ready, _, _ = select.select([proc.stdout], [], [], 30)
-    if not ready:
-        proc.kill()
-        raise AssertionError("emulator printed no URL within 30 s")
-    return proc, proc.stdout.readline().strip()
-
-
-def stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=30)
-    return err or ""
-
-
-def rows_in(path: Path, n: int, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if path.exists() and path.read_bytes().count(b"\n") > n:
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"{path} did not reach {n} rows")
-
-
 def earlier_recording(tmp_path: Path) -> Path:
     rec = tmp_path / "run.csv"
     rec.write_text("t_s,ax_mps2,ay_mps2,az_mps2\n0,0,0,9.8\n0.01,0,0,9.8\n")
@@ -310,11 +280,11 @@ def test_a_failed_start_leaves_an_existing_recording_untouched(tmp_path):
 
 def test_force_overwrites_an_existing_recording(tmp_path):
     rec = earlier_recording(tmp_path)
-    emu, url = start_emulator("--rate", "200")
+    emu, url = start_emulator("--listen", "127.0.0.1:0", "--rate", "200")
     try:
         proc = run("--record", rec, "--port", url, "--duration", "1", "--force", "-q")
     finally:
-        stop(emu)
+        finish(emu)
     assert proc.returncode == 0, proc.stderr
     rows = rec.read_text().splitlines()
     assert rows[0].startswith("t_s,seq,") and len(rows) > 50
@@ -326,8 +296,8 @@ def test_force_overwrites_an_existing_recording(tmp_path):
 def test_a_second_record_of_one_file_fails_at_once(tmp_path, force):
     """Two --record on one file both exited 0, leaving NUL holes and a wrong count."""
     out = tmp_path / "cap.csv"
-    emu, url = start_emulator("--rate", "500")
-    emu2, url2 = start_emulator("--rate", "500")
+    emu, url = start_emulator("--listen", "127.0.0.1:0", "--rate", "500")
+    emu2, url2 = start_emulator("--listen", "127.0.0.1:0", "--rate", "500")
     first = subprocess.Popen([*CMD, "--record", str(out), "--port", url, "-q"])
     try:
         rows_in(out, 100)
@@ -341,8 +311,8 @@ def test_a_second_record_of_one_file_fails_at_once(tmp_path, force):
     finally:
         if first.poll() is None:
             first.kill()
-        stop(emu)
-        stop(emu2)
+        finish(emu)
+        finish(emu2)
     data = out.read_bytes()
     assert b"\0" not in data
     rows = data.count(b"\n") - 1
@@ -357,7 +327,7 @@ def test_two_records_started_together_leave_one_valid_file(tmp_path):
     """Neither file exists at the start: the first to receive data takes the file,
     the other is refused then (exit 1, one line), and never writes into it."""
     out = tmp_path / "cap.csv"
-    emus = [start_emulator("--rate", "500") for _ in range(2)]
+    emus = [start_emulator("--listen", "127.0.0.1:0", "--rate", "500") for _ in range(2)]
     procs = [
         subprocess.Popen(
             [*CMD, "--record", str(out), "--port", url, "--duration", "2", "-q"],
@@ -373,7 +343,7 @@ def test_two_records_started_together_leave_one_valid_file(tmp_path):
             if p.poll() is None:
                 p.kill()
         for emu, _ in emus:
-            stop(emu)
+            finish(emu)
     codes = sorted(code for code, _ in results)
     assert codes == [0, 1], results
     err = next(e for code, e in results if code == 1).strip().splitlines()
