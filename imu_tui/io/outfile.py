@@ -28,6 +28,7 @@ import os
 import signal
 import stat
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -174,9 +175,11 @@ def _on_signal(signum: int, frame: Any) -> None:  # noqa: ARG001
 
 
 def install_signal_cleanup() -> None:
-    """SIGTERM and SIGHUP remove the live temporaries and raise :class:`Stopped`
-    (main thread only, as Python's signal handlers are)."""
+    """SIGTERM and SIGHUP remove the live temporaries and raise :class:`Stopped`.
+    Python's handlers live in the main thread: called from another, it does nothing."""
     global _stopping
+    if threading.current_thread() is not threading.main_thread():
+        return
     _stopping = False
     for sig in _CLEANUP_SIGNALS:
         signal.signal(sig, _on_signal)
@@ -223,11 +226,18 @@ class OutputFile:
             except OSError as exc:
                 raise DataError.at(self.path, None, f"cannot write: {exc.strerror}") from None
             _LIVE[self.tmp] = self.path
-        os.fchmod(fd, mode)
-        if encoding is None:
-            self.file: IO[Any] | None = os.fdopen(fd, "wb")
-        else:
-            self.file = os.fdopen(fd, "w", encoding=encoding, newline="\n")
+        self.file: IO[Any] | None = None
+        try:
+            os.fchmod(fd, mode)
+            if encoding is None:
+                self.file = os.fdopen(fd, "wb")
+            else:
+                self.file = os.fdopen(fd, "w", encoding=encoding, newline="\n")
+        except BaseException:
+            if self.file is None:
+                os.close(fd)
+            self.abort()
+            raise
 
     def write(self, data: str | bytes) -> None:
         """Append ``data``; an OSError (disk full) becomes a DataError naming the path."""

@@ -57,7 +57,7 @@ def _status(path: Path, stats: SourceStats, samples: int, elapsed: float) -> str
     return ", ".join(parts)
 
 
-def check_target(path: Path, force: bool) -> None:
+def check_recording_target(path: Path, force: bool) -> None:
     """Refuse, before the port opens: a target ``outfile.check_target`` refuses (no
     folder, a directory, a device, a FIFO), one another recording holds, and without
     ``force`` an existing recording or sidecar."""
@@ -214,7 +214,7 @@ class Recorder:
 def run(args: argparse.Namespace) -> int:
     """The ``--record`` mode: returns 0, or raises DataError (exit 1)."""
     path = Path(args.record)
-    check_target(path, args.force)
+    check_recording_target(path, args.force)
     try:
         src = SerialSource(args.port, baud=args.baud, sensor=args.sensor)
     except ValueError as exc:
