@@ -107,7 +107,7 @@ def test_out_has_the_contract_columns_and_the_measured_velocity(tmp_path):
     # gravity is on z (not filtered): x and y are the plain trapezoid integral
     v = trapezoid(rec["t"], rec["a"][:, :2])
     np.testing.assert_allclose(data[:, [1, 14]], v, rtol=1e-7, atol=1e-8)
-    assert not list(tmp_path.glob(".*partial*"))
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_gravity_comes_off_the_vertical_axis_when_it_is_filtered(tmp_path):
@@ -275,7 +275,7 @@ def assert_clean_failure(proc, name: str, line: int | None, out: Path, code: int
     if line is not None:
         assert f"{name}:{line}:" in err[0], err[0]
     assert not out.exists()
-    assert not list(out.parent.glob(".*partial*"))
+    assert not list(out.parent.glob(".*.tmp"))
 
 
 @pytest.mark.parametrize("case", sorted(BAD_FILES))
@@ -308,7 +308,7 @@ def test_bad_row_after_the_first_chunks_leaves_no_partial_out(tmp_path):
     assert proc.returncode == 1, proc.stderr
     assert "long.csv:140002:" in proc.stderr
     assert out.read_text() == "an earlier result\n"  # the earlier file is untouched
-    assert not list(tmp_path.glob(".*partial*"))
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 @pytest.mark.parametrize(

@@ -212,6 +212,21 @@ def test_a_signal_while_writing_leaves_no_partial_file(tmp_path, long_recording,
     assert os.listdir(out_dir) == []
 
 
+def test_ctrl_c_while_writing_leaves_no_partial_file(tmp_path):
+    out = tmp_path / "sim.csv"
+    argv = ["--simulate", "bench", "--duration", "86400", "--rate", "1000", "--out", out]
+    proc = subprocess.Popen([*CMD, *map(str, argv)], stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_temporary(tmp_path, proc)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and err.splitlines() == ["imu-tui: interrupted"], err
+    assert os.listdir(tmp_path) == []
+
+
 def test_an_existing_out_survives_a_signal(tmp_path, long_recording):
     out = tmp_path / "est.csv"
     out.write_text("an earlier result\n")
@@ -261,6 +276,16 @@ def test_record_refuses_an_existing_recording_without_force(tmp_path, which):
     shown = rec if which == "recording" else rec.with_name("run.csv.meta.json")
     assert line == f"imu-tui: {shown}: exists; --force overwrites it"
     assert snapshot(tmp_path) == before
+
+
+def test_record_refuses_a_device_even_with_force(tmp_path):
+    out = tmp_path / "cap.csv"
+    out.symlink_to("/dev/null")
+    before = snapshot(tmp_path)
+    line = one_error_line(run("--record", out, "--port", "loop://", "--force"))
+    assert line.startswith(f"imu-tui: {out}: is a character device"), line
+    assert snapshot(tmp_path) == before
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
 
 def test_a_failed_start_leaves_an_existing_recording_untouched(tmp_path):
