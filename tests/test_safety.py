@@ -175,15 +175,27 @@ def long_recording(tmp_path_factory) -> Path:
     return path
 
 
-def wait_for_temporary(folder: Path, proc: subprocess.Popen, timeout: float = 60) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        hidden = [n for n in os.listdir(folder) if n.startswith(".") and n.endswith(".tmp")]
-        if hidden:
-            return hidden[0]
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.005)
-    raise AssertionError("no temporary appeared")
+def signal_while_writing(argv: list[object], folder: Path, sig: int) -> tuple[int, str, str]:
+    """Start ``imu-tui argv``, wait until its hidden temporary is in ``folder``, send
+    ``sig``; returns (exit code, stderr, the temporary's name)."""
+    proc = subprocess.Popen([*CMD, *map(str, argv)], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        hidden: list[str] = []
+        while not hidden:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no temporary appeared"
+            time.sleep(0.005)
+            hidden = [n for n in os.listdir(folder) if n.startswith(".") and n.endswith(".tmp")]
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err, hidden[0]
+
+
+A_DAY_AT_1KHZ = ["--simulate", "bench", "--duration", "86400", "--rate", "1000"]  # never done
 
 
 @pytest.mark.parametrize("mode", ["batch", "simulate"])
@@ -193,56 +205,28 @@ def test_a_signal_while_writing_leaves_no_partial_file(tmp_path, long_recording,
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     out = out_dir / "result.csv"
-    if mode == "batch":
-        argv = ["--batch", long_recording, "--out", out, "-q"]
-    else:  # a day at 1 kHz: never done before the signal
-        argv = ["--simulate", "bench", "--duration", "86400", "--rate", "1000", "--out", out]
-    proc = subprocess.Popen([*CMD, *map(str, argv)], stderr=subprocess.PIPE, text=True)
-    try:
-        tmp = wait_for_temporary(out_dir, proc)
-        assert tmp.startswith(".result.csv.")
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 128 + sig, err
+    argv = ["--batch", long_recording, "-q"] if mode == "batch" else A_DAY_AT_1KHZ
+    code, err, tmp = signal_while_writing([*argv, "--out", out], out_dir, sig)
+    assert tmp.startswith(".result.csv.")
+    assert code == 128 + sig, err
     name = signal.Signals(sig).name
     assert err.splitlines() == [f"imu-tui: stopped by {name}; not written: {out}"], err
     assert os.listdir(out_dir) == []
 
 
 def test_ctrl_c_while_writing_leaves_no_partial_file(tmp_path):
-    out = tmp_path / "sim.csv"
-    argv = ["--simulate", "bench", "--duration", "86400", "--rate", "1000", "--out", out]
-    proc = subprocess.Popen([*CMD, *map(str, argv)], stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for_temporary(tmp_path, proc)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130 and err.splitlines() == ["imu-tui: interrupted"], err
+    argv = [*A_DAY_AT_1KHZ, "--out", tmp_path / "sim.csv"]
+    code, err, _ = signal_while_writing(argv, tmp_path, signal.SIGINT)
+    assert code == 130 and err.splitlines() == ["imu-tui: interrupted"], err
     assert os.listdir(tmp_path) == []
 
 
 def test_an_existing_out_survives_a_signal(tmp_path, long_recording):
     out = tmp_path / "est.csv"
     out.write_text("an earlier result\n")
-    proc = subprocess.Popen(
-        [*CMD, "--batch", str(long_recording), "--out", str(out), "-q"],
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        wait_for_temporary(tmp_path, proc)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 143 and len(err.splitlines()) == 1, err
+    argv = ["--batch", long_recording, "--out", out, "-q"]
+    code, err, _ = signal_while_writing(argv, tmp_path, signal.SIGTERM)
+    assert code == 143 and len(err.splitlines()) == 1, err
     assert out.read_text() == "an earlier result\n"
     assert os.listdir(tmp_path) == ["est.csv"]
 
