@@ -36,25 +36,35 @@ def estimate_columns(
     ``v_<f>_<a>_mps``, ``lambda_<f>_<a>``, ``gain_<f>_<a>``, ``nis_<f>_<a>``
     (``--model zupt`` adds ``bias_<f>_<a>_mps2``). With ``--model joint`` λ and NIS
     are one per filter: ``lambda_<f>``, ``nis_<f>`` follow the per-axis columns.
-    ``--model zupt`` ends with ``still`` (0/1).
+    ``--model zupt`` ends with ``still`` (0/1). ``--model ins`` (nav-frame axes x, y,
+    z; ``v_meas`` is the strapdown integration without updates) adds per axis
+    ``p_<f>_<a>_m``, ``bias_<f>_<a>_mps2``, ``gbias_<f>_<a>_radps``, one λ and NIS per
+    filter as joint, then ``roll_<f>_rad``, ``pitch_<f>_rad``, ``yaw_<f>_rad`` and ``still``.
     """
     cols = [("t_s", "%.12g")]
-    joint = model == "joint"
+    one_lambda = model in ("joint", "ins")  # one λ and NIS per filter, not per axis
     for a in axes:
         cols.append((f"v_meas_{a}_mps", "%.10g"))
         for f in labels:
             cols.append((f"v_{f}_{a}_mps", "%.10g"))
-            if not joint:
+            if model == "ins":
+                cols.append((f"p_{f}_{a}_m", "%.10g"))
+            if not one_lambda:
                 cols.append((f"lambda_{f}_{a}", "%.10g"))
             cols.append((f"gain_{f}_{a}", "%.10g"))
-            if not joint:
+            if not one_lambda:
                 cols.append((f"nis_{f}_{a}", "%.10g"))
-            if model == "zupt":
+            if model in ("zupt", "ins"):
                 cols.append((f"bias_{f}_{a}_mps2", "%.10g"))
-    if joint:
+            if model == "ins":
+                cols.append((f"gbias_{f}_{a}_radps", "%.10g"))
+    if one_lambda:
         for f in labels:
             cols += [(f"lambda_{f}", "%.10g"), (f"nis_{f}", "%.10g")]
-    if model == "zupt":
+    if model == "ins":
+        for f in labels:
+            cols += [(f"{angle}_{f}_rad", "%.10g") for angle in ("roll", "pitch", "yaw")]
+    if model in ("zupt", "ins"):
         cols.append(("still", "%d"))
     return cols
 
@@ -64,23 +74,30 @@ def estimate_table(
 ) -> np.ndarray:
     """(n, columns) float array in the order of ``estimate_columns``."""
     cols: list[np.ndarray] = [est.t_s]
-    joint = model == "joint"
+    one_lambda = model in ("joint", "ins")
     for i, _ in enumerate(axes):
         cols.append(est.v_meas[:, i])
         for f in labels:
             out = est.filters[f]
             cols.append(out.x[:, i])
-            if not joint:
+            if model == "ins":
+                cols.append(out.p[:, i])
+            if not one_lambda:
                 cols.append(out.lam[:, i])
             cols.append(out.gain[:, i])
-            if not joint:
+            if not one_lambda:
                 cols.append(out.nis[:, i])
-            if model == "zupt":
+            if model in ("zupt", "ins"):
                 cols.append(out.bias[:, i])
-    if joint:
+            if model == "ins":
+                cols.append(out.gyro_bias[:, i])
+    if one_lambda:
         for f in labels:
             cols += [est.filters[f].lam[:, 0], est.filters[f].nis[:, 0]]
-    if model == "zupt":
+    if model == "ins":
+        for f in labels:
+            cols += [est.filters[f].rpy[:, j] for j in range(3)]
+    if model in ("zupt", "ins"):
         assert est.still is not None
         cols.append(est.still.astype(float))
     return np.column_stack(cols)
@@ -254,7 +271,7 @@ def run(args: argparse.Namespace) -> int:
             progress.close()
 
     warnings = _warnings(args, reader, pipe, metrics, config)
-    detector = getattr(pipe, "detector", None)  # zupt: the still fraction in "model"
+    detector = getattr(pipe, "detector", None) or getattr(pipe, "navigator", None)
     summary = _finite(build_summary(path, metrics, config.model, warnings, detector))
     if args.json:
         print(json.dumps(summary, indent=2))
@@ -286,6 +303,15 @@ def _smoother(args: argparse.Namespace, config: PipelineConfig) -> Any:
 
 
 def _notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:
+    nav = getattr(pipe, "navigator", None)
+    if nav is not None:
+        k0 = nav.bank.aligned_at
+        return [
+            *config.notes,
+            f"ins: nav frame level, z up, x the board's initial heading; aligned on the "
+            f"rest ending at sample {k0}; stance {config.stance}: {nav.stances} still "
+            f"periods, {100 * nav.still_fraction:.1f} % of the samples",
+        ]
     notes = _zupt_notes(pipe, config)
     if pipe.vertical is None:
         return ["gravity: not removed (no axis read ±g over the first second)", *notes]
@@ -318,7 +344,7 @@ def _warnings(
 ) -> list[str]:
     out = [str(w) for w in getattr(reader, "warnings", [])]
     out += pipe.warnings
-    skipped = int(getattr(pipe.bank, "skipped", 0) or 0)
+    skipped = int(getattr(pipe.bank, "skipped", 0) or 0) if pipe.bank is not None else 0
     if skipped:
         out.append(f"{skipped} samples with NaN skipped by the filters (state held)")
     meta = getattr(reader, "meta", {}) or {}

@@ -32,6 +32,25 @@ ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
     ("zupt_gyro", "--zupt-gyro"),
     ("zupt_hold", "--zupt-hold"),
 )
+#: the strapdown model's own options, and the stance detector's (zupt and ins)
+INS_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("ins_noise", "--ins-noise"),
+    ("zaru_after", "--zaru-after"),
+    ("align", "--align"),
+)
+STANCE_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("stance", "--stance"),
+    ("shoe_gamma", "--shoe-gamma"),
+    ("shoe_window", "--shoe-window"),
+)
+#: the models that read each model-specific option
+_OPTION_MODELS: dict[str, tuple[str, ...]] = {
+    **{dest: ("zupt", "ins") for dest, _ in ZUPT_OPTIONS},
+    "qa": ("zupt",),
+    "qb": ("zupt",),
+    **{dest: ("ins",) for dest, _ in INS_OPTIONS},
+    **{dest: ("zupt", "ins") for dest, _ in STANCE_OPTIONS},
+}
 
 # What each mode reads, by argparse dest (beyond --quiet/--debug and the mode flag).
 # An option given to a mode that does not read it is a usage error, never silently
@@ -54,7 +73,7 @@ _ESTIMATION = frozenset(
         "gravity",
         "sensor",
     }
-    | {dest for dest, _ in ZUPT_OPTIONS}
+    | {dest for dest, _ in ZUPT_OPTIONS + INS_OPTIONS + STANCE_OPTIONS}
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
@@ -238,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument(
         "--model",
         default="velocity",
-        choices=["velocity", "joint", "zupt"],
+        choices=["velocity", "joint", "zupt", "ins"],
         help="state-space model (default velocity: x=[v] per axis, the thesis's model; "
         "joint: the axes together with one lambda; zupt: [v, bias] with zero-velocity "
         "updates while still, sensor frame, holds while the board translates without turning)",
@@ -376,6 +395,53 @@ def build_parser() -> argparse.ArgumentParser:
         "(velocity between stops corrected from both ends; keeps the pass in memory)",
     )
 
+    ins = p.add_argument_group(
+        "strapdown navigation (--model ins)",
+        "attitude from the gyro, specific force rotated to a level frame (z up, x the "
+        "board's initial heading), gravity removed there; velocity and position in that "
+        "frame, a 15-state error filter with zero-velocity updates (variance --r, "
+        "(m/s)^2) at the stances the detector marks. Needs gyro columns. Starts on the "
+        "first rest of --align s (roll, pitch and gyro bias from it; yaw 0).",
+    )
+    ins.add_argument(
+        "--ins-noise",
+        metavar="na=N,ng=N,ka=K,kg=K",
+        help="noise densities: na accelerometer white (m/s^2/sqrt(Hz), default 0.05: "
+        "covers vibration and impacts), ng gyro white (rad/s/sqrt(Hz), default 1e-3), "
+        "ka accelerometer bias walk (m/s^3/sqrt(Hz), default 1e-3), kg gyro bias walk "
+        "(rad/s^2/sqrt(Hz), default 1e-5); --noise-from ALLAN.json sets na and ka",
+    )
+    ins.add_argument(
+        "--zaru-after",
+        type=float,
+        metavar="S",
+        help="zero angular-rate updates once a rest has lasted S s (default 1.0; inf: off)",
+    )
+    ins.add_argument(
+        "--align",
+        type=float,
+        metavar="S",
+        help="the rest the initial alignment needs, s (default 0.5)",
+    )
+    ins.add_argument(
+        "--stance",
+        choices=["shoe", "still"],
+        help="stance detector: shoe (SHOE, Skog et al. 2010: feet, 0.1-0.3 s stances; the "
+        "default for ins) or still (the bench detector, --zupt-*; the default for zupt)",
+    )
+    ins.add_argument(
+        "--shoe-gamma",
+        type=float,
+        metavar="G",
+        help="SHOE threshold on its statistic (default 3e4; lower: stricter)",
+    )
+    ins.add_argument(
+        "--shoe-window",
+        type=float,
+        metavar="S",
+        help="SHOE window, s (default 0.05, at least 3 samples)",
+    )
+
     cal = p.add_argument_group("calibration (--calibrate, --allan)")
     cal.add_argument(
         "--fit",
@@ -502,14 +568,20 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
     if args.smooth and mode != "batch":
         raise UsageError("--smooth works with --batch only (it needs the whole recording)")
     _check_options_fit_mode(args, mode)
-    if mode == "batch" and args.model != "zupt":
-        # (the TUI keeps them: its filter panel can switch to zupt later)
+    if mode == "batch":
+        # (the TUI keeps them: its filter panel can switch models later)
         defaults = build_parser()
-        for dest, flag in ZUPT_OPTIONS:
-            if getattr(args, dest) != defaults.get_default(dest):
-                raise UsageError(f"{flag} needs --model zupt (the model is {args.model})")
-    if mode == "batch" and args.model == "zupt" and args.q != build_parser().get_default("q"):
-        raise UsageError("--q is not used by --model zupt (its process noise is --qa, --qb)")
+        flags = dict(ZUPT_OPTIONS + INS_OPTIONS + STANCE_OPTIONS)
+        for dest, models in _OPTION_MODELS.items():
+            if args.model not in models and getattr(args, dest) != defaults.get_default(dest):
+                need = " or ".join(f"--model {m}" for m in models)
+                raise UsageError(f"{flags[dest]} needs {need} (the model is {args.model})")
+    if mode == "batch" and args.model in ("zupt", "ins"):
+        if args.q != build_parser().get_default("q"):
+            noise = "--qa, --qb" if args.model == "zupt" else "--ins-noise"
+            raise UsageError(f"--q is not used by --model {args.model} (its noise is {noise})")
+    if args.smooth and args.model != "zupt":
+        raise UsageError("--smooth needs --model zupt")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

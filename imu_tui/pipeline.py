@@ -93,6 +93,9 @@ class PipelineConfig:
         gravity_window_s: seconds at the start used to find the vertical axis.
         stillness: ``StillnessConfig`` of the zero-velocity detector (``zupt`` only).
         notes: lines for the summary about how the run was set up (``zupt``: noise source).
+        nav: ``navigation.NavConfig`` of the strapdown model (``ins`` only), else None.
+        stance: ``"still"`` (the bench stillness detector) or ``"shoe"`` for ``zupt``.
+        shoe: ``ShoeConfig`` when SHOE detects the stops of ``zupt``.
     """
 
     axes: tuple[str, ...]
@@ -103,6 +106,9 @@ class PipelineConfig:
     gravity_window_s: float = GRAVITY_WINDOW_S
     stillness: Any = None
     notes: tuple[str, ...] = ()
+    nav: Any = None
+    stance: str = "still"
+    shoe: Any = None
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -120,8 +126,14 @@ class PipelineConfig:
         an unusable calibration file raises DataError naming the file."""
         from imu_tui.estimation import FilterConfig, ModelError, ModelSpec
 
-        axes = parse_axes(args.axes)
         filters = _parse_filters(args, FilterConfig)
+        gravity = _positive("--gravity", args.gravity)
+        calibration = None
+        if getattr(args, "calibration", None):
+            calibration = load_calibration(args.calibration)
+        if args.model == "ins":
+            return cls._ins(args, filters, gravity, calibration)
+        axes = parse_axes(args.axes)
         try:
             error = ModelError.parse(args.model_error) if args.model_error else ModelError()
         except ValueError as exc:
@@ -129,19 +141,18 @@ class PipelineConfig:
         q = _variances("--q", args.q)
         r = _variances("--r", args.r)
         p0 = _variances("--p0", args.p0)
-        gravity = _positive("--gravity", args.gravity)
         qa, qb, stillness, notes = None, None, None, ()
+        stance, shoe = "still", None
         if args.model == "zupt":
             qa, qb, stillness, notes = _zupt_options(args, axes, gravity)
+            stance = getattr(args, "stance", None) or "still"
+            shoe = _shoe_options(args, gravity) if stance == "shoe" else None
         try:
             model = ModelSpec(
                 name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb
             )
         except ValueError as exc:
             raise UsageError(f"--model {args.model}: {exc}") from None
-        calibration = None
-        if getattr(args, "calibration", None):
-            calibration = load_calibration(args.calibration)
         return cls(
             axes=axes,
             model=model,
@@ -150,6 +161,45 @@ class PipelineConfig:
             gravity_mps2=gravity,
             stillness=stillness,
             notes=notes,
+            stance=stance,
+            shoe=shoe,
+        )
+
+    @classmethod
+    def _ins(
+        cls, args: argparse.Namespace, filters: tuple[Any, ...], gravity: float, calibration: Any
+    ) -> PipelineConfig:
+        """``--model ins``: the nav-frame axes x, y, z, the strapdown filter's settings."""
+        from imu_tui.estimation import ModelSpec
+        from imu_tui.navigation import NavConfig
+
+        if parse_axes(args.axes) not in (("x", "y"), ("x", "y", "z")):
+            raise UsageError("--axes: --model ins estimates the nav-frame x, y and z together")
+        if args.model_error:
+            raise UsageError("--model-error applies to the velocity, joint and zupt models")
+        r = _variances("--r", args.r)
+        if isinstance(r, tuple):
+            raise UsageError("--r: --model ins takes one zero-velocity variance")
+        ins, notes = _ins_options(args, gravity, r)
+        stance = getattr(args, "stance", None) or "shoe"
+        stillness = None
+        if stance == "still":
+            _, _, stillness, _ = _zupt_options(args, AXES, gravity)
+        nav = NavConfig(
+            ins=ins,
+            stance=stance,
+            shoe=_shoe_options(args, gravity) if stance == "shoe" else None,
+            stillness=stillness,
+        )
+        return cls(
+            axes=AXES,
+            model=ModelSpec(name="ins", n_axes=3, r=r),
+            filters=filters,
+            calibration=calibration,
+            gravity_mps2=gravity,
+            notes=notes,
+            nav=nav,
+            stance=stance,
         )
 
 
@@ -250,6 +300,48 @@ class _Held:
         return t, a, vt, g
 
 
+class _ShoeStillness:
+    """SHOE (``estimation.shoe``) as the zupt model's stop detector: the interface of
+    ``StillnessDetector`` (``process(t, a, gyro)``, ``reset``, ``warnings``)."""
+
+    def __init__(self, config: Any) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        self._det: Any = None
+        self._still = 0
+        self._n = 0
+        self.periods = 0  # still periods seen
+        self._was_still = False
+
+    def process(self, t: np.ndarray, a: np.ndarray, gyro: np.ndarray | None) -> np.ndarray:
+        from imu_tui.estimation.shoe import ShoeDetector
+
+        if self._det is None:
+            rate = 1.0 / float(np.median(np.diff(t))) if t.shape[0] > 1 else 100.0
+            self._det = ShoeDetector(rate, self.config)
+        w = None if gyro is None or np.isnan(gyro).all() else np.nan_to_num(gyro)
+        still, _ = self._det.process(a, w)
+        starts = np.diff(np.concatenate([[self._was_still], still]).astype(np.int8)) == 1
+        self.periods += int(np.count_nonzero(starts))
+        if still.shape[0]:
+            self._was_still = bool(still[-1])
+        self._still += int(np.count_nonzero(still))
+        self._n += still.shape[0]
+        return still
+
+    @property
+    def fraction(self) -> float:
+        """Fraction of the samples so far marked still."""
+        return self._still / self._n if self._n else 0.0
+
+    def warnings(self) -> list[str]:
+        if self._n and self._still == 0:
+            return ["no stance found (--stance shoe): zero-velocity updates never apply"]
+        return []
+
+
 def find_vertical_axis(
     accel_mps2: np.ndarray, gravity_mps2: float, tolerance: float = GRAVITY_TOLERANCE
 ) -> tuple[int, float] | None:
@@ -339,12 +431,21 @@ class Pipeline:
         from imu_tui.estimation import FilterBank
 
         self.config = config
-        self.bank = FilterBank(config.model, config.filters)
-        self.bank.record = record
+        self.bank: Any = None  # the linear models' filters (every model but ins)
+        if config.nav is None:
+            self.bank = FilterBank(config.model, config.filters)
+            self.bank.record = record
         self._cols = np.array([AXES.index(a) for a in config.axes])
         self._warnings: list[str] = []
         self.detector: Any = None  # the stillness detector (zupt only)
-        if config.model.name == "zupt":
+        self.navigator: Any = None  # the strapdown run (ins only)
+        if config.nav is not None:
+            from imu_tui.navigation import Navigator
+
+            self.navigator = Navigator(config.nav, config.filters)
+        elif config.model.name == "zupt" and config.stance == "shoe":
+            self.detector = _ShoeStillness(config.shoe)
+        elif config.model.name == "zupt":
             from imu_tui.estimation.stillness import StillnessDetector
 
             self.detector = StillnessDetector(config.stillness)
@@ -359,7 +460,10 @@ class Pipeline:
     # -- state -----------------------------------------------------------------
     def reset(self) -> None:
         """Forget everything: filters, integrator, vertical axis (TUI "reset")."""
-        self.bank.reset()
+        if self.bank is not None:
+            self.bank.reset()
+        if self.navigator is not None:
+            self.navigator.reset()
         if self.detector is not None:
             self.detector.reset()
         self.integrator = VelocityIntegrator(len(self.config.axes))
@@ -367,6 +471,7 @@ class Pipeline:
         self._decided = False
         self.vertical: tuple[int, float] | None = None  # (axis index, sign) once decided
         self._gravity = np.zeros(3)  # subtracted from every sample, m/s^2
+        self._t_first: float | None = None  # the stream's first time (ins), s
 
     @property
     def vertical_axis(self) -> str | None:
@@ -394,6 +499,8 @@ class Pipeline:
             a = self._calibrate(a)
         v_true = getattr(chunk, "vel_true_mps", None)
         gyro = getattr(chunk, "gyro_radps", None)
+        if self.navigator is not None:
+            return self._navigate(t, a, v_true, gyro)
         if self._decided:
             return self._run(t, a, v_true, gyro)
         self._held.t_s.append(t)
@@ -405,10 +512,45 @@ class Pipeline:
         return self._release()
 
     def flush(self) -> EstimateChunk:
-        """Release what is held back (a stream shorter than the gravity window)."""
+        """Release what is held back (a stream shorter than the gravity window); with
+        ``ins``, add the end-of-stream warnings (a DataError when nothing could be
+        aligned)."""
+        if self.navigator is not None:
+            self._warnings += self.navigator.finish(self._t_first)
+            return self._empty()
         if self._decided or not self._held.t_s:
             return self._empty()
         return self._release()
+
+    def _navigate(
+        self, t: np.ndarray, a: np.ndarray, v_true: np.ndarray | None, gyro: np.ndarray | None
+    ) -> EstimateChunk:
+        """``ins``: the strapdown run over the calibrated specific force and the gyro."""
+        n = t.shape[0]
+        if n == 0:
+            return self._empty()
+        if self._t_first is None:
+            self._t_first = float(t[0])
+        if np.isnan(a).any():
+            missing = ",".join(AXES[i] for i in np.flatnonzero(np.isnan(a).any(axis=0)))
+            raise DataError(f"--model ins needs x, y and z acceleration; missing: {missing}")
+        if gyro is None:
+            raise DataError(
+                "--model ins needs the gyro: the file has no gyro columns "
+                "(gx_radps, gy_radps, gz_radps, or gx_raw... with --sensor)"
+            )
+        w = np.asarray(gyro, dtype=float)
+        dt, still, outputs = self.navigator.process(t, a, w)
+        vt = None if v_true is None else np.asarray(v_true, dtype=float)
+        return EstimateChunk(
+            t_s=t,
+            dt_s=dt,
+            a_mps2=a,
+            v_meas=self.navigator.bank.v_free,
+            filters=outputs,
+            v_true=vt,
+            still=still,
+        )
 
     def _calibrate(self, a: np.ndarray) -> np.ndarray:
         if np.isnan(a).any():
@@ -549,3 +691,77 @@ def _zupt_options(
             raise UsageError(f"{flag} must be a finite number {rule}, got {value}") from None
         values[key] = float(value)
     return qa, qb, StillnessConfig(**values), tuple(notes)
+
+
+def _shoe_options(args: argparse.Namespace, gravity_mps2: float) -> Any:
+    """``ShoeConfig`` from ``--shoe-gamma`` and ``--shoe-window`` (UsageError naming them)."""
+    from imu_tui.estimation.shoe import ShoeConfig
+
+    values: dict[str, float] = {"gravity_mps2": gravity_mps2}
+    for key, flag, attr in (("gamma", "--shoe-gamma", "shoe_gamma"),
+                            ("window_s", "--shoe-window", "shoe_window")):  # fmt: skip
+        value = getattr(args, attr, None)
+        if value is not None:
+            values[key] = _positive(flag, value)
+    return ShoeConfig(**values)
+
+
+def _ins_options(
+    args: argparse.Namespace, gravity_mps2: float, r: float
+) -> tuple[Any, tuple[str, ...]]:
+    """(InsConfig, notes) from ``--ins-noise``, ``--noise-from``, ``--r``, ``--zaru-after``,
+    ``--align``. ``--noise-from ALLAN.json`` sets the accelerometer's N and K (the
+    noisiest axis); ``--ins-noise`` keys given directly win over it."""
+    from imu_tui.estimation.ins import InsConfig
+
+    values: dict[str, float] = {}
+    notes: list[str] = []
+    source = getattr(args, "noise_from", None)
+    if source:
+        from imu_tui.calibration.noisefile import noise_from_allan
+
+        try:
+            qa, qb, extra = noise_from_allan(source, AXES)
+        except ValueError as exc:
+            raise DataError.at(source, None, str(exc)) from None
+        values["accel_noise"] = math.sqrt(qa)
+        values["accel_bias_walk"] = math.sqrt(qb)
+        notes += extra
+    keys = {
+        "na": "accel_noise",
+        "ng": "gyro_noise",
+        "ka": "accel_bias_walk",
+        "kg": "gyro_bias_walk",
+    }
+    text = getattr(args, "ins_noise", None)
+    for part in (text or "").split(","):
+        if not part.strip():
+            continue
+        key, eq, val = part.partition("=")
+        key = key.strip().lower()
+        if not eq or key not in keys:
+            raise UsageError(f"--ins-noise: expected na=,ng=,ka=,kg= (key=value), got {part!r}")
+        try:
+            values[keys[key]] = _positive(f"--ins-noise {key}", float(val))
+        except ValueError:
+            raise UsageError(f"--ins-noise {key}: not a number: {val.strip()!r}") from None
+    for field_name, flag, attr in (("zaru_after_s", "--zaru-after", "zaru_after"),
+                                   ("align_s", "--align", "align")):  # fmt: skip
+        value = getattr(args, attr, None)
+        if value is not None:
+            if field_name == "zaru_after_s" and value == math.inf:
+                values[field_name] = math.inf
+            else:
+                values[field_name] = _positive(flag, value)
+    try:
+        config = InsConfig(zupt_sigma=math.sqrt(r), gravity_mps2=gravity_mps2, **values)
+    except ValueError as exc:
+        raise UsageError(f"--model ins: {exc}") from None
+    n = config.noise
+    notes.append(
+        "ins noise: N_a {:.3g} m/s^2/sqrt(Hz), N_g {:.3g} rad/s/sqrt(Hz), "
+        "K_a {:.3g} m/s^3/sqrt(Hz), K_g {:.3g} rad/s^2/sqrt(Hz) (largest axis)".format(
+            *(math.sqrt(v.max()) for v in n)
+        )
+    )
+    return config, tuple(notes)

@@ -53,6 +53,50 @@ def _column_max(values: np.ndarray) -> np.ndarray:
     return np.array([np.nanmax(c) if not np.isnan(c).all() else -np.inf for c in values.T])
 
 
+class _NavSums:
+    """Running figures of one strapdown filter: start and end position, path length,
+    and, against truth, the speed (|v| horizontal) and vertical-velocity errors."""
+
+    def __init__(self) -> None:
+        self.start: np.ndarray | None = None
+        self.last: np.ndarray | None = None
+        self.path = 0.0
+        self.sse_speed = self.sse_vz = 0.0
+        self.n_true = 0
+
+    def update(self, p: np.ndarray, v: np.ndarray, v_true: np.ndarray | None) -> None:
+        ok = np.isfinite(p).all(axis=1)
+        if not ok.any():
+            return
+        pk = p[ok]
+        if self.start is None:
+            self.start = pk[0].copy()
+        prev = pk[0] if self.last is None else self.last
+        steps = np.diff(np.vstack([prev[None], pk]), axis=0)
+        self.path += float(np.sum(np.sqrt(np.sum(steps * steps, axis=1))))  # Σ |Δp|
+        self.last = pk[-1].copy()
+        if v_true is not None:
+            vt, vk = v_true[ok], v[ok]
+            good = np.isfinite(vt).all(axis=1)
+            speed = np.hypot(vk[good, 0], vk[good, 1]) - np.hypot(vt[good, 0], vt[good, 1])
+            self.sse_speed += float(np.sum(speed * speed))
+            self.sse_vz += float(np.sum((vk[good, 2] - vt[good, 2]) ** 2))
+            self.n_true += int(np.count_nonzero(good))
+
+    def result(self) -> dict[str, Any]:
+        if self.start is None or self.last is None:
+            return {"end_position_m": None, "path_length_m": None, "loop_closure_m": None}
+        out: dict[str, Any] = {
+            "end_position_m": [float(v) for v in self.last - self.start],
+            "path_length_m": self.path,
+            "loop_closure_m": float(np.linalg.norm(self.last - self.start)),
+        }
+        if self.n_true:
+            out["speed_rmse_true"] = math.sqrt(self.sse_speed / self.n_true)
+            out["vz_rmse_true"] = math.sqrt(self.sse_vz / self.n_true)
+        return out
+
+
 class Metrics:
     """Accumulates the summary metrics chunk by chunk (see the module doc)."""
 
@@ -64,6 +108,7 @@ class Metrics:
         self.t_last: float | None = None
         self._sums = {f: _Sums(len(axes)) for f in labels}
         self._has_truth = False
+        self._nav: dict[str, _NavSums] = {}  # the strapdown model's per-filter figures
 
     def update(self, est: EstimateChunk) -> None:
         """Add one chunk of estimates."""
@@ -86,6 +131,8 @@ class Metrics:
             lam = np.asarray(out.lam, dtype=float)
             _add(s.lam, s.n_lam, lam)
             s.lam_max = np.fmax(s.lam_max, _column_max(lam))
+            if hasattr(out, "p"):  # strapdown: position, path, heading-free errors
+                self._nav.setdefault(f, _NavSums()).update(out.p, x, est.v_true)
 
     @property
     def duration_s(self) -> float:
@@ -100,6 +147,12 @@ class Metrics:
         if self.samples < 2 or self.t_last == self.t_first:
             return None
         return (self.samples - 1) / (self.t_last - self.t_first)
+
+    def nav_results(self) -> dict[str, dict[str, Any]]:
+        """Strapdown model: ``{filter: {end_position_m: [x, y, z] (from the start),
+        path_length_m, loop_closure_m (|end − start|), speed_rmse_true, vz_rmse_true}}``
+        (the last two with truth columns only)."""
+        return {f: self._nav[f].result() for f in self.labels if f in self._nav}
 
     def results(self) -> dict[str, dict[str, dict[str, float | None]]]:
         """``{axis: {filter: {mse_meas, rmse_true, nis_mean, lambda_mean, lambda_max}}}``."""
@@ -154,14 +207,17 @@ def build_summary(
 ) -> dict[str, Any]:
     """The ``--json`` summary, with exactly the keys of the outside contract.
 
-    ``stillness`` (zupt: the pipeline's ``StillnessDetector``) adds, inside
+    ``stillness`` (zupt and ins: the stop or stance detector) adds, inside
     ``"model"`` only, ``still_fraction`` (fraction of the samples marked still,
-    0..1) and ``still_periods`` (count); the contract's keys stay as they are.
+    0..1) and ``still_periods`` (count); ins adds ``model.ins.<filter>``
+    (``Metrics.nav_results``); the contract's keys stay as they are.
     """
     model_out = model_summary(model)
-    if stillness is not None and model.name == "zupt":
+    if stillness is not None and model.name in ("zupt", "ins"):
         model_out["still_fraction"] = float(stillness.fraction)
         model_out["still_periods"] = int(stillness.periods)
+    if model.name == "ins":
+        model_out["ins"] = metrics.nav_results()
     return {
         "file": file,
         "samples": metrics.samples,
@@ -189,10 +245,34 @@ def _header_lines(summary: dict[str, Any], notes: list[str]) -> list[str]:
         f"rate: {_fmt(rate)} Hz",
         # zupt's process noise is qa, qb (its own note line), not the velocity model's q
         f"model: {m['name']}"
-        + ("" if m["name"] == "zupt" else f"  q={_per_axis(m['q'])} (m/s^2)^2")
+        + ("" if m["name"] in ("zupt", "ins") else f"  q={_per_axis(m['q'])} (m/s^2)^2")
         + f"  r={_per_axis(m['r'])} (m/s)^2  model error: {err}",
     ]
     return lines + notes
+
+
+def _nav_lines(summary: dict[str, Any]) -> list[str]:
+    """Strapdown: end position, loop closure and path length per filter (and the
+    heading-free errors against truth)."""
+    lines = []
+    for f, r in summary["model"].get("ins", {}).items():
+        if r.get("path_length_m") is None:
+            lines.append(f"{f}: no navigation (never aligned)")
+            continue
+        end = ", ".join(f"{v:.3f}" for v in r["end_position_m"])
+        path = r["path_length_m"]
+        share = f" ({100 * r['loop_closure_m'] / path:.2f} % of the path)" if path > 0 else ""
+        line = (
+            f"{f}: end ({end}) m from the start; loop closure {r['loop_closure_m']:.3f} m"
+            f"{share}; path {path:.2f} m"
+        )
+        if "speed_rmse_true" in r:
+            line += (
+                f"; vs truth: speed rmse {r['speed_rmse_true']:.4g} m/s, "
+                f"vz rmse {r['vz_rmse_true']:.4g} m/s"
+            )
+        lines.append(line)
+    return lines
 
 
 def _per_axis(value: float | list[float]) -> str:
@@ -229,6 +309,7 @@ def render_plain(summary: dict[str, Any], notes: list[str] | None = None) -> str
         lines.append("  ".join(cells).rstrip())
         if j == 0:
             lines.append("  ".join("-" * w for w in widths))
+    lines += _nav_lines(summary)
     for w in summary["warnings"]:
         lines.append(f"warning: {w}")
     return "\n".join(lines) + "\n"
@@ -255,6 +336,8 @@ def print_summary(
     for r in _rows(summary):
         table.add_row(*r)
     console.print(table)
+    for line in _nav_lines(summary):
+        console.print(line, highlight=False, markup=False)
     for w in summary["warnings"]:
         console.print(f"warning: {w}", style="yellow", highlight=False, markup=False)
 

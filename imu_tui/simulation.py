@@ -1014,7 +1014,7 @@ def run(args: argparse.Namespace) -> int:
     """``imu-tui --simulate SCENARIO --out FILE [--duration S] [--rate HZ] [--seed N]
     [--sensor P]``: write a recording with truth columns (+ FILE.meta.json)."""
     from imu_tui.io.outfile import check_target  # keeps `import simulation` light
-    from imu_tui.io.recording import RecordingWriter, sidecar_path
+    from imu_tui.io.recording import TRUTH_COLUMNS, RecordingWriter, sidecar_path
 
     scenario = args.simulate
     if scenario not in SCENARIOS:
@@ -1037,11 +1037,15 @@ def run(args: argparse.Namespace) -> int:
         check_target(path)
     meta = sidecar_meta(sim, duration)
     try:
-        with RecordingWriter(out, meta, truth=True, flush_interval_s=None, atomic=True) as w:
+        nav = scenario in NAV_SCENARIOS  # the turning scenarios add rate, position, attitude
+        columns = TRUTH_COLUMNS + (NAV_TRUTH_COLUMNS if nav else ())
+        with RecordingWriter(out, meta, truth=columns, flush_interval_s=None, atomic=True) as w:
             done = 0
             while done < total:
                 c = sim.next(min(CHUNK_ROWS, total - done))
                 truth = np.hstack([c.accel_true_mps2, c.vel_true_mps])
+                if nav:
+                    truth = np.hstack([truth, c.nav_truth()])
                 w.write(c.t_s, c.seq, c.accel_raw, c.gyro_raw, c.accel_mps2, c.gyro_radps, truth)
                 done += len(c)
     except OSError as exc:  # disk full: name the user's file, not the temporary

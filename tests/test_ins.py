@@ -41,7 +41,7 @@ def test_kf_matches_filterpy_step_by_step():
     c, dt, still, bank, out = run("walk", seconds=12.0, config=cfg)
     o = out["kf"]
     k0 = bank.aligned_at
-    nav = np.hstack([o.p, o.v, o.q, o.accel_bias, o.gyro_bias])
+    nav = np.hstack([o.p, o.v, o.q, o.bias, o.gyro_bias])
     f, w, g = c.accel_mps2, c.gyro_radps, cfg.gravity_mps2
     kf = KalmanFilter(dim_x=15, dim_z=3)
     kf.P = cfg.initial_covariance()
@@ -119,14 +119,15 @@ def test_fading_on_a_wrong_model_and_the_two_algorithms_differ():
     """Uncalibrated board (scale errors, misalignment, 25 mg biases): λ > 1 on the
     zero-velocity innovations, and with m = 3 algorithms 1 and 2 give different λ."""
     c, _, still, bank, out = run("turntable", sensor=SensorModel(), filters="kf,afkf1,afkf2")
-    l1, l2 = out["afkf1"].lam, out["afkf2"].lam
+    l1, l2 = out["afkf1"].lam[:, 0], out["afkf2"].lam[:, 0]
     upd = np.isfinite(l1)
     assert np.array_equal(upd, np.isfinite(l2)) and upd.sum() > 1000
     assert np.nanmax(l1) > 2.0 and np.nanmax(l2) > 2.0
     faded = upd & ((l1 > 1.0) | (l2 > 1.0))
     assert faded.sum() > 5
     assert np.mean(np.abs(l1[faded] - l2[faded]) > 1e-9 * l1[faded]) > 0.5
-    assert np.all(np.isnan(out["kf"].lam[~upd]))
+    assert np.all(np.isnan(out["kf"].lam[~upd])) and np.all(np.isnan(out["kf"].gain[~upd]))
+    assert np.all(out["kf"].gain[upd] > 0)
     for o in out.values():  # position and yaw are not faded: everything stays finite
         assert np.all(np.isfinite(o.p[bank.aligned_at :]))
 
@@ -150,7 +151,7 @@ def test_chunking_changes_nothing():
     for s in np.split(np.arange(len(dt)), [3, 40, 41, 700, 1500]):
         pieces.append(parts.process(dt[s], c.accel_mps2[s], c.gyro_radps[s], still[s]))
     for label in ("kf", "afkf2"):
-        for field in ("p", "v", "q", "rpy", "accel_bias", "gyro_bias", "lam", "nis"):
+        for field in ("p", "x", "q", "rpy", "bias", "gyro_bias", "lam", "nis", "gain"):
             got = np.concatenate([getattr(p[label], field) for p in pieces])
             np.testing.assert_array_equal(got, getattr(whole[label], field), err_msg=field)
 

@@ -45,6 +45,7 @@ import numpy as np
 from imu_tui.jit import compiled
 
 from . import recursion, strapdown
+from .modelbase import ModelKind, ModelMatrices
 from .policies import FilterConfig, unique_labels
 from .recursion import (
     C0_LAM,
@@ -72,6 +73,25 @@ from .strapdown import (
     quat_to_euler,
     zaru_measurement,
     zupt_measurement,
+)
+
+
+def _no_matrices(spec: object, dt: float, axis: int) -> ModelMatrices:
+    raise ValueError(
+        "model ins: its matrices depend on the navigation state at every sample; "
+        "it runs in estimation.ins.InsBank, not FilterBank"
+    )
+
+
+INS = ModelKind(
+    name="ins",
+    summary="strapdown navigation (attitude from the gyro, nav-frame v and p) with "
+    "zero-velocity updates at stances",
+    per_axis=False,
+    min_axes=3,
+    state_dim=lambda n_axes: STATE_DIM,
+    meas_dim=lambda n_axes: 3,
+    matrices=_no_matrices,
 )
 
 #: the error states λ inflates: δv (3) and δθ about the level axes x, y
@@ -200,6 +220,7 @@ def ins_loop(
     nav_out: np.ndarray,
     lam_out: np.ndarray,
     nis_out: np.ndarray,
+    gain_out: np.ndarray,
 ) -> None:
     """One strapdown filter over N samples (the module doc's steps 1–5).
 
@@ -210,8 +231,8 @@ def ins_loop(
     (15,) 0/1: the states λ inflates. The state, updated in place: nom (16,) =
     [p (3) m, v (3) m/s, q (4), b_a (3) m/s², b_g (3) rad/s], P (15, 15), and the
     C0 state c0, D1, wsum (3, 3), wbuf (3, 3, W). Writes nav_out (N, 16) = nom
-    after each sample, λ (N,) and NIS (N,) of the zero-velocity update (NaN
-    without one).
+    after each sample, λ (N,), NIS (N,) and the velocity gains K_vv (N, 3) of the
+    zero-velocity update (NaN without one).
     """
     n = STATE_DIM
     nan = np.nan
@@ -254,6 +275,8 @@ def ins_loop(
         phi_p_phit(Phi, P, T, A)  # A = Φ P Φᵀ  (δx⁻ = Φ 0 = 0)
         lam = nan
         nis = nan
+        for i in range(3):
+            gain_out[k, i] = nan
         if not still[k]:  # predict only: P⁻ = Φ P Φᵀ + Q_d, symmetrised
             prior_covariance(1.0, A, Qd, T)
             for i in range(n):
@@ -272,6 +295,8 @@ def ins_loop(
             correct_state(zero, K, y, dx)  # δx = 0 + K z
             joseph(Pp, K, H, R, T, HP, TH, P)  # Joseph form, symmetrised
             inject(p, v, q, ba, bg, dx)  # step 4, then δx = 0
+            for i in range(3):
+                gain_out[k, i] = K[I_V + i, i]
             c0[C0_LAM] = lam
             c0[C0_NUPD] += 1
             if zaru[k]:  # step 5: zero angular rate, unfaded, gated
@@ -299,6 +324,31 @@ def ins_loop(
     nom[13:16] = bg
 
 
+def unaided_loop(
+    dt: np.ndarray, f: np.ndarray, w: np.ndarray, gravity: float, nom: np.ndarray, v_out: np.ndarray
+) -> None:
+    """Strapdown integration alone (step 1, no updates) from nom (16,) (updated in place):
+    the velocity (N, 3) m/s that integration without zero-velocity updates gives."""
+    p = nom[0:3].copy()
+    v = nom[3:6].copy()
+    q = nom[6:10].copy()
+    ba = nom[10:13].copy()
+    bg = nom[13:16].copy()
+    C = np.zeros((3, 3))
+    for k in range(dt.shape[0]):
+        nominal_step(p, v, q, f[k], w[k], ba, bg, dt[k], gravity, p, v, q, C)
+        for i in range(3):
+            v_out[k, i] = v[i]
+    nom[0:3] = p
+    nom[3:6] = v
+    nom[6:10] = q
+
+
+def unaided_kernel() -> Callable:
+    """The compiled ``unaided_loop`` (numba) if available, else the plain one."""
+    return compiled(unaided_loop, strapdown.PER_SAMPLE)
+
+
 def ins_kernel() -> Callable:
     """The compiled ``ins_loop`` (numba) if available, else the plain one."""
     return compiled(ins_loop, recursion.HELPERS + strapdown.PER_SAMPLE)
@@ -308,20 +358,34 @@ def ins_kernel() -> Callable:
 class InsOutput:
     """One filter's per-sample navigation for a chunk of N samples (NaN before alignment).
 
-    p (N, 3) m and v (N, 3) m/s in the nav frame (level, z up, x the initial
-    heading); rpy (N, 3) roll, pitch, yaw, rad (ZYX); q (N, 4) attitude b→n;
-    accel_bias (N, 3) m/s² and gyro_bias (N, 3) rad/s, body frame; lam (N,) and
-    nis (N,) of the zero-velocity updates (NaN elsewhere).
+    The fields of ``bank.FilterOutput`` (so the summary and the estimates writer read
+    any model alike): x (N, 3) velocity v, m/s, nav frame; lam (N, 3) and nis (N, 3)
+    of the zero-velocity updates (the one λ repeated per axis; NaN without an
+    update); gain (N, 3) the velocity gain K_vv of each axis (NaN without an update);
+    bias (N, 3) accelerometer bias b_a, m/s², body frame. Then the strapdown's own:
+    p (N, 3) position, m, nav frame (level, z up, x the initial heading); q (N, 4)
+    attitude b→n; rpy (N, 3) roll, pitch, yaw, rad (ZYX); gyro_bias (N, 3) b_g, rad/s.
     """
 
+    x: np.ndarray
+    lam: np.ndarray
+    gain: np.ndarray
+    nis: np.ndarray
+    bias: np.ndarray
     p: np.ndarray
-    v: np.ndarray
     q: np.ndarray
     rpy: np.ndarray
-    accel_bias: np.ndarray
     gyro_bias: np.ndarray
-    lam: np.ndarray
-    nis: np.ndarray
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocity (N, 3), m/s, nav frame (= x)."""
+        return self.x
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """Accelerometer bias (N, 3), m/s², body frame (= bias)."""
+        return self.bias
 
 
 def _euler(q: np.ndarray) -> np.ndarray:
@@ -340,7 +404,8 @@ class InsBank:
     ``process(dt, f, w, still)`` returns ``{label: InsOutput}`` for the chunk's
     rows. Until the first rest of ``config.align_s`` the rows are NaN
     (``aligned_at`` stays None); then every filter starts from the same
-    alignment.
+    alignment. ``v_free`` (N, 3) is the chunk's velocity from the same alignment
+    by integration alone (no updates): what the updates correct.
     """
 
     def __init__(self, config: InsConfig, filters: Sequence[FilterConfig]) -> None:
@@ -351,6 +416,7 @@ class InsBank:
         self.config = config
         self.filters = filters
         self._kernel = ins_kernel()
+        self._unaided = unaided_kernel()
         self.reset()
 
     @property
@@ -366,10 +432,15 @@ class InsBank:
         self._rest_f: list[np.ndarray] = []
         self._rest_w: list[np.ndarray] = []
         self._state: dict[str, tuple[np.ndarray, ...]] = {}
+        self._free = np.zeros(16)  # the unaided integration's nominal state
+        self.v_free = np.empty((0, 3))
 
     def _align(self, f_mean: np.ndarray, w_mean: np.ndarray) -> None:
         q0, bg0 = alignment(f_mean, w_mean)
         self.alignment_gravity = float(np.linalg.norm(f_mean))
+        self._free = np.zeros(16)
+        self._free[6:10] = q0
+        self._free[13:16] = bg0
         for flt in self.filters:
             nom = np.zeros(16)
             nom[6:10] = q0
@@ -398,12 +469,13 @@ class InsBank:
             zaru[k] = still[k] and run >= self.config.zaru_after_s
         if self.aligned_at is not None:
             self._rest_s = run
-        nav = np.full((N, 16), np.nan)
-        lam = np.full(N, np.nan)
-        nis = np.full(N, np.nan)
         out: dict[str, InsOutput] = {}
         cfg = self.config
         for flt in self.filters:
+            nav = np.full((N, 16), np.nan)
+            lam = np.full(N, np.nan)
+            nis = np.full(N, np.nan)
+            gain = np.full((N, 3), np.nan)
             if start < N:
                 nom, P, c0, D1, wsum, wbuf = self._state[flt.label]
                 self._kernel(
@@ -412,18 +484,23 @@ class InsBank:
                     cfg.zaru_gate, FADE,
                     flt.beta, flt.policy_code, flt.fading, flt.lambda_max, flt.c0_spec.code,
                     flt.c0_spec.b, flt.warmup, nom, P, c0, D1, wsum, wbuf,
-                    nav[start:], lam[start:], nis[start:],
+                    nav[start:], lam[start:], nis[start:], gain[start:],
                 )  # fmt: skip
             out[flt.label] = InsOutput(
-                p=nav[:, 0:3].copy(),
-                v=nav[:, 3:6].copy(),
-                q=nav[:, 6:10].copy(),
+                x=nav[:, 3:6],
+                lam=np.repeat(lam[:, None], 3, axis=1),
+                gain=gain,
+                nis=np.repeat(nis[:, None], 3, axis=1),
+                bias=nav[:, 10:13],
+                p=nav[:, 0:3],
+                q=nav[:, 6:10],
                 rpy=_euler(nav[:, 6:10]),
-                accel_bias=nav[:, 10:13].copy(),
-                gyro_bias=nav[:, 13:16].copy(),
-                lam=lam.copy(),
-                nis=nis.copy(),
+                gyro_bias=nav[:, 13:16],
             )
+        self.v_free = np.full((N, 3), np.nan)
+        if start < N:
+            self._unaided(dt[start:], f[start:], w[start:], cfg.gravity_mps2, self._free,
+                          self.v_free[start:])  # fmt: skip
         self._seen += N
         return out
 

@@ -7,7 +7,9 @@ model's module (``modelbase.ModelKind``):
 - ``velocity``, ``joint`` (``velocity.py``): the thesis's x = [v] per axis, or
   all axes in one filter with one λ;
 - ``zupt`` (``zupt.py``): x = [v, b] per axis with acceleration as control input
-  and zero-velocity updates while still.
+  and zero-velocity updates while still;
+- ``ins`` (``ins.py``): strapdown navigation with a 15-state error-state filter; its
+  matrices depend on the navigation state, so it runs in ``ins.InsBank``.
 
 Adding a model: write its module (its ``ModelKind`` with the matrices for one
 Δt) and add it to ``MODEL_KINDS`` below.
@@ -26,12 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .ins import INS
 from .modelbase import ModelKind, ModelMatrices, check_dt
 from .velocity import JOINT, VELOCITY
 from .zupt import ZUPT
 
 #: the registry: every model the filters can run, by ``--model`` name
-MODEL_KINDS: dict[str, ModelKind] = {k.name: k for k in (VELOCITY, JOINT, ZUPT)}
+MODEL_KINDS: dict[str, ModelKind] = {k.name: k for k in (VELOCITY, JOINT, ZUPT, INS)}
 MODELS: tuple[str, ...] = tuple(MODEL_KINDS)
 
 __all__ = [

@@ -140,7 +140,8 @@ class RecordingWriter:
         path: the CSV to write (the sidecar is ``path + ".meta.json"``).
         meta: sidecar entries (``sensor``, ``port``, ``baud``, ``calibration``, ...);
             missing contract keys are filled (None, ``start_utc`` = now).
-        truth: also write the six ``TRUTH_COLUMNS``.
+        truth: also write the six ``TRUTH_COLUMNS`` (True), or these truth column
+            names (a tuple: e.g. ``TRUTH_COLUMNS`` + the simulator's nav truth).
         flush_interval_s: flush + fsync rows that have waited this long (s);
             None: only at close.
         atomic: write to a hidden temporary (``imu_tui.io.outfile``), rename it (and
@@ -156,7 +157,7 @@ class RecordingWriter:
         self,
         path: str | os.PathLike,
         meta: dict | None = None,
-        truth: bool = False,
+        truth: bool | tuple[str, ...] = False,
         flush_interval_s: float | None = 0.5,
         atomic: bool = False,
         exclusive: bool = False,
@@ -164,9 +165,11 @@ class RecordingWriter:
         if flush_interval_s is not None and not flush_interval_s > 0:
             raise ValueError(f"flush_interval_s must be > 0 s or None, got {flush_interval_s!r}")
         self.path = Path(path)
-        self.truth = bool(truth)
+        truth_cols = truth if isinstance(truth, tuple) else (TRUTH_COLUMNS if truth else ())
+        self.truth = bool(truth_cols)
+        self.truth_columns: tuple[str, ...] = tuple(truth_cols)
         self.atomic = bool(atomic)
-        self.columns = RECORDING_COLUMNS + (TRUTH_COLUMNS if truth else ())
+        self.columns = RECORDING_COLUMNS + self.truth_columns
         self.meta: dict[str, Any] = {
             "format_version": FORMAT_VERSION,
             "tool_version": __version__,
@@ -240,8 +243,8 @@ class RecordingWriter:
         truth: np.ndarray | None = None,
     ) -> None:
         """Append n rows. Shapes: t_s (n,) s, seq (n,) int, accel_raw / gyro_raw (n, 3)
-        counts, accel_mps2 (n, 3) m/s^2, gyro_radps (n, 3) rad/s, truth (n, 6)
-        (ax..az_true_mps2, vx..vz_true_mps) when the writer has truth columns."""
+        counts, accel_mps2 (n, 3) m/s^2, gyro_radps (n, 3) rad/s, truth (n, T) in the
+        order of ``truth_columns`` when the writer has truth columns."""
         if self._closed:
             raise ValueError("write() on a closed RecordingWriter")
         t = np.asarray(t_s, dtype=float)
@@ -260,8 +263,8 @@ class RecordingWriter:
         ]
         if self.truth:
             if truth is None:
-                raise ValueError("truth (n, 6) is required: the writer has truth columns")
-            parts.append(_col(truth, n, 6, "truth"))
+                raise ValueError("truth (n, T) is required: the writer has truth columns")
+            parts.append(_col(truth, n, len(self.truth_columns), "truth"))
         elif truth is not None:
             raise ValueError("truth given but the writer was opened with truth=False")
         raw_fmt = "%d" if parts[2].dtype.kind in "iub" and parts[3].dtype.kind in "iub" else "%.9g"

@@ -1,0 +1,216 @@
+"""The strapdown face of the pipeline (``--model ins``): stances, the filters, warnings.
+
+Per chunk: the calibrated specific force f (n, 3) m/s² and the rate ω (n, 3)
+rad/s go to a stance detector — SHOE (``--stance shoe``, the default: feet,
+0.1–0.3 s stances) or the bench stillness detector (``--stance still``) — and
+then, with the sample intervals, to ``estimation.ins.InsBank``. Δt[0] of the
+stream is t[1] − t[0]. Warnings, for the summary: where the alignment was
+(a late first rest, an alignment gravity far from ``--gravity``), gyro
+saturation, and stance periods that cannot bound the drift (none, or long
+moving spans against the stops).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from imu_tui.errors import DataError
+
+#: a moving span longer than this between stances is worth a warning, s
+LONG_MOVE_S = 5.0
+#: a still fraction above this means the detector cannot see the motion
+EVERYTHING_STILL = 0.98
+#: |mean f| at the alignment may differ from --gravity by this fraction before a warning
+GRAVITY_TOLERANCE = 0.02
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    """What ``--model ins`` needs besides the filters (see ``PipelineConfig``).
+
+    Attributes:
+        ins: ``estimation.ins.InsConfig`` (noise, updates, alignment, gravity).
+        stance: ``"shoe"`` or ``"still"`` (the bench detector).
+        shoe: ``estimation.shoe.ShoeConfig`` (SHOE's σ_a, σ_ω, window, γ).
+        stillness: ``estimation.stillness.StillnessConfig`` for ``stance="still"``.
+        gyro_range_radps: |ω| at which the gyro saturates (the sensor profile's
+            range), rad/s, or None when unknown.
+    """
+
+    ins: Any
+    stance: str = "shoe"
+    shoe: Any = None
+    stillness: Any = None
+    gyro_range_radps: float | None = None
+
+
+class Navigator:
+    """Streaming strapdown run: ``process(t, f, w)`` -> (dt, still, {label: InsOutput})."""
+
+    def __init__(self, config: NavConfig, filters: tuple[Any, ...]) -> None:
+        from imu_tui.estimation.ins import InsBank
+
+        self.config = config
+        self.bank = InsBank(config.ins, filters)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start over: no alignment, no detector state, no stance seen."""
+        self.bank.reset()
+        self._t_prev: float | None = None
+        self._detector: Any = None
+        self._stances = 0
+        self._still_n = 0
+        self._n = 0
+        self._moving_s = 0.0  # the current moving span, s
+        self._longest_moving_s = 0.0
+        self._was_still = False
+        self._saturated_at: float | None = None
+
+    def _detect(self, t: np.ndarray, f: np.ndarray, w: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        if self._detector is None:
+            if cfg.stance == "shoe":
+                from imu_tui.estimation.shoe import ShoeDetector
+
+                rate = 1.0 / float(np.median(dt))
+                self._detector = ShoeDetector(rate, cfg.shoe)
+            else:
+                from imu_tui.estimation.stillness import StillnessDetector
+
+                self._detector = StillnessDetector(cfg.stillness)
+        if cfg.stance == "shoe":
+            still, _ = self._detector.process(f, w)
+            return still
+        return self._detector.process(t, f, w)
+
+    def process(
+        self, t: np.ndarray, f: np.ndarray, w: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        """One chunk: t (n,) s, f (n, 3) m/s², w (n, 3) rad/s (no NaN).
+
+        Returns (dt (n,) s, still (n,) bool, {label: InsOutput}).
+        """
+        n = t.shape[0]
+        if np.isnan(w).any():
+            bad = [a for a, b in zip("xyz", np.isnan(w).any(axis=0), strict=True) if b]
+            raise DataError(
+                f"--model ins needs the gyro: no rate for axis {','.join(bad)} "
+                "(columns gx_radps, gy_radps, gz_radps or gx_raw... with --sensor)"
+            )
+        dt = np.empty(n)
+        if self._t_prev is None:
+            if n < 2:
+                raise DataError("a single sample: at least two are needed to take time steps")
+            dt[0] = t[1] - t[0]
+        else:
+            dt[0] = t[0] - self._t_prev
+        dt[1:] = np.diff(t)
+        self._t_prev = float(t[-1])
+        self._check_saturation(t, w)
+        still = self._detect(t, f, w, dt)
+        self._track(still, dt)
+        return dt, still, self.bank.process(dt, f, w, still)
+
+    def _check_saturation(self, t: np.ndarray, w: np.ndarray) -> None:
+        limit = self.config.gyro_range_radps
+        if limit is None or self._saturated_at is not None:
+            return
+        hit = np.flatnonzero(np.abs(w).max(axis=1) >= 0.999 * limit)
+        if hit.size:
+            self._saturated_at = float(t[hit[0]])
+
+    def _track(self, still: np.ndarray, dt: np.ndarray) -> None:
+        """Stance count, still fraction and the longest moving span, streaming."""
+        for k in range(still.shape[0]):
+            s = bool(still[k])
+            if s and not self._was_still:
+                self._stances += 1
+            if s:
+                self._moving_s = 0.0
+            else:
+                self._moving_s += dt[k]
+                self._longest_moving_s = max(self._longest_moving_s, self._moving_s)
+            self._was_still = s
+        self._still_n += int(np.count_nonzero(still))
+        self._n += still.shape[0]
+
+    @property
+    def still_fraction(self) -> float:
+        """Fraction of the samples the stance detector marked still."""
+        return self._still_n / self._n if self._n else 0.0
+
+    @property
+    def stances(self) -> int:
+        """Number of still periods seen."""
+        return self._stances
+
+    @property
+    def fraction(self) -> float:
+        """``still_fraction`` (the name the summary reads from a stop detector)."""
+        return self.still_fraction
+
+    @property
+    def periods(self) -> int:
+        """``stances`` (the name the summary reads from a stop detector)."""
+        return self._stances
+
+    def finish(self, t_first: float | None) -> list[str]:
+        """Warnings for the summary at the end of the stream; a DataError when no rest
+        was found to align on (nothing was estimated)."""
+        cfg = self.config
+        bank = self.bank
+        if bank.aligned_at is None:
+            raise DataError(
+                f"--model ins: no rest of {cfg.ins.align_s:g} s (--align) to align on: "
+                f"the board must be still for a moment, ideally at the start "
+                f"({self._stances} shorter still period(s) found)"
+            )
+        out = []
+        if self._saturated_at is not None:
+            t0 = 0.0 if t_first is None else t_first
+            out.append(
+                f"the gyro reads its full range ({cfg.gyro_range_radps * 180 / math.pi:.0f} °/s) "
+                f"from t = {self._saturated_at - t0:.2f} s: the attitude is wrong after it "
+                "(use a wider range, e.g. --sensor NAME:gyro=1000dps)"
+            )
+        if bank.aligned_at > 0 and bank.aligned_at > 2 * cfg.ins.align_s * self._rate():
+            out.append(
+                f"no rest at the start: aligned on the first rest found; the first "
+                f"{bank.aligned_at} samples have no estimate"
+            )
+        g = bank.alignment_gravity
+        if (
+            g is not None
+            and abs(g - cfg.ins.gravity_mps2) > GRAVITY_TOLERANCE * cfg.ins.gravity_mps2
+        ):
+            out.append(
+                f"|f| at the alignment rest is {g:.3f} m/s^2, {cfg.ins.gravity_mps2:g} expected "
+                "(--gravity): calibrate the accelerometer (--calibrate, then --calibration)"
+            )
+        if self.still_fraction > EVERYTHING_STILL:
+            out.append(
+                f"{100 * self.still_fraction:.1f} % of the samples look still to the stance "
+                f"detector ({cfg.stance}): it cannot see this motion, and the updates hold "
+                "the velocity at 0 (SHOE is for feet: try --stance still, or a lower "
+                "--shoe-gamma)"
+            )
+        elif self._stances <= 1:
+            out.append(
+                "no stance after the alignment: zero-velocity updates never apply and the "
+                "drift is unbounded"
+            )
+        elif self._longest_moving_s > LONG_MOVE_S:
+            out.append(
+                f"{self._longest_moving_s:.1f} s without a stance (more than {LONG_MOVE_S:g} s): "
+                "the drift grows unchecked there"
+            )
+        return out
+
+    def _rate(self) -> float:
+        det = self._detector
+        return float(getattr(det, "rate_hz", 100.0)) if det is not None else 100.0
