@@ -13,7 +13,9 @@ from hypothesis import strategies as st
 from imu_tui.estimation.shoe import (
     ShoeConfig,
     ShoeDetector,
+    first_rest,
     shoe,
+    still_periods,
     still_summary,
     still_warnings,
 )
@@ -145,6 +147,17 @@ def test_summary_and_warnings():
     assert "too loose" in still_warnings(still_summary(np.ones(100, dtype=bool), rate))[0]
 
 
+def test_still_periods_and_the_first_rest():
+    mask = np.zeros(200, dtype=bool)
+    mask[0:10] = mask[50:60] = mask[100:180] = True
+    starts, ends = still_periods(mask)
+    np.testing.assert_array_equal(starts, [0, 50, 100])
+    np.testing.assert_array_equal(ends, [10, 60, 180])
+    assert first_rest(mask, 100.0, min_s=0.1) == (0, 10)
+    assert first_rest(mask, 100.0, min_s=0.5) == (100, 180)
+    assert first_rest(mask, 100.0, min_s=1.0) is None
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="gamma"):
         ShoeConfig(gamma=0.0)
@@ -191,3 +204,11 @@ def test_real_foot_stances_are_caught(side, col):
     s = still_summary(still, rate)
     assert 0.2 < s.still_fraction < 0.4
     assert s.longest_moving_s < 2.0 and still_warnings(s) == []
+    # the walker stands for only ~0.85 s at the start: the first rest found is that, and
+    # its mean rate is small (measured ≤ 1.2 °/s per axis), while a blind average of the
+    # first second takes in the first step (measured up to 6.2 °/s)
+    start, end = first_rest(still, rate, min_s=0.5)
+    assert start == 9 and 0.8 < (end - start) / rate < 0.9  # from sample W − 1 = 9
+    gyro_dps = imu[:, [col + 6, col + 8, col + 10]]
+    assert np.abs(gyro_dps[start:end].mean(axis=0)).max() < 1.5
+    assert np.abs(gyro_dps[: int(rate)].mean(axis=0)).max() > 2.5

@@ -175,12 +175,28 @@ class StillSummary:
     duration_s: float
 
 
+def still_periods(still: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) (int arrays) of the runs of still samples in a mask (N,); run i is
+    samples starts[i] .. ends[i] − 1."""
+    still = np.asarray(still, dtype=bool).ravel()
+    edges = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
+def first_rest(still: np.ndarray, rate_hz: float, min_s: float = 0.5) -> tuple[int, int] | None:
+    """(start, end) samples of the first still period lasting at least min_s (s), the
+    window to average for ``strapdown.alignment``, or None. A recording's first
+    seconds are not always a rest (a walker may already be moving)."""
+    starts, ends = still_periods(still)
+    long = np.flatnonzero((ends - starts) >= min_s * rate_hz)
+    return (int(starts[long[0]]), int(ends[long[0]])) if len(long) else None
+
+
 def still_summary(still: np.ndarray, rate_hz: float) -> StillSummary:
     """Summary of a still mask (N,) sampled at rate_hz (Hz); lengths are samples / rate."""
     still = np.asarray(still, dtype=bool).ravel()
     n = still.shape[0]
-    edges = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    starts, ends = still_periods(still)
     lengths = (ends - starts) / rate_hz
     gaps = (np.concatenate([starts, [n]]) - np.concatenate([[0], ends])) / rate_hz  # moving
     return StillSummary(
@@ -222,7 +238,9 @@ __all__ = [
     "ShoeConfig",
     "ShoeDetector",
     "StillSummary",
+    "first_rest",
     "shoe",
+    "still_periods",
     "still_summary",
     "still_warnings",
 ]
