@@ -402,7 +402,8 @@ def test_zupt_and_zaru_innovations_equal_h_times_the_true_error():
 
 
 def test_per_sample_functions_compile_with_numba_and_match():
-    numba = pytest.importorskip("numba", reason="numba is in the test extra")
+    import numba  # in the test extra: a missing numba fails here, it does not skip
+
     sd.jit_helpers()
 
     def everything(q, p2, phi, w, w_prev, b_g, f, b_a, v, p, dx, dens, dt, out):

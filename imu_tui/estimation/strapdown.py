@@ -34,7 +34,9 @@ Nominal step over one interval Δt = t_k − t_{k−1} with the sample (f_k, ω_
 
 exp(φ) = [cos(|φ|/2), sin(|φ|/2) φ/|φ|] (small-angle series below 1e-4 rad).
 The optional second-order coning term (``coning_rotation_vector``, not the
-default) replaces φ_k by φ_k + (1/12) φ_{k−1} × φ_k.
+default) replaces φ_k by φ_k + (1/12) φ_{k−1} × φ_k: on a 2 Hz, 0.1 rad coning
+motion sampled as exact interval increments at 100 Hz it cuts the 10 s attitude
+error from 1.6e-3 rad (the classic one-sample coning drift) to 6.8e-6 rad.
 
 Error state (15, closed loop), δx = [δp, δv, δθ, δb_a, δb_g] (indices 0:3,
 3:6, 6:9, 9:12, 12:15). δθ is the nav-frame (global, left) attitude error:
@@ -48,8 +50,13 @@ nominal step used (C_m):
          [0, 0, −[a]×, −C,  0],
          [0, 0,  0,     0, −C],
          [0, 0,  0,     0,  0],
-         [0, 0,  0,     0,  0]]            Φ = I + F Δt + F² Δt²/2   (exact here: F³ ≠ 0
-                                                                      only in the (p, b_g) block)
+         [0, 0,  0,     0,  0]]            Φ = I + F Δt + F² Δt²/2
+
+F⁴ = 0 and F³ is non-zero only in the (p, b_g) block, so this Φ leaves out just
+[a]× C Δt³/6 there (and the turning of C within the interval, which evaluating F
+at the midpoint rotation keeps to O(Δt³)); against finite differences of
+``nominal_step`` its off-identity entries agree to ~1e-3 relative at 100 Hz and
+~1e-5 at 1 kHz (tests/test_strapdown.py).
 with the noise w = [w_a, w_g, w_ba, w_bg] (12) entering through
 G = [[0, 0, 0, 0], [−C, 0, 0, 0], [0, −C, 0, 0], [0, 0, I, 0], [0, 0, 0, I]] and
 Q_d = G diag(N_a², N_g², K_a², K_g²) Gᵀ Δt (first order in Δt), i.e.
