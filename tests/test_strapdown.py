@@ -402,9 +402,9 @@ def test_zupt_and_zaru_innovations_equal_h_times_the_true_error():
 
 
 def test_per_sample_functions_compile_with_numba_and_match():
-    import numba  # in the test extra: a missing numba fails here, it does not skip
+    import numba  # noqa: F401  in the test extra: a missing numba fails here, not skips
 
-    sd.jit_helpers()
+    from imu_tui.jit import compiled
 
     def everything(q, p2, phi, w, w_prev, b_g, f, b_a, v, p, dx, dens, dt, out):
         o = 0
@@ -490,7 +490,8 @@ def test_per_sample_functions_compile_with_numba_and_match():
     plain_out = np.full(1000, np.nan)
     fast_out = np.full(1000, np.nan)
     n_plain = everything(*[a.copy() if isinstance(a, np.ndarray) else a for a in args], plain_out)
-    fast = numba.njit(everything)
+    fast = compiled(everything, sd.PER_SAMPLE)  # how the filter loop compiles its helpers
+    assert fast is not everything
     n_fast = fast(*[a.copy() if isinstance(a, np.ndarray) else a for a in args], fast_out)
     assert n_plain == n_fast > 700
     np.testing.assert_allclose(fast_out[:n_fast], plain_out[:n_plain], rtol=1e-12, atol=1e-15)

@@ -3,8 +3,9 @@
 Everything here is a plain function on float64 numpy arrays, written with
 explicit small loops and scalar arithmetic only (no ``@``, ``np.dot``,
 ``np.linalg``, ``np.cross``, no Python objects), so that a ``numba.njit`` loop
-can call the per-sample ones (``jit_helpers()`` registers them with numba;
-the plain Python functions stay usable as they are). Outputs that matter per
+can call the per-sample ones: compile the loop with
+``imu_tui.jit.compiled(loop, helpers=strapdown.PER_SAMPLE)``, which registers them
+with numba while the plain Python functions stay usable as they are. Outputs that matter per
 sample are written into preallocated arrays (``*_out``) and also returned.
 
 Conventions (algorithms.md section 7):
@@ -471,7 +472,7 @@ def zaru_measurement(w: np.ndarray, b_g: np.ndarray, h_out: np.ndarray, y_out: n
         y_out[i] = -(w[i] - b_g[i])
 
 
-#: the functions a compiled filter loop may call per sample
+#: the functions a compiled filter loop may call per sample (its ``helpers``)
 PER_SAMPLE = (
     quat_mul,
     quat_conj,
@@ -495,23 +496,6 @@ PER_SAMPLE = (
     zaru_measurement,
 )
 
-_JIT_DONE = False
-
-
-def jit_helpers() -> None:
-    """Register every ``PER_SAMPLE`` function with numba (``register_jitable``) so that a
-    ``numba.njit`` loop can call them; the Python functions are left as they are.
-    Call before compiling the loop; needs numba."""
-    global _JIT_DONE
-    if _JIT_DONE:
-        return
-    from numba.extending import register_jitable
-
-    for fn in PER_SAMPLE:
-        register_jitable(cache=True, nogil=True)(fn)
-    _JIT_DONE = True
-
-
 __all__ = [
     "I_BA",
     "I_BG",
@@ -522,5 +506,4 @@ __all__ = [
     "PER_SAMPLE",
     "STATE_DIM",
     "alignment",
-    "jit_helpers",
 ] + [fn.__name__ for fn in PER_SAMPLE]
