@@ -133,6 +133,7 @@ def model_summary(model: Any) -> dict[str, Any]:
         for f in dataclasses.fields(error)
         if getattr(error, f.name) != getattr(default, f.name)
     }
+
     def plain(v: Any) -> Any:  # per-axis values as JSON lists
         return list(v) if isinstance(v, tuple) else v
 
