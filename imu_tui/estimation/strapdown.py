@@ -3,8 +3,9 @@
 Everything here is a plain function on float64 numpy arrays, written with
 explicit small loops and scalar arithmetic only (no ``@``, ``np.dot``,
 ``np.linalg``, ``np.cross``, no Python objects), so that a ``numba.njit`` loop
-can call the per-sample ones (``jit_helpers()`` registers them with numba;
-the plain Python functions stay usable as they are). Outputs that matter per
+can call the per-sample ones: compile the loop with
+``imu_tui.jit.compiled(loop, helpers=strapdown.PER_SAMPLE)``, which registers them
+with numba while the plain Python functions stay usable as they are. Outputs that matter per
 sample are written into preallocated arrays (``*_out``) and also returned.
 
 Conventions (algorithms.md section 7):
@@ -34,7 +35,9 @@ Nominal step over one interval Δt = t_k − t_{k−1} with the sample (f_k, ω_
 
 exp(φ) = [cos(|φ|/2), sin(|φ|/2) φ/|φ|] (small-angle series below 1e-4 rad).
 The optional second-order coning term (``coning_rotation_vector``, not the
-default) replaces φ_k by φ_k + (1/12) φ_{k−1} × φ_k.
+default) replaces φ_k by φ_k + (1/12) φ_{k−1} × φ_k: on a 2 Hz, 0.1 rad coning
+motion sampled as exact interval increments at 100 Hz it cuts the 10 s attitude
+error from 1.6e-3 rad (the classic one-sample coning drift) to 6.8e-6 rad.
 
 Error state (15, closed loop), δx = [δp, δv, δθ, δb_a, δb_g] (indices 0:3,
 3:6, 6:9, 9:12, 12:15). δθ is the nav-frame (global, left) attitude error:
@@ -48,8 +51,13 @@ nominal step used (C_m):
          [0, 0, −[a]×, −C,  0],
          [0, 0,  0,     0, −C],
          [0, 0,  0,     0,  0],
-         [0, 0,  0,     0,  0]]            Φ = I + F Δt + F² Δt²/2   (exact here: F³ ≠ 0
-                                                                      only in the (p, b_g) block)
+         [0, 0,  0,     0,  0]]            Φ = I + F Δt + F² Δt²/2
+
+F⁴ = 0 and F³ is non-zero only in the (p, b_g) block, so this Φ leaves out just
+[a]× C Δt³/6 there (and the turning of C within the interval, which evaluating F
+at the midpoint rotation keeps to O(Δt³)); against finite differences of
+``nominal_step`` its off-identity entries agree to ~1e-3 relative at 100 Hz and
+~1e-5 at 1 kHz (tests/test_strapdown.py).
 with the noise w = [w_a, w_g, w_ba, w_bg] (12) entering through
 G = [[0, 0, 0, 0], [−C, 0, 0, 0], [0, −C, 0, 0], [0, 0, I, 0], [0, 0, 0, I]] and
 Q_d = G diag(N_a², N_g², K_a², K_g²) Gᵀ Δt (first order in Δt), i.e.
@@ -464,7 +472,7 @@ def zaru_measurement(w: np.ndarray, b_g: np.ndarray, h_out: np.ndarray, y_out: n
         y_out[i] = -(w[i] - b_g[i])
 
 
-#: the functions a compiled filter loop may call per sample
+#: the functions a compiled filter loop may call per sample (its ``helpers``)
 PER_SAMPLE = (
     quat_mul,
     quat_conj,
@@ -488,23 +496,6 @@ PER_SAMPLE = (
     zaru_measurement,
 )
 
-_JIT_DONE = False
-
-
-def jit_helpers() -> None:
-    """Register every ``PER_SAMPLE`` function with numba (``register_jitable``) so that a
-    ``numba.njit`` loop can call them; the Python functions are left as they are.
-    Call before compiling the loop; needs numba."""
-    global _JIT_DONE
-    if _JIT_DONE:
-        return
-    from numba.extending import register_jitable
-
-    for fn in PER_SAMPLE:
-        register_jitable(cache=True, nogil=True)(fn)
-    _JIT_DONE = True
-
-
 __all__ = [
     "I_BA",
     "I_BG",
@@ -515,5 +506,4 @@ __all__ = [
     "PER_SAMPLE",
     "STATE_DIM",
     "alignment",
-    "jit_helpers",
 ] + [fn.__name__ for fn in PER_SAMPLE]
