@@ -1,0 +1,135 @@
+"""``--batch --model ins`` end to end: simulated recordings with nav truth, the summary's
+navigation figures, the estimates' columns, and bad input (one line, exit 1 or 2)."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+WIDE = "minimu9v5:accel=4g,gyro=1000dps"  # foot rates pass ±245 °/s
+
+
+def cli(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "imu_tui", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nav")
+    out = {}
+    for scenario in ("walk", "carry"):
+        path = d / f"{scenario}.csv"
+        proc = cli("--simulate", scenario, "--out", path, "--duration", 60, "--seed", 2,
+                   "--sensor", WIDE, "-q")  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        out[scenario] = path
+    return out
+
+
+def columns(path):
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def test_walk_summary_has_the_navigation_figures(recordings, tmp_path):
+    est = tmp_path / "est.csv"
+    proc = cli("--batch", recordings["walk"], "--model", "ins", "--json", "--out", est)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert s["model"]["name"] == "ins" and set(s["results"]) == {"x", "y", "z"}
+    rec = columns(recordings["walk"])
+    true_end = np.array([rec["px_true_m"][-1], rec["py_true_m"][-1], rec["pz_true_m"][-1]])
+    true_path = np.sum(
+        np.linalg.norm(np.diff(np.c_[rec["px_true_m"], rec["py_true_m"]], axis=0), axis=1)
+    )
+    for f in ("kf", "afkf1", "afkf2"):
+        nav = s["model"]["ins"][f]
+        assert nav["path_length_m"] == pytest.approx(true_path, rel=0.1)
+        end = np.array(nav["end_position_m"])
+        # an uncalibrated board (25 mg biases, scale errors): within 3 % of the path
+        assert np.linalg.norm(end - true_end) < 0.03 * true_path
+        assert nav["loop_closure_m"] == pytest.approx(np.linalg.norm(end), rel=1e-9)
+        assert nav["speed_rmse_true"] < 0.05 and nav["vz_rmse_true"] < 0.05
+    assert 0.15 < s["model"]["still_fraction"] < 0.5 and s["model"]["still_periods"] > 30
+    e = columns(est)
+    for name in ("p_kf_x_m", "gbias_afkf1_z_radps", "roll_kf_rad", "yaw_afkf2_rad", "still",
+                 "lambda_kf", "nis_afkf1", "bias_kf_y_mps2", "v_meas_z_mps"):  # fmt: skip
+        assert name in e, name
+    ok = np.isfinite(e["p_kf_x_m"])
+    assert ok.mean() > 0.95
+    np.testing.assert_allclose(e["p_kf_x_m"][-1], s["model"]["ins"]["kf"]["end_position_m"][0]
+                               + e["p_kf_x_m"][ok][0], atol=1e-6)  # fmt: skip
+    yaw_err = np.angle(np.exp(1j * (e["yaw_kf_rad"][ok] - rec["yaw_true_rad"][ok])))
+    assert np.sqrt(np.mean(yaw_err**2)) < np.radians(5)
+
+
+def test_carry_speed_error_is_several_times_lower_than_zupt(recordings, tmp_path):
+    rec = columns(recordings["carry"])
+    speed_true = np.hypot(rec["vx_true_mps"], rec["vy_true_mps"])
+    rmse = {}
+    for model in ("zupt", "ins"):
+        est = tmp_path / f"{model}.csv"
+        extra = ("--axes", "x,y,z") if model == "zupt" else ("--stance", "still")
+        proc = cli("--batch", recordings["carry"], "--model", model, "--filter", "kf",
+                   "--out", est, "-q", *extra)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        e = columns(est)
+        speed = np.hypot(e["v_kf_x_mps"], e["v_kf_y_mps"])
+        ok = np.isfinite(speed)
+        rmse[model] = float(np.sqrt(np.mean((speed[ok] - speed_true[ok]) ** 2)))
+    print(f"\ncarry speed rmse: zupt {rmse['zupt']:.3f} m/s, ins {rmse['ins']:.3f} m/s")
+    assert rmse["ins"] < rmse["zupt"] / 4
+
+
+def test_no_gyro_is_refused_naming_the_columns(tmp_path):
+    path = tmp_path / "nogyro.csv"
+    t = np.arange(300) / 100.0
+    np.savetxt(path, np.c_[t, np.zeros(300), np.zeros(300), np.full(300, 9.80665)],
+               delimiter=",", header="t_s,ax_mps2,ay_mps2,az_mps2", comments="")  # fmt: skip
+    proc = cli("--batch", path, "--model", "ins")
+    assert proc.returncode == 1
+    assert proc.stderr.count("\n") == 1 and "needs the gyro" in proc.stderr
+    assert "gx_radps" in proc.stderr and str(path.name) in proc.stderr
+
+
+def test_no_rest_to_align_on_is_an_error(tmp_path):
+    path = tmp_path / "moving.csv"
+    rng = np.random.default_rng(5)
+    n = 500
+    t = np.arange(n) / 100.0
+    a = rng.normal(scale=2.0, size=(n, 3)) + [0, 0, 9.8]
+    w = rng.normal(scale=1.0, size=(n, 3))
+    np.savetxt(path, np.c_[t, a, w], delimiter=",", comments="",
+               header="t_s,ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps")  # fmt: skip
+    proc = cli("--batch", path, "--model", "ins")
+    assert proc.returncode == 1
+    assert proc.stderr.count("\n") == 1 and "no rest of 0.5 s (--align)" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (("--model", "ins", "--ins-noise", "bogus=1"), "--ins-noise"),
+        (("--model", "ins", "--ins-noise", "na=-1"), "--ins-noise na"),
+        (("--model", "velocity", "--zaru-after", "2"), "--zaru-after needs --model ins"),
+        (("--model", "velocity", "--stance", "shoe"), "--stance needs --model zupt or --model ins"),
+        (("--model", "ins", "--model-error", "phi=0.9"), "--model-error applies"),
+        (("--model", "ins", "--axes", "x"), "--axes"),
+        (("--model", "ins", "--qa", "1e-3"), "--qa needs --model zupt"),
+        (("--model", "ins", "--smooth"), "--smooth needs --model zupt"),
+    ],
+)
+def test_bad_ins_options_are_usage_errors(recordings, args, word):
+    proc = cli("--batch", recordings["walk"], *args)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and word in proc.stderr, proc.stderr
