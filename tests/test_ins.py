@@ -44,12 +44,12 @@ def test_kf_matches_filterpy_step_by_step():
     nav = np.hstack([o.p, o.v, o.q, o.bias, o.gyro_bias])
     f, w, g = c.accel_mps2, c.gyro_radps, cfg.gravity_mps2
     kf = KalmanFilter(dim_x=15, dim_z=3)
-    kf.P = cfg.initial_covariance()
     s0 = k0  # the aligning rest: the still run that ends at k0
     while s0 > 0 and still[s0 - 1]:
         s0 -= 1
     assert k0 - s0 >= round(cfg.align_s * 100)
     q0, bg0 = sd.alignment(np.mean(f[s0:k0], axis=0), np.mean(w[s0:k0], axis=0))
+    kf.P = cfg.initial_covariance(np.std(w[s0:k0], axis=0) / np.sqrt(k0 - s0))  # σ/√n
     nom = np.zeros(16)
     nom[6:10], nom[13:16] = q0, bg0
     run_s = float(np.sum(dt[s0:k0]))

@@ -100,6 +100,10 @@ FADE[I_V : I_V + 3] = 1.0
 FADE[I_TH : I_TH + 2] = 1.0
 
 _DEG = math.pi / 180.0
+#: floor of the gyro bias's initial standard deviation taken from the rest, rad/s
+SIGMA0_GYRO_BIAS_MIN = 1e-5
+#: without a rest to measure it on, rad/s
+SIGMA0_GYRO_BIAS_DEFAULT = 0.05 * _DEG
 
 
 def _vec3(value: float | Sequence[float], name: str, low: float = 0.0) -> tuple[float, ...]:
@@ -140,7 +144,9 @@ class InsConfig:
         sigma0_att_rad: initial standard deviation of roll and pitch (yaw: 1e-3 of it
             is defined 0 at the start), rad.
         sigma0_accel_bias: initial standard deviation of b_a, m/s².
-        sigma0_gyro_bias: initial standard deviation of b_g after the alignment, rad/s.
+        sigma0_gyro_bias: initial standard deviation of b_g after the alignment, rad/s;
+            None (the default): the standard error of the aligning rest's mean rate,
+            std(ω)/√n per axis (at least ``SIGMA0_GYRO_BIAS_MIN``).
     """
 
     accel_noise: float | tuple[float, ...] = 0.05
@@ -155,7 +161,7 @@ class InsConfig:
     gravity_mps2: float = 9.80665
     sigma0_att_rad: float = 1.0 * _DEG
     sigma0_accel_bias: float = 0.1
-    sigma0_gyro_bias: float = 0.05 * _DEG
+    sigma0_gyro_bias: float | None = None
     noise: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -174,21 +180,31 @@ class InsConfig:
             "sigma0_accel_bias",
             "sigma0_gyro_bias",
         ):
+            if getattr(self, name) is None:
+                continue
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be finite and > 0, got {value}")
         if not (self.zaru_after_s > 0):  # inf allowed: never
             raise ValueError(f"zaru_after_s: must be > 0 (inf: off), got {self.zaru_after_s}")
 
-    def initial_covariance(self) -> np.ndarray:
-        """P0 (15, 15) just after the alignment (diagonal)."""
+    def initial_covariance(self, sigma_gyro_bias: np.ndarray | None = None) -> np.ndarray:
+        """P0 (15, 15) just after the alignment (diagonal); ``sigma_gyro_bias`` (3,) rad/s:
+        the gyro bias's standard deviation when ``sigma0_gyro_bias`` is None."""
         d = np.empty(STATE_DIM)
         d[0:3] = 1e-6  # δp: the start defines the origin (m²)
         d[3:6] = self.zupt_sigma**2  # δv at rest
         d[6:8] = self.sigma0_att_rad**2  # roll, pitch
         d[8] = (1e-3 * self.sigma0_att_rad) ** 2  # yaw: 0 by definition at the start
         d[9:12] = self.sigma0_accel_bias**2
-        d[12:15] = self.sigma0_gyro_bias**2
+        if self.sigma0_gyro_bias is not None:
+            d[12:15] = self.sigma0_gyro_bias**2
+        elif sigma_gyro_bias is not None:
+            d[12:15] = (
+                np.maximum(np.asarray(sigma_gyro_bias, dtype=float), SIGMA0_GYRO_BIAS_MIN) ** 2
+            )
+        else:
+            d[12:15] = SIGMA0_GYRO_BIAS_DEFAULT**2
         return np.diag(d)
 
 
@@ -435,7 +451,9 @@ class InsBank:
         self._free = np.zeros(16)  # the unaided integration's nominal state
         self.v_free = np.empty((0, 3))
 
-    def _align(self, f_mean: np.ndarray, w_mean: np.ndarray) -> None:
+    def _align(self, f_mean: np.ndarray, w_mean: np.ndarray, w_se: np.ndarray) -> None:
+        """Start every filter from the rest's mean specific force and rate; w_se (3,)
+        rad/s: the standard error of the mean rate (the gyro bias's uncertainty)."""
         q0, bg0 = alignment(f_mean, w_mean)
         self.alignment_gravity = float(np.linalg.norm(f_mean))
         self._free = np.zeros(16)
@@ -447,7 +465,7 @@ class InsBank:
             nom[13:16] = bg0
             self._state[flt.label] = (
                 nom,
-                self.config.initial_covariance(),
+                self.config.initial_covariance(w_se),
                 *new_c0_state(3, flt.c0_spec.window),
             )
 
@@ -517,7 +535,9 @@ class InsBank:
             self._rest_f.append(f[k])
             self._rest_w.append(w[k])
             if self._rest_s >= self.config.align_s:
-                self._align(np.mean(self._rest_f, axis=0), np.mean(self._rest_w, axis=0))
+                w_rest = np.array(self._rest_w)
+                w_se = np.std(w_rest, axis=0) / math.sqrt(w_rest.shape[0])  # σ/√n
+                self._align(np.mean(self._rest_f, axis=0), w_rest.mean(axis=0), w_se)
                 self.aligned_at = self._seen + k + 1
                 self._rest_f, self._rest_w = [], []
                 return k + 1
