@@ -53,6 +53,7 @@ if TYPE_CHECKING:  # the estimation core is imported when a pipeline is built
 
 AXES = ("x", "y", "z")
 GRAVITY_WINDOW_S = 1.0  # s of data used to find the vertical axis
+TURN_WARN_DEG = 5.0  # a sensor-frame model warns past this rotation from the start, °
 GRAVITY_TOLERANCE = 0.2  # |mean| must be within 20 % of g to call an axis vertical
 
 
@@ -300,6 +301,53 @@ class _Held:
         return t, a, vt, g
 
 
+class TurnMonitor:
+    """Whether the board turned, for the sensor-frame models (velocity, joint, zupt).
+
+    The gyro's rate less its mean over the first second (the rest the vertical axis
+    is taken from) turns the attitude from the start (``strapdown.rotation_angles``);
+    past ``TURN_WARN_DEG`` the summary warns: a turn moves gravity between the axes.
+    """
+
+    def __init__(self) -> None:
+        self._bias: np.ndarray | None = None
+        self._q = np.array([1.0, 0.0, 0.0, 0.0])  # the attitude from the start
+        self.max_deg = 0.0
+        self.at_s: float | None = None
+        self._t0: float | None = None
+
+    def start(self, gyro_first_s: np.ndarray) -> None:
+        """The rate at the start (n, 3) rad/s (NaN: no gyro)."""
+        if gyro_first_s.shape[0] and not np.isnan(gyro_first_s).all():
+            self._bias = np.nan_to_num(np.nanmean(gyro_first_s, axis=0))
+
+    def update(self, t: np.ndarray, dt: np.ndarray, gyro: np.ndarray) -> None:
+        if self._bias is None or np.isnan(gyro).all() or not t.shape[0]:
+            return
+        from imu_tui.estimation import strapdown
+        from imu_tui.jit import compiled
+
+        if self._t0 is None:
+            self._t0 = float(t[0])
+        angle = np.empty(t.shape[0])
+        loop = compiled(strapdown.rotation_angles, strapdown.PER_SAMPLE)
+        loop(np.ascontiguousarray(dt, dtype=np.float64), np.nan_to_num(gyro), self._bias,
+             self._q, angle)  # fmt: skip
+        k = int(np.argmax(angle))
+        if np.degrees(angle[k]) > self.max_deg:
+            self.max_deg = float(np.degrees(angle[k]))
+            self.at_s = float(t[k]) - self._t0
+
+    def warnings(self) -> list[str]:
+        if self.max_deg <= TURN_WARN_DEG:
+            return []
+        return [
+            f"the gyro shows the board turned by up to {self.max_deg:.0f}° from its start "
+            f"(t = {self.at_s:.1f} s): this model works in the sensor frame, where a turn "
+            "moves gravity between the axes; use --model ins"
+        ]
+
+
 class _ShoeStillness:
     """SHOE (``estimation.shoe``) as the zupt model's stop detector: the interface of
     ``StillnessDetector`` (``process(t, a, gyro)``, ``reset``, ``warnings``)."""
@@ -453,9 +501,9 @@ class Pipeline:
 
     @property
     def warnings(self) -> list[str]:
-        """Warnings so far (gravity, stillness); the summary prints them."""
+        """Warnings so far (gravity, stillness, turns); the summary prints them."""
         extra = self.detector.warnings() if self.detector is not None else []
-        return self._warnings + extra
+        return self._warnings + extra + self._turn.warnings()
 
     # -- state -----------------------------------------------------------------
     def reset(self) -> None:
@@ -472,6 +520,7 @@ class Pipeline:
         self.vertical: tuple[int, float] | None = None  # (axis index, sign) once decided
         self._gravity = np.zeros(3)  # subtracted from every sample, m/s^2
         self._t_first: float | None = None  # the stream's first time (ins), s
+        self._turn = TurnMonitor()  # sensor-frame models: did the board turn?
 
     @property
     def vertical_axis(self) -> str | None:
@@ -571,6 +620,8 @@ class Pipeline:
             axis, sign = self.vertical
             self._gravity[axis] = sign * self.config.gravity_mps2
         self._decided = True
+        if gyro is not None:
+            self._turn.start(gyro[window])
         return self._run(t, a, v_true, gyro)
 
     def _run(
@@ -597,6 +648,8 @@ class Pipeline:
                 raise DataError("a single sample: at least two are needed to take time steps")
             dt = dt.copy()
             dt[0] = dt[1]
+        if gyro is not None:
+            self._turn.update(t, dt, np.asarray(gyro, dtype=float))
         still = self._stillness(t, a_full, gyro)
         zupt = self.config.model.name == "zupt"
         u = a if zupt else None  # zupt: the acceleration is the input, y = 0 while still

@@ -5,6 +5,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,3 +134,13 @@ def test_bad_ins_options_are_usage_errors(recordings, args, word):
     proc = cli("--batch", recordings["walk"], *args)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and word in proc.stderr, proc.stderr
+
+
+def test_sensor_frame_models_warn_when_the_board_turns(recordings):
+    turned = cli("--batch", recordings["walk"], "--model", "zupt", "--json")
+    assert turned.returncode == 0, turned.stderr
+    warn = [w for w in json.loads(turned.stdout)["warnings"] if "turned" in w]
+    assert len(warn) == 1 and "--model ins" in warn[0]
+    flat = cli("--batch", "recordings/bench.csv", "--json", cwd=Path(__file__).resolve().parents[1])
+    assert flat.returncode == 0, flat.stderr
+    assert not [w for w in json.loads(flat.stdout)["warnings"] if "turned" in w]

@@ -507,3 +507,15 @@ __all__ = [
     "STATE_DIM",
     "alignment",
 ] + [fn.__name__ for fn in PER_SAMPLE]
+
+
+def rotation_angles(
+    dt: np.ndarray, w: np.ndarray, b_g: np.ndarray, q: np.ndarray, angle_out: np.ndarray
+) -> None:
+    """Attitude alone over N samples: q ← q ⊗ exp((ω − b_g) Δt) (q (4,) updated in
+    place), and the angle of the rotation from the start after each sample,
+    2 acos(|q_w|) (N,), rad. dt (N,) s, w (N, 3) and b_g (3,) rad/s."""
+    for k in range(dt.shape[0]):
+        attitude_step(q, w[k], b_g, dt[k], q)
+        c = abs(q[0])
+        angle_out[k] = 2.0 * math.acos(c if c < 1.0 else 1.0)
