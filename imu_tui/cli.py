@@ -31,6 +31,7 @@ ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
     ("zupt_atol", "--zupt-atol"),
     ("zupt_gyro", "--zupt-gyro"),
     ("zupt_hold", "--zupt-hold"),
+    ("p0_bias", "--p0-bias"),
 )
 #: the strapdown model's own options, and the stance detector's (zupt and ins)
 INS_OPTIONS: tuple[tuple[str, str], ...] = (
@@ -48,6 +49,7 @@ _OPTION_MODELS: dict[str, tuple[str, ...]] = {
     **{dest: ("zupt", "ins") for dest, _ in ZUPT_OPTIONS},
     "qa": ("zupt",),
     "qb": ("zupt",),
+    "p0_bias": ("zupt",),
     **{dest: ("ins",) for dest, _ in INS_OPTIONS},
     **{dest: ("zupt", "ins") for dest, _ in STANCE_OPTIONS},
 }
@@ -387,6 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.5,
         metavar="S",
         help="and all of these have held this long, s (default 0.5; 0 for very short stops)",
+    )
+    zupt.add_argument(
+        "--p0-bias",
+        type=float,
+        metavar="V",
+        help="initial variance of the bias state, (m/s^2)^2 (default: --p0's value)",
     )
     zupt.add_argument(
         "--smooth",

@@ -149,9 +149,13 @@ class PipelineConfig:
             stance = getattr(args, "stance", None) or "still"
             shoe = _shoe_options(args, gravity) if stance == "shoe" else None
         try:
+            p0_bias = getattr(args, "p0_bias", None)
+            if p0_bias is not None:
+                p0_bias = _positive("--p0-bias", p0_bias)
             model = ModelSpec(
-                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb
-            )
+                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb,
+                p0_bias=p0_bias,
+            )  # fmt: skip
         except ValueError as exc:
             raise UsageError(f"--model {args.model}: {exc}") from None
         return cls(

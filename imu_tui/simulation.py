@@ -102,6 +102,7 @@ import numpy as np
 from imu_tui.errors import DataError, UsageError
 from imu_tui.estimation import strapdown as sd
 from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile, get_profile
+from imu_tui.units import RAD_PER_DEG
 
 SCENARIOS: dict[str, str] = {
     "bench": "flat on a table: rest, then strokes along x and y separated by stops",
@@ -132,7 +133,7 @@ NAV_TRUTH_COLUMNS: tuple[str, ...] = (
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 _G_MG = STANDARD_GRAVITY * 1e-3  # m/s^2 per mg
-_DPS = math.pi / 180.0  # rad/s per °/s
+_DPS = RAD_PER_DEG  # rad/s per °/s
 
 
 def _axis_vector(spec: str, name: str = "up") -> np.ndarray:

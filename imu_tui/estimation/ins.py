@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imu_tui.jit import compiled
+from imu_tui.units import RAD_PER_DEG, STANDARD_GRAVITY
 
 from . import recursion, strapdown
 from .modelbase import ModelKind, ModelMatrices
@@ -99,7 +100,7 @@ FADE = np.zeros(STATE_DIM)
 FADE[I_V : I_V + 3] = 1.0
 FADE[I_TH : I_TH + 2] = 1.0
 
-_DEG = math.pi / 180.0
+_DEG = RAD_PER_DEG
 #: floor of the gyro bias's initial standard deviation taken from the rest, rad/s
 SIGMA0_GYRO_BIAS_MIN = 1e-5
 #: without a rest to measure it on, rad/s
@@ -158,7 +159,7 @@ class InsConfig:
     zaru_after_s: float = 1.0
     zaru_gate: float = 16.27
     align_s: float = 0.5
-    gravity_mps2: float = 9.80665
+    gravity_mps2: float = STANDARD_GRAVITY
     sigma0_att_rad: float = 1.0 * _DEG
     sigma0_accel_bias: float = 0.1
     sigma0_gyro_bias: float | None = None

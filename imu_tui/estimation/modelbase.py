@@ -55,6 +55,9 @@ class ModelKind:
         matrices_many: optional vectorised ``(spec, dt (U,), axis)`` form (same
             numbers); without it ``matrices`` is called per value.
         per_axis_values: which of ``q``, ``r``, ``p0`` may be given one per axis.
+        initial_covariance: optional ``(spec, axis) -> P0 (n, n)``; without it
+            P0 = p0 I (p0 of the instance's axis, or diag of every axis's p0 for a
+            model of all axes).
     """
 
     name: str
@@ -66,3 +69,4 @@ class ModelKind:
     matrices: Callable[[Any, float, int], ModelMatrices]
     matrices_many: Callable[[Any, np.ndarray, int], ModelMatrices] | None = None
     per_axis_values: tuple[str, ...] = ()
+    initial_covariance: Callable[[Any, int], np.ndarray] | None = None

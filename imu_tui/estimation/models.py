@@ -140,6 +140,8 @@ class ModelSpec:
         error: deliberate mis-specification (Φ, Q, R scaled).
         qa: ``zupt``: accelerometer white-noise density², (m/s²)²/Hz.
         qb: ``zupt``: bias random-walk density², (m/s³)²/Hz.
+        p0_bias: ``zupt``: initial variance of the bias state, (m/s²)², ≥ 0 (None:
+            ``p0``'s value).
     """
 
     name: str = "velocity"
@@ -150,6 +152,7 @@ class ModelSpec:
     error: ModelError = ModelError()
     qa: float | None = None
     qb: float | None = None
+    p0_bias: float | None = None
 
     def __post_init__(self) -> None:
         if self.name not in MODEL_KINDS:
@@ -172,6 +175,8 @@ class ModelSpec:
             value = getattr(self, key)
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{key}: the noise density must be finite and >= 0, got {value}")
+        if self.p0_bias is not None and not (math.isfinite(self.p0_bias) and self.p0_bias >= 0):
+            raise ValueError(f"p0_bias: the variance must be finite and >= 0, got {self.p0_bias}")
         if not isinstance(self.error, ModelError):
             raise ValueError(f"error: must be a ModelError, got {self.error!r}")
 
@@ -262,7 +267,10 @@ def matrices_many(spec: ModelSpec, dt: np.ndarray, axis: int = 0) -> ModelMatric
 
 
 def initial_covariance(spec: ModelSpec, axis: int = 0) -> np.ndarray:
-    """P0 (n,n) of one filter instance: p0 on each state (per axis where given)."""
+    """P0 (n,n) of one filter instance: the model's own rule, else p0 on each state
+    (per axis where given)."""
+    if spec.kind.initial_covariance is not None:
+        return spec.kind.initial_covariance(spec, axis)
     if spec.per_axis:
         return spec.axis_value("p0", axis) * np.eye(spec.state_dim)
     return np.diag([spec.axis_value("p0", a) for a in range(spec.n_axes)])

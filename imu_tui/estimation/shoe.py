@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-STANDARD_GRAVITY = 9.80665  # m/s², as imu_tui.io.profiles (kept local: no io import here)
+from imu_tui.units import RAD_PER_DEG, STANDARD_GRAVITY
 
 #: fraction of still samples above which the threshold looks too loose
 EVERYTHING_STILL = 0.98
@@ -61,7 +61,7 @@ class ShoeConfig:
     """
 
     sigma_a_mps2: float = 0.01
-    sigma_w_radps: float = 0.1 * math.pi / 180.0
+    sigma_w_radps: float = 0.1 * RAD_PER_DEG
     window_s: float = 0.05
     min_window: int = 3
     gamma: float = 0.3e5

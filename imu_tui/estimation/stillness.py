@@ -48,8 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imu_tui.jit import compiled
-
-STANDARD_GRAVITY = 9.80665  # m/s², as imu_tui.io.profiles (kept local: no io import here)
+from imu_tui.units import STANDARD_GRAVITY
 
 #: fraction of still samples above which the thresholds look too loose
 EVERYTHING_STILL = 0.98

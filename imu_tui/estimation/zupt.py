@@ -31,13 +31,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from imu_tui.units import STANDARD_GRAVITY
+
 from .modelbase import ModelKind, ModelMatrices
 
 if TYPE_CHECKING:
     from .models import ModelSpec
 
 #: default accelerometer white-noise density², (m/s²)²/Hz: (100 µg/√Hz)², a MinIMU-9 class part
-DEFAULT_QA = (100e-6 * 9.80665) ** 2
+DEFAULT_QA = (100e-6 * STANDARD_GRAVITY) ** 2
 #: default bias random-walk density², (m/s³)²/Hz: (1e-4 m/s²/√s)²
 DEFAULT_QB = 1e-4**2
 
@@ -96,6 +98,12 @@ def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray, axis: int = 0) -> ModelM
     return ModelMatrices(Phi=Phi, G=G, Q=Q, H=H, R=R, B=B)
 
 
+def zupt_initial_covariance(spec: ModelSpec, axis: int = 0) -> np.ndarray:
+    """P0 = diag(p0, p0_bias) (2, 2): (m/s)² on v, (m/s²)² on b (p0_bias None: p0)."""
+    p0 = spec.axis_value("p0", axis)
+    return np.diag([p0, p0 if spec.p0_bias is None else spec.p0_bias])
+
+
 ZUPT = ModelKind(
     name="zupt",
     summary="x = [v, b] per axis, acceleration as input, zero-velocity updates while still",
@@ -105,4 +113,5 @@ ZUPT = ModelKind(
     meas_dim=lambda n_axes: 1,
     matrices=zupt_matrices,
     matrices_many=zupt_matrices_many,
+    initial_covariance=zupt_initial_covariance,
 )
