@@ -33,7 +33,7 @@ sums over the window (O(n) per chunk, values taken relative to a reference
 sample so the sums do not cancel). Acceleration is the calibrated specific
 force in m/s² (gravity *not* removed), ω in rad/s.
 
-``warnings()`` reports the bad cases of issue 7: no still period at all (zupt
+``warnings()`` reports the bad cases: no still period at all (zupt
 cannot bound the drift: the estimate falls back to plain integration), still
 periods shorter than the window (seen by a shadow detector on a quarter
 window), and thresholds that mark (nearly) everything still.
