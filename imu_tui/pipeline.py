@@ -195,6 +195,7 @@ class PipelineConfig:
             stance=stance,
             shoe=_shoe_options(args, gravity) if stance == "shoe" else None,
             stillness=stillness,
+            gyro_range_radps=_gyro_range(getattr(args, "sensor", None)),
         )
         return cls(
             axes=AXES,
@@ -748,6 +749,21 @@ def _zupt_options(
             raise UsageError(f"{flag} must be a finite number {rule}, got {value}") from None
         values[key] = float(value)
     return qa, qb, StillnessConfig(**values), tuple(notes)
+
+
+def _gyro_range(sensor: str | None) -> float | None:
+    """The largest rate the profile's gyro register can hold, rad/s (None: unknown)."""
+    if not sensor:
+        return None
+    from imu_tui.io.profiles import get_profile
+
+    try:
+        profile = get_profile(sensor)
+    except ValueError:
+        return None  # the CLI reports a bad --sensor itself
+    if profile.gyro_scale is None or profile.count_max is None:
+        return None
+    return float(profile.gyro_scale * profile.count_max)
 
 
 def _shoe_options(args: argparse.Namespace, gravity_mps2: float) -> Any:

@@ -144,3 +144,19 @@ def test_sensor_frame_models_warn_when_the_board_turns(recordings):
     flat = cli("--batch", "recordings/bench.csv", "--json", cwd=Path(__file__).resolve().parents[1])
     assert flat.returncode == 0, flat.stderr
     assert not [w for w in json.loads(flat.stdout)["warnings"] if "turned" in w]
+
+
+def test_gyro_saturation_is_warned_with_its_time(tmp_path):
+    """Raw counts at the register's limit (--sensor minimu9v5: ±245 °/s in 16 bits)."""
+    n = 600
+    t = np.arange(n) / 100.0
+    acc = np.tile([0, 0, 16393], (n, 1))  # 1 g on z at ±2 g
+    gyr = np.zeros((n, 3), dtype=int)
+    gyr[300:340, 2] = 32767  # a turn past the range at t = 3.00 s
+    path = tmp_path / "sat.csv"
+    np.savetxt(path, np.c_[t, acc, gyr], delimiter=",", comments="", fmt="%.6g",
+               header="t_s,ax_raw,ay_raw,az_raw,gx_raw,gy_raw,gz_raw")  # fmt: skip
+    proc = cli("--batch", path, "--model", "ins", "--sensor", "minimu9v5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    warn = [w for w in json.loads(proc.stdout)["warnings"] if "full range" in w]
+    assert len(warn) == 1 and "t = 3.00 s" in warn[0], warn
