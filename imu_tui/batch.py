@@ -346,7 +346,10 @@ def _warnings(
     out += pipe.warnings
     skipped = int(getattr(pipe.bank, "skipped", 0) or 0) if pipe.bank is not None else 0
     if skipped:
-        out.append(f"{skipped} samples with NaN skipped by the filters (state held)")
+        out.append(
+            f"{skipped} samples missing an axis: the filters only predicted there "
+            "(the measured velocity holds)"
+        )
     meta = getattr(reader, "meta", {}) or {}
     if args.calibration and meta.get("calibration"):
         out.append(

@@ -466,13 +466,33 @@ class VelocityIntegrator:
         a_prev = np.vstack([self._a_prev[None, :], a_mps2[:-1]])
         if self._t_prev is None:
             a_prev[0] = a_mps2[0]
+        missing = np.isnan(a_mps2)
+        if missing.any():  # a row without this axis: the velocity holds across it
+            a_prev = _fill_forward(a_prev)  # a[k−1] = the last sample that had it
+            missing = missing | np.isnan(a_prev)
         incr = 0.5 * (a_prev + a_mps2) * dt[:, None]  # ½ (a[k−1] + a[k]) Δt[k], m/s
+        if missing.any():
+            incr = np.where(missing, 0.0, incr)
         # the carried velocity goes first, so the sum runs in stream order
         v = np.cumsum(np.vstack([self._v[None, :], incr]), axis=0)[1:]
         self._t_prev = float(t_s[-1])
-        self._a_prev = a_mps2[-1].copy()
+        last = _fill_forward(np.vstack([self._a_prev[None, :], a_mps2]))[-1]
+        self._a_prev = np.where(np.isnan(last), self._a_prev, last)
         self._v = v[-1].copy()
         return dt, v
+
+
+def _fill_forward(a: np.ndarray) -> np.ndarray:
+    """(n, k) with each NaN replaced by the last non-NaN value above it in its column
+    (NaN where there is none)."""
+    ok = ~np.isnan(a)
+    if ok.all():
+        return a
+    idx = np.where(ok, np.arange(a.shape[0])[:, None], 0)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    out = a[idx, np.arange(a.shape[1])[None, :]]
+    seen = np.maximum.accumulate(ok, axis=0)
+    return np.where(seen, out, np.nan)
 
 
 class Pipeline:
@@ -607,10 +627,19 @@ class Pipeline:
         )
 
     def _calibrate(self, a: np.ndarray) -> np.ndarray:
-        if np.isnan(a).any():
-            missing = ",".join(AXES[i] for i in np.flatnonzero(np.isnan(a).any(axis=0)))
+        """The calibration applied to the complete rows (x, y, z); a row missing an
+        axis stays NaN (the matrix mixes the axes). An axis missing from the whole
+        chunk is an error."""
+        gone = np.isnan(a).all(axis=0)
+        if gone.any():
+            missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
             raise DataError(f"--calibration needs x, y and z acceleration; missing: {missing}")
-        return np.asarray(self.config.calibration.apply(a), dtype=float)
+        bad = np.isnan(a).any(axis=1)
+        if not bad.any():
+            return np.asarray(self.config.calibration.apply(a), dtype=float)
+        out = np.full(a.shape, np.nan)
+        out[~bad] = np.asarray(self.config.calibration.apply(a[~bad]), dtype=float)
+        return out
 
     def _release(self) -> EstimateChunk:
         t, a, v_true, gyro = self._held.take()
@@ -657,8 +686,14 @@ class Pipeline:
             self._turn.update(t, dt, np.asarray(gyro, dtype=float))
         still = self._stillness(t, a_full, gyro)
         zupt = self.config.model.name == "zupt"
-        u = a if zupt else None  # zupt: the acceleration is the input, y = 0 while still
-        outputs = self.bank.process(dt, np.zeros_like(v) if zupt else v, u=u, has_meas=still)
+        gap = np.isnan(a)  # a sample missing an axis: that step only predicts
+        if zupt:  # the acceleration is the input (0 where missing), y = 0 while still
+            y = np.where(gap, np.nan, 0.0) if gap.any() else np.zeros_like(v)
+            u = np.where(gap, 0.0, a) if gap.any() else a
+        else:
+            y = np.where(gap, np.nan, v) if gap.any() else v
+            u = None
+        outputs = self.bank.process(dt, y, u=u, has_meas=still)
         vt = None if v_true is None else np.asarray(v_true, dtype=float)[:, self._cols]
         return EstimateChunk(
             t_s=t, dt_s=dt, a_mps2=a, v_meas=v, filters=outputs, v_true=vt, still=still

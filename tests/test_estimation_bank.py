@@ -44,24 +44,26 @@ def test_streaming_chunks_equal_one_call(model):
             joined = np.concatenate([getattr(p[label], field) for p in parts])
             np.testing.assert_array_equal(joined, getattr(out, field), err_msg=f"{label}.{field}")
         assert out.x.shape == (240, spec.n_axes)
-    assert bank.skipped == np.isnan(y[hm]).any(axis=1).sum() > 0
+    assert bank.skipped == np.isnan(y).any(axis=1).sum() > 0
 
 
-def test_nan_sample_is_skipped_with_the_state_held_and_counted():
+def test_nan_sample_is_a_counted_predict_only_step():
     spec = ModelSpec("velocity", n_axes=2)
     dt = np.full(6, 0.01)
     y = np.array([[0.1, 0.1], [0.2, 0.2], [np.nan, 0.3], [np.nan, 0.4], [0.5, 0.5], [0.6, 0.6]])
     bank = FilterBank(spec, [FilterConfig("afkf1")])
     out = bank.process(dt, y)["afkf1"]
     assert bank.skipped == 2
-    assert out.x[2, 0] == out.x[1, 0] == out.x[3, 0]  # held
     assert np.isnan(out.lam[2:4, 0]).all() and np.isnan(out.nis[2:4, 0]).all()
     assert np.isfinite(out.x).all() and np.isfinite(out.lam[:, 1]).all()
-    # the NaN never reaches P: the same data without the NaN rows (same Δt) gives
-    # the same estimate on the x axis afterwards
-    ref = FilterBank(ModelSpec("velocity", n_axes=1), [FilterConfig("afkf1")])
-    r = ref.process(dt[[0, 1, 4, 5]], y[[0, 1, 4, 5], :1])["afkf1"]
-    np.testing.assert_array_equal(r.x[:, 0], out.x[[0, 1, 4, 5], 0])
+    # exactly a step without a measurement on that axis (Φ and Q applied, no update);
+    # the other axis never sees it
+    hm = np.array([True, True, False, False, True, True])
+    for a, has in ((0, hm), (1, np.ones(6, dtype=bool))):
+        one = FilterBank(ModelSpec("velocity", n_axes=1), [FilterConfig("afkf1")])
+        r = one.process(dt, np.nan_to_num(y[:, a : a + 1]), has_meas=has)["afkf1"]
+        np.testing.assert_array_equal(r.x[:, 0], out.x[:, a])
+        np.testing.assert_array_equal(r.lam[:, 0], out.lam[:, a])
 
 
 def test_predict_only_rows_hold_lambda_and_give_nan_diagnostics():

@@ -67,8 +67,8 @@ def test_P_stays_symmetric_positive_semidefinite(case):
         else:
             assert np.isnan(diag.lam) and np.isnan(diag.nis)
             assert state.lam == before.lam and state.n_updates == before.n_updates
-        if kind == 2:
-            assert state is before and diag.skipped
+        if kind == 2:  # a NaN measurement: a predict-only step, marked skipped
+            assert diag.skipped and state.n_updates == before.n_updates
 
 
 @settings(max_examples=100, deadline=None)

@@ -53,8 +53,8 @@ class Recorded:
 
     x_prior (N, I, n): x⁻; P_prior (N, I, n, n): P⁻ (λ included); P_post
     (N, I, n, n): P; I = instances (axes for a per-axis model, else 1). On a
-    predict-only step P⁻ and P are the same prediction; on a skipped (NaN) step
-    x⁻ = x and P⁻ = P = the held covariance.
+    predict-only step (no measurement, or a NaN one) P⁻ and P are the same
+    prediction.
     """
 
     x_prior: np.ndarray
@@ -199,13 +199,14 @@ class FilterBank:
         """Filter one chunk.
 
         dt (N,) s between samples (> 0); y (N, n_axes) measured velocity, m/s
-        (a NaN skips that axis's sample, or the row for ``joint``, state held);
+        (a NaN makes that axis's sample, or the row for ``joint``, a predict-only step,
+        counted in ``skipped``);
         u (N, n_axes) m/s² control input (zupt only); has_meas (N,) bool, False =
         predict only. Returns ``{label: FilterOutput}``.
         """
         dt, y, u, hm = self._check(dt, y, u, has_meas)
         N = dt.shape[0]
-        self.skipped += int(np.count_nonzero(np.isnan(y[hm]).any(axis=1)))
+        self.skipped += int(np.count_nonzero(np.isnan(y).any(axis=1)))  # rows missing an axis
         out: dict[str, FilterOutput] = {}
         tables = None
         if self._path == "model" and N:

@@ -25,7 +25,7 @@ not crash it.
 Predict-only steps (``has_meas=False`` or ``y=None``): step 1 and
 ``P⁻ = Φ P Φᵀ + G Q Gᵀ`` (no fading: there is no measurement to discount old ones
 against); C0 and λ(k−1) are held; diagnostics are NaN. A measurement with a NaN
-is skipped: the whole state is held and the diagnostics are NaN (``skipped``).
+(a sample missing an axis) is such a predict-only step too, marked ``skipped``.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class FilterState:
 class Diagnostics:
     """Per-step output: x (n,), λ, K (n, m), z (m,), S (m, m), NIS = zᵀ S⁻¹ z.
 
-    ``skipped`` is True when a NaN measurement was skipped (state held).
+    ``skipped`` is True when the measurement was NaN (the step only predicted).
     Without a measurement (predict-only or skipped) λ, K, z, S and NIS are NaN.
     """
 
@@ -178,13 +178,12 @@ def step(
     x_prior, A, T = np.empty(n), np.empty((n, n)), np.empty((n, n))
     rec.predict_state(Phi, x, B, u_vec, x_prior)  # (1) x⁻ = Φ x + B u
     rec.phi_p_phit(Phi, P, T, A)  # A = Φ P Φᵀ
-    if not has_meas or y is None:
+    missing = y is not None and has_meas and bool(np.any(np.isnan(np.asarray(y, dtype=float))))
+    if not has_meas or y is None or missing:
         rec.prior_covariance(1.0, A, GQG, T)  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
         P_prior = (T + T.T) / 2
-        return replace(state, x=x_prior, P=P_prior), _nan_diag(x_prior, n, m, False)
+        return replace(state, x=x_prior, P=P_prior), _nan_diag(x_prior, n, m, missing)
     y = np.asarray(y, dtype=float).reshape(-1)
-    if np.any(np.isnan(y)):
-        return state, _nan_diag(x, n, m, True)  # NaN: skipped, state held
     z = np.empty(m)
     rec.innovation(y, H, x_prior, z)  # (8) z = y − H x⁻
     c0 = np.array([state.lam, state.D2, state.n_updates, state.wpos, state.wcount], dtype=float)

@@ -106,12 +106,12 @@ def velocity_loop(
 ) -> int:
     """Filter columns a0 … a0+m−1 of y jointly (m = 1: one axis of ``velocity``).
 
-    dt (N,) s; y (N, A) m/s (a NaN in those columns skips the row, state held);
-    has_meas (N,) bool (False: predict only). phi, q ((m/s²)² per step) and
+    dt (N,) s; y (N, A) m/s (a NaN in those columns makes the row predict-only,
+    counted); has_meas (N,) bool (False: predict only). phi, q ((m/s²)² per step) and
     r ((m/s)²) are the (mis-specified) model scalars; policy / c0_kind are the
     integer codes of ``policies``. Writes x, λ, K (diagonal), NIS into the same
     columns of the (N, A) outputs, updates ``st``/``wbuf`` in place; returns the
-    number of rows skipped for a NaN.
+    number of rows whose measurement was NaN.
     """
     nan = np.nan
     P = st[S_P]
@@ -136,13 +136,15 @@ def velocity_loop(
         for i in range(m):
             if y[k, a0 + i] != y[k, a0 + i]:
                 has_nan = True
-        if has_nan:  # NaN measurement: skipped, state held
+        if has_nan:  # NaN measurement: a predict-only step, counted
             skipped += 1
             for i in range(m):
+                st[S_X + i] = phi * st[S_X + i]  # (1) x⁻ = Φ x
                 x_out[k, a0 + i] = st[S_X + i]
                 lam_out[k, a0 + i] = nan
                 gain_out[k, a0 + i] = nan
                 nis_out[k, a0 + i] = nan
+            P = phi * P * phi + GQG  # P⁻ = Φ P Φᵀ + G Q Gᵀ
             continue
         zz = 0.0
         for i in range(m):
@@ -226,13 +228,13 @@ def model_loop(
 
     The model of sample k is number ``idx[k]`` of the tables Φ (U, n, n),
     G Q Gᵀ (U, n, n), B (U, n, c) and R (U, m, m); H (m, n) is fixed. u (N, c)
-    control input (c may be 0), y (N, m) measurement (a NaN: skipped, state
-    held), has_meas (N,) bool (False: predict only). The filter's state, updated
+    control input (c may be 0), y (N, m) measurement (a NaN: predict only,
+    counted), has_meas (N,) bool (False: predict only). The filter's state, updated
     in place: ``c0`` (recursion.C0_LEN,), D1 and wsum (m, m), wbuf (W, m, m),
     x (n,), P (n, n). Writes x (N, n), λ (N,), K (N, n, m) and NIS (N,) (λ, K,
     NIS NaN without an update); when ``xp_out`` has N rows also x⁻ (N, n),
     P⁻ (N, n, n) and P (N, n, n) (pass 0-row arrays not to record them). Returns
-    the number of NaN measurements skipped.
+    the number of NaN measurements (those steps only predict).
     """
     nan = np.nan
     n = x.shape[0]
@@ -263,21 +265,8 @@ def model_loop(
             for a in range(m):
                 if yk[a] != yk[a]:
                     meas = False
-            if not meas:  # NaN measurement: skipped, state held
+            if not meas:  # NaN measurement: a predict-only step, counted
                 skipped += 1
-                for i in range(n):
-                    x_out[k, i] = x[i]
-                    for a in range(m):
-                        gain_out[k, i, a] = nan
-                lam_out[k] = nan
-                nis_out[k] = nan
-                if record:  # a held step: x⁻ = x, P⁻ = P
-                    for i in range(n):
-                        xp_out[k, i] = x[i]
-                        for l in range(n):
-                            Pp_out[k, i, l] = P[i, l]
-                            P_out[k, i, l] = P[i, l]
-                continue
         predict_state(Phi[j], x, B[j], u[k], xp)  # (1) x⁻ = Φ x + B u
         phi_p_phit(Phi[j], P, T, A)  # Φ P Φᵀ
         if not meas:  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ (symmetrised), no fading
