@@ -733,18 +733,15 @@ def _zupt_options(
     bad option raises ``UsageError`` naming it; an unusable Allan file a
     ``DataError`` naming the file.
     """
-    from imu_tui.calibration.noisefile import noise_from_allan
     from imu_tui.estimation.stillness import StillnessConfig
     from imu_tui.estimation.zupt import DEFAULT_QA, DEFAULT_QB
 
     qa = qb = None
     notes: list[str] = []
     source = getattr(args, "noise_from", None)
-    if source:
-        try:
-            qa, qb, extra = noise_from_allan(source, axes)
-        except ValueError as exc:
-            raise DataError.at(source, None, str(exc)) from None
+    allan = _allan_noise(args, axes)
+    if allan is not None:
+        qa, qb, extra = allan
         notes += extra
     for key in ("qa", "qb"):
         value = getattr(args, key, None)
@@ -801,6 +798,22 @@ def _gyro_range(sensor: str | None) -> float | None:
     return float(profile.gyro_scale * profile.count_max)
 
 
+def _allan_noise(
+    args: argparse.Namespace, axes: tuple[str, ...]
+) -> tuple[float, float, list[str]] | None:
+    """(qa = N², qb = K², notes) of the noisiest of ``axes`` from ``--noise-from``, or None
+    without it; an unusable file is a DataError naming it."""
+    source = getattr(args, "noise_from", None)
+    if not source:
+        return None
+    from imu_tui.calibration.noisefile import noise_from_allan
+
+    try:
+        return noise_from_allan(source, axes)
+    except ValueError as exc:
+        raise DataError.at(source, None, str(exc)) from None
+
+
 def _shoe_options(args: argparse.Namespace, gravity_mps2: float) -> Any:
     """``ShoeConfig`` from ``--shoe-gamma`` and ``--shoe-window`` (UsageError naming them)."""
     from imu_tui.estimation.shoe import ShoeConfig
@@ -824,16 +837,11 @@ def _ins_options(
 
     values: dict[str, float] = {}
     notes: list[str] = []
-    source = getattr(args, "noise_from", None)
-    if source:
-        from imu_tui.calibration.noisefile import noise_from_allan
-
-        try:
-            qa, qb, extra = noise_from_allan(source, AXES)
-        except ValueError as exc:
-            raise DataError.at(source, None, str(exc)) from None
-        values["accel_noise"] = math.sqrt(qa)
-        values["accel_bias_walk"] = math.sqrt(qb)
+    allan = _allan_noise(args, AXES)
+    if allan is not None:
+        qa, qb, extra = allan
+        values["accel_noise"] = math.sqrt(qa)  # N
+        values["accel_bias_walk"] = math.sqrt(qb)  # K
         notes += extra
     keys = {
         "na": "accel_noise",

@@ -160,3 +160,17 @@ def test_gyro_saturation_is_warned_with_its_time(tmp_path):
     assert proc.returncode == 0, proc.stderr
     warn = [w for w in json.loads(proc.stdout)["warnings"] if "full range" in w]
     assert len(warn) == 1 and "t = 3.00 s" in warn[0], warn
+
+
+def test_noise_from_an_allan_summary_sets_the_accelerometer_densities(recordings, tmp_path):
+    root = Path(__file__).resolve().parents[1]
+    allan = cli("--allan", root / "recordings" / "static.csv", "--json")
+    assert allan.returncode == 0, allan.stderr
+    path = tmp_path / "allan.json"
+    path.write_text(allan.stdout)
+    doc = json.loads(allan.stdout)
+    n_max = max(doc["axes"][a]["white_noise_density"] for a in "xyz")
+    proc = cli("--batch", recordings["walk"], "--model", "ins", "--noise-from", path)
+    assert proc.returncode == 0, proc.stderr
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("ins noise:"))
+    assert f"N_a {n_max:.3g} m/s^2" in line, line
