@@ -64,11 +64,13 @@ from .recursion import (
 from .strapdown import (
     I_TH,
     I_V,
+    PACKED,
     STATE_DIM,
     alignment,
     error_transition,
     inject,
     nominal_step,
+    pack_upper,
     process_noise,
     quat_to_euler,
     zaru_measurement,
@@ -221,6 +223,10 @@ def ins_loop(
     lam_out: np.ndarray,
     nis_out: np.ndarray,
     gain_out: np.ndarray,
+    rec_dx: np.ndarray,
+    rec_P: np.ndarray,
+    rec_Pp: np.ndarray,
+    rec_phi: np.ndarray,
 ) -> None:
     """One strapdown filter over N samples (the module doc's steps 1–5).
 
@@ -233,8 +239,17 @@ def ins_loop(
     C0 state c0, D1, wsum (3, 3), wbuf (3, 3, W). Writes nav_out (N, 16) = nom
     after each sample, λ (N,), NIS (N,) and the velocity gains K_vv (N, 3) of the
     zero-velocity update (NaN without one).
+
+    Recording for a smoother (``ins_smoother``; an array with 0 rows is not written,
+    so the forward numbers never depend on it): rec_dx (N, 15) the error δx injected
+    at each sample (zero-velocity plus zero-rate update; 0 on predict-only samples);
+    rec_P (N, 120) the posterior P_k and rec_Pp (N, 120) the prior P⁻_k the update
+    used (λ included), each as its upper triangle row by row (``PACKED``); rec_phi
+    (N, 13) what rebuilds Φ_k: C_m (9, row-major), f_k − b_a (3) m/s², Δt_k s.
     """
     n = STATE_DIM
+    rec_dx_on = rec_dx.shape[0] > 0
+    rec_cov_on = rec_P.shape[0] > 0
     nan = np.nan
     p = nom[0:3].copy()
     v = nom[3:6].copy()
@@ -277,11 +292,22 @@ def ins_loop(
         nis = nan
         for i in range(3):
             gain_out[k, i] = nan
+        if rec_cov_on:  # Φ_k = Φ(C_m, f − b_a, Δt): b_a is the one the step used
+            for i in range(3):
+                for j in range(3):
+                    rec_phi[k, 3 * i + j] = C[i, j]
+                rec_phi[k, 9 + i] = f[k, i] - ba[i]
+            rec_phi[k, 12] = h
+        if rec_dx_on:
+            for i in range(n):
+                rec_dx[k, i] = 0.0
         if not still[k]:  # predict only: P⁻ = Φ P Φᵀ + Q_d, symmetrised
             prior_covariance(1.0, A, Qd, T)
             for i in range(n):
                 for j in range(n):
                     P[i, j] = (T[i, j] + T[j, i]) / 2.0
+            if rec_cov_on:
+                pack_upper(P, rec_Pp[k])  # P⁻_k (= P_k: no update)
         else:
             zupt_measurement(v, H, y)  # (8) z = y − H δx⁻ = 0 − v
             for a in range(3):
@@ -291,10 +317,15 @@ def ins_loop(
             mn_matrices(H, A, Qd, C0, R, beta, M, N)  # (16), (17)
             lam = fading_factor_of(policy, fading, lambda_max, warmup, c0, M, N, R)
             prior_covariance_masked(lam, fade, A, Qd, Pp)  # (7) on the faded block
+            if rec_cov_on:
+                pack_upper(Pp, rec_Pp[k])  # P⁻_k, before joseph uses Pp as scratch
             nis = gain(Pp, H, R, y, PHt, S, K, L, w3)  # (9) S, K = P⁻ Hᵀ S⁻¹
             correct_state(zero, K, y, dx)  # δx = 0 + K z
             joseph(Pp, K, H, R, T, HP, TH, P)  # Joseph form, symmetrised
             inject(p, v, q, ba, bg, dx)  # step 4, then δx = 0
+            if rec_dx_on:
+                for i in range(n):
+                    rec_dx[k, i] = dx[i]
             for i in range(3):
                 gain_out[k, i] = K[I_V + i, i]
             c0[C0_LAM] = lam
@@ -308,6 +339,11 @@ def ins_loop(
                     correct_state(zero, K, y, dx)
                     joseph(Pp, K, H, Rg, T, HP, TH, P)
                     inject(p, v, q, ba, bg, dx)
+                    if rec_dx_on:  # δx_inj,k = δx_zupt + δx_zaru (first order in δθ)
+                        for i in range(n):
+                            rec_dx[k, i] += dx[i]
+        if rec_cov_on:
+            pack_upper(P, rec_P[k])  # P_k
         lam_out[k] = lam
         nis_out[k] = nis
         for i in range(3):
@@ -354,6 +390,26 @@ def ins_kernel() -> Callable:
     return compiled(ins_loop, recursion.HELPERS + strapdown.PER_SAMPLE)
 
 
+#: ``InsBank.record`` values: nothing; the injected δx only (``--smooth linear``);
+#: everything the RTS pass needs (``--smooth rts``)
+RECORD_NONE, RECORD_INJECTIONS, RECORD_ALL = "none", "injections", "all"
+
+
+@dataclass(frozen=True)
+class InsRecorded:
+    """What one filter's forward pass recorded per sample (``ins_loop``'s rec_*), N rows
+    (NaN before the alignment). dx (N, 15): δx injected at the sample (0 without an
+    update). With ``RECORD_ALL`` also P (N, 120) and P_prior (N, 120): the posterior
+    and prior covariances packed (``strapdown.pack_upper``), phi (N, 13): C_m (9),
+    f − b_a (3) m/s², Δt s, which rebuild Φ_k (``strapdown.error_transition``);
+    with ``RECORD_INJECTIONS`` these have 0 rows."""
+
+    dx: np.ndarray
+    P: np.ndarray
+    P_prior: np.ndarray
+    phi: np.ndarray
+
+
 @dataclass(frozen=True)
 class InsOutput:
     """One filter's per-sample navigation for a chunk of N samples (NaN before alignment).
@@ -364,7 +420,8 @@ class InsOutput:
     update); gain (N, 3) the velocity gain K_vv of each axis (NaN without an update);
     bias (N, 3) accelerometer bias b_a, m/s², body frame. Then the strapdown's own:
     p (N, 3) position, m, nav frame (level, z up, x the initial heading); q (N, 4)
-    attitude b→n; rpy (N, 3) roll, pitch, yaw, rad (ZYX); gyro_bias (N, 3) b_g, rad/s.
+    attitude b→n; rpy (N, 3) roll, pitch, yaw, rad (ZYX); gyro_bias (N, 3) b_g, rad/s;
+    recorded: ``InsRecorded`` when the bank records (``InsBank.record``), else None.
     """
 
     x: np.ndarray
@@ -376,6 +433,7 @@ class InsOutput:
     q: np.ndarray
     rpy: np.ndarray
     gyro_bias: np.ndarray
+    recorded: InsRecorded | None = None
 
     @property
     def v(self) -> np.ndarray:
@@ -405,7 +463,8 @@ class InsBank:
     rows. Until the first rest of ``config.align_s`` the rows are NaN
     (``aligned_at`` stays None); then every filter starts from the same
     alignment. ``v_free`` (N, 3) is the chunk's velocity from the same alignment
-    by integration alone (no updates): what the updates correct.
+    by integration alone (no updates): what the updates correct. ``record``
+    (``RECORD_*``) makes every output carry ``InsRecorded`` for a smoother.
     """
 
     def __init__(self, config: InsConfig, filters: Sequence[FilterConfig]) -> None:
@@ -417,6 +476,7 @@ class InsBank:
         self.filters = filters
         self._kernel = ins_kernel()
         self._unaided = unaided_kernel()
+        self.record = RECORD_NONE
         self.reset()
 
     @property
@@ -476,6 +536,14 @@ class InsBank:
             lam = np.full(N, np.nan)
             nis = np.full(N, np.nan)
             gain = np.full((N, 3), np.nan)
+            rows_dx = N if self.record != RECORD_NONE else 0
+            rows_cov = N if self.record == RECORD_ALL else 0
+            rec = InsRecorded(
+                dx=np.full((rows_dx, STATE_DIM), np.nan),
+                P=np.full((rows_cov, PACKED), np.nan),
+                P_prior=np.full((rows_cov, PACKED), np.nan),
+                phi=np.full((rows_cov, 13), np.nan),
+            )
             if start < N:
                 nom, P, c0, D1, wsum, wbuf = self._state[flt.label]
                 self._kernel(
@@ -485,6 +553,7 @@ class InsBank:
                     flt.beta, flt.policy_code, flt.fading, flt.lambda_max, flt.c0_spec.code,
                     flt.c0_spec.b, flt.warmup, nom, P, c0, D1, wsum, wbuf,
                     nav[start:], lam[start:], nis[start:], gain[start:],
+                    rec.dx[start:], rec.P[start:], rec.P_prior[start:], rec.phi[start:],
                 )  # fmt: skip
             out[flt.label] = InsOutput(
                 x=nav[:, 3:6],
@@ -496,6 +565,7 @@ class InsBank:
                 q=nav[:, 6:10],
                 rpy=_euler(nav[:, 6:10]),
                 gyro_bias=nav[:, 13:16],
+                recorded=rec if self.record != RECORD_NONE else None,
             )
         self.v_free = np.full((N, 3), np.nan)
         if start < N:

@@ -472,6 +472,32 @@ def zaru_measurement(w: np.ndarray, b_g: np.ndarray, h_out: np.ndarray, y_out: n
         y_out[i] = -(w[i] - b_g[i])
 
 
+#: length of a packed symmetric 15×15 matrix (its upper triangle, row by row)
+PACKED = STATE_DIM * (STATE_DIM + 1) // 2
+
+
+def pack_upper(a: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The upper triangle of a (15, 15), row by row, into out (120,):
+    out = [a₀₀, a₀₁, …, a₀,₁₄, a₁₁, …, a₁₄,₁₄]."""
+    m = 0
+    for i in range(STATE_DIM):
+        for j in range(i, STATE_DIM):
+            out[m] = a[i, j]
+            m += 1
+    return out
+
+
+def unpack_upper(packed: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The symmetric (15, 15) matrix of ``pack_upper``'s (120,) into out."""
+    m = 0
+    for i in range(STATE_DIM):
+        for j in range(i, STATE_DIM):
+            out[i, j] = packed[m]
+            out[j, i] = packed[m]
+            m += 1
+    return out
+
+
 #: the functions a compiled filter loop may call per sample (its ``helpers``)
 PER_SAMPLE = (
     quat_mul,
@@ -494,6 +520,8 @@ PER_SAMPLE = (
     inject,
     zupt_measurement,
     zaru_measurement,
+    pack_upper,
+    unpack_upper,
 )
 
 __all__ = [
@@ -503,6 +531,7 @@ __all__ = [
     "I_TH",
     "I_V",
     "NOISE_DIM",
+    "PACKED",
     "PER_SAMPLE",
     "STATE_DIM",
     "alignment",
