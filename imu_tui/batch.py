@@ -222,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
     # the first chunk before the filters are built: a bad file fails without
     # paying for the compiled kernels' start-up
     first = next(chunks, None)
-    pipe = Pipeline(config, record=smoother is not None)
+    pipe = Pipeline(config, record=smoother.record if smoother is not None else False)
     metrics = Metrics(config.axes, config.labels)
     plot = PlotData(config.axes, config.labels) if args.plot else None
     show_progress = not args.quiet and sys.stderr.isatty()
@@ -292,11 +292,19 @@ def _named(path: str, func: Any, *args: Any) -> EstimateChunk:
 
 
 def _smoother(args: argparse.Namespace, config: PipelineConfig) -> Any:
-    """The ``--smooth`` collector (zupt only), or None."""
-    if not getattr(args, "smooth", False):
+    """The ``--smooth [rts|linear]`` collector (zupt: rts; ins: rts or linear), or None."""
+    method = getattr(args, "smooth", None)
+    if not method:
         return None
+    method = "rts" if method is True else method
+    if config.model.name == "ins":
+        from imu_tui.estimation.ins_smoother import InsSmoothedRun
+
+        return InsSmoothedRun(config.labels, method)
     if config.model.name != "zupt":
-        raise UsageError("--smooth needs --model zupt (it smooths the [v, bias] model)")
+        raise UsageError("--smooth needs --model zupt or --model ins")
+    if method != "rts":
+        raise UsageError(f"--smooth {method} is for --model ins (zupt smooths with rts)")
     from imu_tui.estimation.smoother import SmoothedRun
 
     return SmoothedRun(config.model, config.labels)

@@ -390,9 +390,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     zupt.add_argument(
         "--smooth",
-        action="store_true",
-        help="--batch: Rauch-Tung-Striebel smoothing over the whole forward pass "
-        "(velocity between stops corrected from both ends; keeps the pass in memory)",
+        nargs="?",
+        const="rts",
+        default=None,
+        choices=("rts", "linear"),
+        metavar="rts|linear",
+        help="--batch, --model zupt or ins: smooth over the whole forward pass (kept in "
+        "memory, up to 1 GiB). rts (the default): Rauch-Tung-Striebel, the velocity between "
+        "stops corrected from both ends (ins: on the 15-state error, p, v, attitude and "
+        "biases). linear (ins only; x-io's Gait-Tracking): velocity 0 at stances, minus a "
+        "ramp over each moving span from 0 at its start to the velocity the filter reached "
+        "at the next stance, position integrated again from it",
     )
 
     ins = p.add_argument_group(
@@ -580,8 +588,10 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
         if args.q != build_parser().get_default("q"):
             noise = "--qa, --qb" if args.model == "zupt" else "--ins-noise"
             raise UsageError(f"--q is not used by --model {args.model} (its noise is {noise})")
-    if args.smooth and args.model != "zupt":
-        raise UsageError("--smooth needs --model zupt")
+    if args.smooth and args.model not in ("zupt", "ins"):
+        raise UsageError("--smooth needs --model zupt or --model ins")
+    if args.smooth == "linear" and args.model != "ins":
+        raise UsageError("--smooth linear is for --model ins (zupt smooths with rts)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

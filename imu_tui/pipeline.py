@@ -425,9 +425,10 @@ class VelocityIntegrator:
 class Pipeline:
     """Samples -> measured velocity -> the filter bank; streaming (see the module doc)."""
 
-    def __init__(self, config: PipelineConfig, record: bool = False) -> None:
-        """``record``: the filters also record x⁻, P⁻ and P per sample (for the
-        RTS smoother, ``estimation.smoother.SmoothedRun``)."""
+    def __init__(self, config: PipelineConfig, record: bool | str = False) -> None:
+        """``record``: the filters also record what a smoother needs per sample: the
+        linear models x⁻, P⁻ and P (``estimation.smoother.SmoothedRun``); ``ins`` an
+        ``InsBank.record`` mode (``estimation.ins_smoother.InsSmoothedRun``; True: all)."""
         from imu_tui.estimation import FilterBank
 
         self.config = config
@@ -440,9 +441,14 @@ class Pipeline:
         self.detector: Any = None  # the stillness detector (zupt only)
         self.navigator: Any = None  # the strapdown run (ins only)
         if config.nav is not None:
+            from imu_tui.estimation.ins import RECORD_ALL, RECORD_NONE
             from imu_tui.navigation import Navigator
 
             self.navigator = Navigator(config.nav, config.filters)
+            if isinstance(record, str):
+                self.navigator.bank.record = record
+            else:
+                self.navigator.bank.record = RECORD_ALL if record else RECORD_NONE
         elif config.model.name == "zupt" and config.stance == "shoe":
             self.detector = _ShoeStillness(config.shoe)
         elif config.model.name == "zupt":

@@ -126,7 +126,7 @@ def test_no_rest_to_align_on_is_an_error(tmp_path):
         (("--model", "ins", "--model-error", "phi=0.9"), "--model-error applies"),
         (("--model", "ins", "--axes", "x"), "--axes"),
         (("--model", "ins", "--qa", "1e-3"), "--qa needs --model zupt"),
-        (("--model", "ins", "--smooth"), "--smooth needs --model zupt"),
+        (("--model", "zupt", "--smooth", "linear"), "--smooth linear is for --model ins"),
     ],
 )
 def test_bad_ins_options_are_usage_errors(recordings, args, word):

@@ -55,6 +55,7 @@ import numpy as np
 from imu_tui.jit import compiled
 
 from .ins import RECORD_ALL, RECORD_INJECTIONS, InsOutput, _euler
+from .smoother import HeldRun
 from .strapdown import (
     I_V,
     PACKED,
@@ -314,7 +315,9 @@ class InsSmoother:
             )
         rec = out.recorded
         if rec is None or (self.mode == RECORD_ALL and rec.P.shape[0] != n):
-            raise ValueError(f"smoother: the strapdown bank did not record what {self.method} needs")
+            raise ValueError(
+                f"smoother: the strapdown bank did not record what {self.method} needs"
+            )
         self._dt.append(np.array(dt, dtype=np.float64))
         self._still.append(np.array(still, dtype=np.bool_))
         self._nav.append(np.hstack([out.p, out.v, out.q, out.bias, out.gyro_bias]))
@@ -363,4 +366,44 @@ class InsSmoother:
             "bias": out[:, 10:13],
             "gyro_bias": out[:, 13:16],
             **extra,
+        }
+
+
+class InsSmoothedRun(HeldRun):
+    """``--batch --model ins --smooth [rts|linear]``: ``HeldRun`` with an ``InsSmoother``
+    per filter. ``release()`` yields the chunks with v (x), p, q, rpy and the biases of
+    every filter smoothed (``linear``: v and p change, the rest is the forward pass's);
+    λ, gain and NIS stay the forward pass's."""
+
+    def __init__(self, labels: tuple[str, ...], method: str = "rts") -> None:
+        super().__init__(labels, self.bytes_per_sample(len(labels), method))
+        self.method = method
+        self.record = record_mode(method)
+        self._smoothers = {f: InsSmoother(method, self.max_samples) for f in labels}
+
+    @staticmethod
+    def bytes_per_sample(n_filters: int, method: str = "rts") -> int:
+        """Bytes held per sample: the estimates (t, Δt, still; a, v_meas, v_true (3 each);
+        per filter v, λ, K, NIS, b_a, p, rpy, b_g (3 each) and q (4)), per filter the
+        smoother's copy of the nominal state (16), Δt, still and its records, and while
+        one filter is smoothed, one more copy of its records and its output."""
+        rec = bytes_per_sample(method)
+        held = 8 * (2 + 9) + 1
+        per_filter = 8 * 28 + 8 * 16 + 9 + rec
+        return held + n_filters * per_filter + rec + OUTPUT_BYTES + 8 * (16 + 3)
+
+    def _record(self, est: Any) -> None:
+        for f in self.labels:
+            self._smoothers[f].add(est.dt_s, est.still, est.filters[f])
+
+    def _smoothed(self, label: str) -> dict[str, np.ndarray]:
+        s = self._smoothers[label].smooth()
+        self._smoothers[label] = InsSmoother(self.method, self.max_samples)  # free the records
+        return {
+            "x": s["v"],
+            "p": s["p"],
+            "q": s["q"],
+            "rpy": s["rpy"],
+            "bias": s["bias"],
+            "gyro_bias": s["gyro_bias"],
         }

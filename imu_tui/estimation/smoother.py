@@ -192,22 +192,67 @@ class ZuptSmoother:
 SMOOTH_MEMORY_BYTES = 1 << 30
 
 
-class SmoothedRun:
-    """``--batch --smooth``: holds the pipeline's estimate chunks, smooths, releases them.
+class HeldRun:
+    """``--batch --smooth``: holds the pipeline's estimate chunks while a smoother records
+    them, then releases them with the smoothed fields of every filter.
+
+    Subclasses give ``_record(est)`` (take one chunk's forward pass; ``ValueError``
+    past ``max_samples``) and ``_smoothed(label)`` (``{field: (N, ...) array}`` over the
+    whole run, the fields of the filter's output to replace). Memory is bounded by
+    ``SMOOTH_MEMORY_BYTES``: ``max_samples`` = it // ``bytes_per_sample``.
+    """
+
+    def __init__(self, labels: tuple[str, ...], bytes_per_sample: int) -> None:
+        self.labels = labels
+        self.max_samples = SMOOTH_MEMORY_BYTES // bytes_per_sample
+        #: what the pipeline's filters must record for it (``Pipeline(record=...)``)
+        self.record: bool | str = True
+        self._held: list = []
+
+    def _record(self, est: Any) -> None:
+        raise NotImplementedError
+
+    def _smoothed(self, label: str) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def add(self, est: Any) -> None:
+        """Record one chunk (``ValueError`` past ``max_samples``)."""
+        if len(est) == 0:
+            return
+        self._record(est)
+        # own copy of t: a reader's t_s may be a view that keeps its whole table alive;
+        # the recorded covariances now live in the smoothers (packed), not twice
+        filters = {f: replace(out, recorded=None) for f, out in est.filters.items()}
+        self._held.append(replace(est, t_s=np.array(est.t_s, dtype=np.float64), filters=filters))
+
+    def release(self) -> Iterator[Any]:
+        """The held chunks, in order, with the smoothed fields."""
+        smoothed = {f: self._smoothed(f) for f in self.labels}
+        start = 0
+        held, self._held = self._held, []
+        for est in held:
+            n = len(est)
+            filters = dict(est.filters)
+            for f in self.labels:
+                rows = {k: v[start : start + n] for k, v in smoothed[f].items()}
+                filters[f] = replace(filters[f], **rows)
+            start += n
+            yield replace(est, filters=filters)
+
+
+class SmoothedRun(HeldRun):
+    """``--batch --model zupt --smooth``: ``HeldRun`` with a ``ZuptSmoother`` per filter.
 
     ``add(est)`` takes an estimate chunk (fields ``dt_s``, ``a_mps2``, ``still``,
     ``filters`` of ``FilterOutput`` with ``x``, ``bias``, ``lam``) and records it;
     ``release()`` yields the same chunks with ``x`` and ``bias`` of every filter
     replaced by the smoothed ones (λ, gain and NIS stay the forward pass's).
-    Memory is bounded by ``SMOOTH_MEMORY_BYTES``: see ``max_samples``.
     """
 
     def __init__(self, spec: ModelSpec, labels: tuple[str, ...]) -> None:
+        super().__init__(labels, self.bytes_per_sample(spec.n_axes, len(labels)))
         self.spec = spec
-        self.labels = labels
-        self.max_samples = SMOOTH_MEMORY_BYTES // self.bytes_per_sample(spec.n_axes, len(labels))
         self._smoothers = {f: ZuptSmoother(spec, self.max_samples) for f in labels}
-        self._held: list = []
 
     @staticmethod
     def bytes_per_sample(n_axes: int, n_filters: int) -> int:
@@ -216,33 +261,11 @@ class SmoothedRun:
         held = 8 * (2 + 3 * n_axes + 5 * n_axes * n_filters) + 1
         return held + n_filters * ZuptSmoother.bytes_per_sample(n_axes)
 
-    def add(self, est: Any) -> None:
-        """Record one chunk (``ValueError`` past ``max_samples``)."""
-        if len(est) == 0:
-            return
+    def _record(self, est: Any) -> None:
         for f in self.labels:
             self._smoothers[f].add(est.dt_s, est.filters[f])
-        # own copy of t: a reader's t_s may be a view that keeps its whole table alive;
-        # the recorded covariances now live in the smoothers (packed), not twice
-        filters = {f: replace(out, recorded=None) for f, out in est.filters.items()}
-        self._held.append(replace(est, t_s=np.array(est.t_s, dtype=np.float64), filters=filters))
 
-    def release(self) -> Iterator[Any]:
-        """The held chunks, in order, with smoothed velocity and bias."""
-        smoothed = {}
-        for f in self.labels:
-            vs, bs, _ = self._smoothers[f].smooth()
-            smoothed[f] = (vs, bs)
-            self._smoothers[f] = ZuptSmoother(self.spec, self.max_samples)  # free the records
-        start = 0
-        held, self._held = self._held, []
-        for est in held:
-            n = len(est)
-            filters = dict(est.filters)
-            for f in self.labels:
-                vs, bs = smoothed[f]
-                filters[f] = replace(
-                    filters[f], x=vs[start : start + n], bias=bs[start : start + n]
-                )
-            start += n
-            yield replace(est, filters=filters)
+    def _smoothed(self, label: str) -> dict[str, np.ndarray]:
+        vs, bs, _ = self._smoothers[label].smooth()
+        self._smoothers[label] = ZuptSmoother(self.spec, self.max_samples)  # free the records
+        return {"x": vs, "bias": bs}
