@@ -446,13 +446,36 @@ class InsOutput:
         return self.bias
 
 
-def _euler(q: np.ndarray) -> np.ndarray:
-    """(N, 3) roll, pitch, yaw of (N, 4) quaternions (NaN rows stay NaN)."""
-    out = np.full((q.shape[0], 3), np.nan)
+def euler_loop(q: np.ndarray, out: np.ndarray) -> None:
+    """out (N, 3) = roll, pitch, yaw (rad, ``strapdown.quat_to_euler``) of q (N, 4);
+    rows whose q is NaN are NaN."""
     e = np.empty(3)
     for k in range(q.shape[0]):
         if np.isfinite(q[k, 0]):
-            out[k] = quat_to_euler(q[k], e)
+            quat_to_euler(q[k], e)
+            for i in range(3):
+                out[k, i] = e[i]
+        else:
+            for i in range(3):
+                out[k, i] = np.nan
+
+
+def rest_loop(
+    dt: np.ndarray, still: np.ndarray, start: int, run: float, after_s: float, zaru: np.ndarray
+) -> float:
+    """The zero-rate update mask: from sample ``start`` on, the rest duration
+    run ← run + Δt on still samples (0 otherwise), s; zaru[k] = still[k] and
+    run ≥ after_s (N,). ``run``: the rest so far at ``start``; returns it at the end."""
+    for k in range(start, dt.shape[0]):
+        run = run + dt[k] if still[k] else 0.0
+        zaru[k] = still[k] and run >= after_s
+    return run
+
+
+def euler_angles(q: np.ndarray) -> np.ndarray:
+    """(N, 3) roll, pitch, yaw, rad, of (N, 4) quaternions (NaN rows stay NaN)."""
+    out = np.empty((q.shape[0], 3))
+    compiled(euler_loop, strapdown.PER_SAMPLE)(q, out)
     return out
 
 
@@ -524,9 +547,7 @@ class InsBank:
         # rest durations per sample (for the zero-rate update at long rests)
         zaru = np.zeros(N, dtype=np.bool_)
         run = self._rest_s if self.aligned_at is not None else 0.0
-        for k in range(start, N):
-            run = run + dt[k] if still[k] else 0.0
-            zaru[k] = still[k] and run >= self.config.zaru_after_s
+        run = compiled(rest_loop)(dt, still, start, run, self.config.zaru_after_s, zaru)
         if self.aligned_at is not None:
             self._rest_s = run
         out: dict[str, InsOutput] = {}
@@ -563,7 +584,7 @@ class InsBank:
                 bias=nav[:, 10:13],
                 p=nav[:, 0:3],
                 q=nav[:, 6:10],
-                rpy=_euler(nav[:, 6:10]),
+                rpy=euler_angles(nav[:, 6:10]),
                 gyro_bias=nav[:, 13:16],
                 recorded=rec if self.record != RECORD_NONE else None,
             )

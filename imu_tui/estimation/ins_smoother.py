@@ -54,7 +54,7 @@ import numpy as np
 
 from imu_tui.jit import compiled
 
-from .ins import RECORD_ALL, RECORD_INJECTIONS, InsOutput, _euler
+from .ins import RECORD_ALL, RECORD_INJECTIONS, InsOutput, euler_angles
 from .smoother import HeldRun
 from .strapdown import (
     I_V,
@@ -362,7 +362,7 @@ class InsSmoother:
             "p": out[:, 0:3],
             "v": out[:, 3:6],
             "q": out[:, 6:10],
-            "rpy": _euler(out[:, 6:10]),
+            "rpy": euler_angles(out[:, 6:10]),
             "bias": out[:, 10:13],
             "gyro_bias": out[:, 13:16],
             **extra,

@@ -74,10 +74,13 @@ def predict_state(Phi: np.ndarray, x: np.ndarray, B: np.ndarray, u: np.ndarray, 
 
 
 def phi_p_phit(Phi: np.ndarray, P: np.ndarray, T: np.ndarray, A: np.ndarray) -> None:
-    """A = Φ P Φᵀ (n, n), with T = Φ P as scratch (n, n).
+    """A = Φ P Φᵀ (n, n), with T as scratch (n, n).
 
     Here and below, terms with a zero entry of Φ or H are skipped (they add
-    nothing): the strapdown Φ and the selection matrices H are mostly zeros."""
+    nothing): the strapdown Φ and the selection matrices H are mostly zeros.
+    Every entry is summed over q in ascending order, as a plain triple loop
+    would; the loops run with the contiguous index innermost (so they vectorise):
+    T = Φ P by rows, then Aᵀ = Φ Tᵀ by rows ((Φ Tᵀ)ⱼᵢ = Σ_q Φⱼq Tᵢq = (T Φᵀ)ᵢⱼ)."""
     n = P.shape[0]
     cols = np.empty((n, n), dtype=np.int64)  # the non-zero columns of each row of Φ
     count = np.zeros(n, dtype=np.int64)
@@ -86,20 +89,32 @@ def phi_p_phit(Phi: np.ndarray, P: np.ndarray, T: np.ndarray, A: np.ndarray) -> 
             if Phi[i, q] != 0.0:
                 cols[i, count[i]] = q
                 count[i] += 1
-    for i in range(n):  # T = Φ P
+    for i in range(n):  # T = Φ P, row by row
         for j in range(n):
-            s = 0.0
-            for c in range(count[i]):
-                q = cols[i, c]
-                s += Phi[i, q] * P[q, j]
-            T[i, j] = s
-    for i in range(n):  # A = T Φᵀ
-        for j in range(n):
-            s = 0.0
-            for c in range(count[j]):
-                q = cols[j, c]
-                s += T[i, q] * Phi[j, q]
-            A[i, j] = s
+            T[i, j] = 0.0
+        for c in range(count[i]):
+            q = cols[i, c]
+            a = Phi[i, q]
+            for j in range(n):
+                T[i, j] += a * P[q, j]
+    for i in range(n):  # T ← Tᵀ (in place)
+        for j in range(i + 1, n):
+            t = T[i, j]
+            T[i, j] = T[j, i]
+            T[j, i] = t
+    for j in range(n):  # A ← Φ Tᵀ = (T Φᵀ)ᵀ, row by row
+        for i in range(n):
+            A[j, i] = 0.0
+        for c in range(count[j]):
+            q = cols[j, c]
+            a = Phi[j, q]
+            for i in range(n):
+                A[j, i] += a * T[q, i]
+    for i in range(n):  # A ← Aᵀ = T Φᵀ
+        for j in range(i + 1, n):
+            t = A[i, j]
+            A[i, j] = A[j, i]
+            A[j, i] = t
 
 
 def innovation(y: np.ndarray, H: np.ndarray, xp: np.ndarray, z: np.ndarray) -> float:
@@ -459,22 +474,30 @@ def joseph(
 
     Computed as T = P⁻ − K (H P⁻), then T − (T Hᵀ) Kᵀ + K R Kᵀ: O(n² m).
     Pp (n, n) is overwritten (scratch); T (n, n), HP (m, n), TH (n, m) scratch.
+    Each entry's terms are added in the order of the plain loops
+    s = T − Σ_a (T Hᵀ)_ia K_ja, r = Σ_(a,c) K_ia R_ac K_jc (R_ac = 0 skipped except
+    (0, 0)), P⁻ ← s + r; the loops over j run innermost (they vectorise).
     """
     n, m = K.shape
+    Kt = np.empty((m, n))  # Kᵀ: the rows the inner loops run along
+    for i in range(n):
+        for a in range(m):
+            Kt[a, i] = K[i, a]
     for a in range(m):  # H P⁻
         for j in range(n):
-            s = 0.0
-            for q in range(n):
-                h = H[a, q]
-                if h != 0.0:
-                    s += h * Pp[q, j]
-            HP[a, j] = s
+            HP[a, j] = 0.0
+        for q in range(n):
+            h = H[a, q]
+            if h != 0.0:
+                for j in range(n):
+                    HP[a, j] += h * Pp[q, j]
     for i in range(n):  # T = (I − K H) P⁻ = P⁻ − K (H P⁻)
         for j in range(n):
-            s = Pp[i, j]
-            for a in range(m):
-                s -= K[i, a] * HP[a, j]
-            T[i, j] = s
+            T[i, j] = Pp[i, j]
+        for a in range(m):
+            k = K[i, a]
+            for j in range(n):
+                T[i, j] -= k * HP[a, j]
     for i in range(n):  # T Hᵀ
         for a in range(m):
             s = 0.0
@@ -483,17 +506,23 @@ def joseph(
                 if h != 0.0:
                     s += T[i, q] * h
             TH[i, a] = s
+    r = HP[0]  # H P⁻ is used up: its first row holds r (n,)
     for i in range(n):  # Pp = T (I − K H)ᵀ + K R Kᵀ = T − (T Hᵀ) Kᵀ + K R Kᵀ
+        for a in range(m):  # s (in T's row i) = T − (T Hᵀ) Kᵀ
+            t = TH[i, a]
+            for j in range(n):
+                T[i, j] -= t * Kt[a, j]
+        k = K[i, 0] * R[0, 0]
         for j in range(n):
-            s = T[i, j]
-            for a in range(m):
-                s -= TH[i, a] * K[j, a]
-            r = K[i, 0] * R[0, 0] * K[j, 0]
-            for a in range(m):
-                for c in range(m):
-                    if a + c > 0 and R[a, c] != 0.0:
-                        r += K[i, a] * R[a, c] * K[j, c]
-            Pp[i, j] = s + r
+            r[j] = k * Kt[0, j]
+        for a in range(m):
+            for c in range(m):
+                if a + c > 0 and R[a, c] != 0.0:
+                    k = K[i, a] * R[a, c]
+                    for j in range(n):
+                        r[j] += k * Kt[c, j]
+        for j in range(n):
+            Pp[i, j] = T[i, j] + r[j]
     for i in range(n):  # symmetrise
         for j in range(n):
             P[i, j] = (Pp[i, j] + Pp[j, i]) / 2.0
