@@ -90,19 +90,29 @@ def _cholesky(M: np.ndarray, L: np.ndarray) -> None:
             L[i, j] = 0.0
 
 
-def _cholesky_solve_factored(L: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """out = (L Lᵀ)⁻¹ b (n,) for the factor L of ``_cholesky``; b may alias out."""
+def _cholesky_solve_rows(L: np.ndarray, B: np.ndarray, X: np.ndarray) -> None:
+    """X = (L Lᵀ)⁻¹ B (n, n) for the factor L of ``_cholesky``, every column of B at
+    once: forward substitution L Y = B, then back substitution Lᵀ X = Y, by rows (the
+    inner loops run along a row, so they vectorise). X may be B."""
     n = L.shape[0]
-    for i in range(n):  # L w = b
-        s = b[i]
+    for i in range(n):  # L Y = B:  Y_i = (B_i − Σ_{k<i} L_ik Y_k) / L_ii
+        for j in range(n):
+            X[i, j] = B[i, j]
         for k in range(i):
-            s -= L[i, k] * out[k]
-        out[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ out = w
-        s = out[i]
+            a = L[i, k]
+            for j in range(n):
+                X[i, j] -= a * X[k, j]
+        d = L[i, i]
+        for j in range(n):
+            X[i, j] /= d
+    for i in range(n - 1, -1, -1):  # Lᵀ X = Y:  X_i = (Y_i − Σ_{k>i} L_ki X_k) / L_ii
         for k in range(i + 1, n):
-            s -= L[k, i] * out[k]
-        out[i] = s / L[i, i]
+            a = L[k, i]
+            for j in range(n):
+                X[i, j] -= a * X[k, j]
+        d = L[i, i]
+        for j in range(n):
+            X[i, j] /= d
 
 
 def ins_rts_loop(
@@ -118,6 +128,8 @@ def ins_rts_loop(
     P_post, P_prior (N, 120) packed P_k, P⁻_k; phi (N, 13) C_m, f − b_a (m/s²), Δt (s)
     of Φ_k; dx_inj (N, 15) the injected δx. Writes dxs (N, 15) δxˢ_k (relative to
     the forward posterior, [m, m/s, rad, m/s², rad/s]) and ps_diag (N, 15) diag Pˢ_k.
+    The gain is kept transposed, X = C_kᵀ = (P⁻_{k+1})⁻¹ Φ_{k+1} P_k, so that every
+    product below runs along rows.
     """
     n = STATE_DIM
     N = P_post.shape[0]
@@ -127,11 +139,9 @@ def ins_rts_loop(
     Mk = np.zeros((n, n))
     Ps = np.zeros((n, n))
     Phi = np.zeros((n, n))
-    B = np.zeros((n, n))
-    Cg = np.zeros((n, n))
+    X = np.zeros((n, n))
     L = np.zeros((n, n))
     CD = np.zeros((n, n))
-    col = np.zeros(n)
     e = np.zeros(n)
     Cm = np.zeros((3, 3))
     ab = np.zeros(3)
@@ -148,46 +158,42 @@ def ins_rts_loop(
                 Cm[i, j] = phi[k + 1, 3 * i + j]
             ab[i] = phi[k + 1, 9 + i]
         error_transition(Cm, ab, zero3, phi[k + 1, 12], Phi)  # Φ_{k+1}
-        for i in range(n):  # B = Φ P_k = (P_k Φᵀ)ᵀ
+        for i in range(n):  # X ← Φ P_k, by rows (Φ is sparse)
             for j in range(n):
-                s = 0.0
-                for q in range(n):
-                    a = Phi[i, q]
-                    if a != 0.0:
-                        s += a * Pk[q, j]
-                B[i, j] = s
+                X[i, j] = 0.0
+            for q in range(n):
+                a = Phi[i, q]
+                if a != 0.0:
+                    for j in range(n):
+                        X[i, j] += a * Pk[q, j]
         _cholesky(Mk, L)  # P⁻_{k+1} = L Lᵀ
-        for j in range(n):  # row j of C = (P⁻⁻¹ B[:, j])ᵀ:  C = P Φᵀ P⁻⁻¹
-            for i in range(n):
-                col[i] = B[i, j]
-            _cholesky_solve_factored(L, col, col)
-            for i in range(n):
-                Cg[j, i] = col[i]
+        _cholesky_solve_rows(L, X, X)  # X = C_kᵀ = P⁻⁻¹ Φ P_k
         for i in range(n):
             e[i] = dxs[k + 1, i] + dx_inj[k + 1, i]  # δxˢ_{k+1} + δx_inj,{k+1}
         for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += Cg[i, j] * e[j]
-            dxs[k, i] = s  # δxˢ_k = C_k e
-        for i in range(n):  # Ps ← Pˢ_{k+1} − P⁻_{k+1}
+            dxs[k, i] = 0.0
+        for q in range(n):  # δxˢ_k = C_k e = Xᵀ e
+            a = e[q]
+            for i in range(n):
+                dxs[k, i] += X[q, i] * a
+        for i in range(n):  # Ps ← D = Pˢ_{k+1} − P⁻_{k+1}
             for j in range(n):
                 Ps[i, j] -= Mk[i, j]
-        for i in range(n):  # CD = C (Pˢ_{k+1} − P⁻_{k+1})
+        for i in range(n):  # CD = C D:  row i = Σ_q X_qi D_q
             for j in range(n):
-                s = 0.0
-                for q in range(n):
-                    s += Cg[i, q] * Ps[q, j]
-                CD[i, j] = s
-        for i in range(n):  # Pˢ_k = P_k + CD Cᵀ (into B, then symmetrised into Ps)
+                CD[i, j] = 0.0
+            for q in range(n):
+                a = X[q, i]
+                for j in range(n):
+                    CD[i, j] += a * Ps[q, j]
+        for i in range(n):  # Pk ← Pˢ_k = P_k + CD Cᵀ:  row i += Σ_q CD_iq X_q
+            for q in range(n):
+                a = CD[i, q]
+                for j in range(n):
+                    Pk[i, j] += a * X[q, j]
+        for i in range(n):  # symmetrised
             for j in range(n):
-                s = Pk[i, j]
-                for q in range(n):
-                    s += CD[i, q] * Cg[j, q]
-                B[i, j] = s
-        for i in range(n):
-            for j in range(n):
-                Ps[i, j] = 0.5 * (B[i, j] + B[j, i])
+                Ps[i, j] = 0.5 * (Pk[i, j] + Pk[j, i])
             ps_diag[k, i] = Ps[i, i]
 
 
@@ -247,7 +253,7 @@ def linear_drift_loop(
 
 _HELPERS = (
     _cholesky,
-    _cholesky_solve_factored,
+    _cholesky_solve_rows,
     error_transition,
     unpack_upper,
     inject,
