@@ -53,6 +53,7 @@ if TYPE_CHECKING:  # the estimation core is imported when a pipeline is built
 
 AXES = ("x", "y", "z")
 GRAVITY_WINDOW_S = 1.0  # s of data used to find the vertical axis
+TURN_WARN_DEG = 5.0  # a sensor-frame model warns past this rotation from the start, °
 GRAVITY_TOLERANCE = 0.2  # |mean| must be within 20 % of g to call an axis vertical
 
 
@@ -148,9 +149,13 @@ class PipelineConfig:
             stance = getattr(args, "stance", None) or "still"
             shoe = _shoe_options(args, gravity) if stance == "shoe" else None
         try:
+            p0_bias = getattr(args, "p0_bias", None)
+            if p0_bias is not None:
+                p0_bias = _positive("--p0-bias", p0_bias)
             model = ModelSpec(
-                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb
-            )
+                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb,
+                p0_bias=p0_bias,
+            )  # fmt: skip
         except ValueError as exc:
             raise UsageError(f"--model {args.model}: {exc}") from None
         return cls(
@@ -190,6 +195,7 @@ class PipelineConfig:
             stance=stance,
             shoe=_shoe_options(args, gravity) if stance == "shoe" else None,
             stillness=stillness,
+            gyro_range_radps=_gyro_range(getattr(args, "sensor", None)),
         )
         return cls(
             axes=AXES,
@@ -298,6 +304,53 @@ class _Held:
         g = None if any(w is None for w in self.gyro) else np.concatenate(self.gyro)
         self.t_s, self.accel, self.v_true, self.gyro = [], [], [], []
         return t, a, vt, g
+
+
+class TurnMonitor:
+    """Whether the board turned, for the sensor-frame models (velocity, joint, zupt).
+
+    The gyro's rate less its mean over the first second (the rest the vertical axis
+    is taken from) turns the attitude from the start (``strapdown.rotation_angles``);
+    past ``TURN_WARN_DEG`` the summary warns: a turn moves gravity between the axes.
+    """
+
+    def __init__(self) -> None:
+        self._bias: np.ndarray | None = None
+        self._q = np.array([1.0, 0.0, 0.0, 0.0])  # the attitude from the start
+        self.max_deg = 0.0
+        self.at_s: float | None = None
+        self._t0: float | None = None
+
+    def start(self, gyro_first_s: np.ndarray) -> None:
+        """The rate at the start (n, 3) rad/s (NaN: no gyro)."""
+        if gyro_first_s.shape[0] and not np.isnan(gyro_first_s).all():
+            self._bias = np.nan_to_num(np.nanmean(gyro_first_s, axis=0))
+
+    def update(self, t: np.ndarray, dt: np.ndarray, gyro: np.ndarray) -> None:
+        if self._bias is None or np.isnan(gyro).all() or not t.shape[0]:
+            return
+        from imu_tui.estimation import strapdown
+        from imu_tui.jit import compiled
+
+        if self._t0 is None:
+            self._t0 = float(t[0])
+        angle = np.empty(t.shape[0])
+        loop = compiled(strapdown.rotation_angles, strapdown.PER_SAMPLE)
+        loop(np.ascontiguousarray(dt, dtype=np.float64), np.nan_to_num(gyro), self._bias,
+             self._q, angle)  # fmt: skip
+        k = int(np.argmax(angle))
+        if np.degrees(angle[k]) > self.max_deg:
+            self.max_deg = float(np.degrees(angle[k]))
+            self.at_s = float(t[k]) - self._t0
+
+    def warnings(self) -> list[str]:
+        if self.max_deg <= TURN_WARN_DEG:
+            return []
+        return [
+            f"the gyro shows the board turned by up to {self.max_deg:.0f}° from its start "
+            f"(t = {self.at_s:.1f} s): this model works in the sensor frame, where a turn "
+            "moves gravity between the axes; use --model ins"
+        ]
 
 
 class _ShoeStillness:
@@ -459,9 +512,9 @@ class Pipeline:
 
     @property
     def warnings(self) -> list[str]:
-        """Warnings so far (gravity, stillness); the summary prints them."""
+        """Warnings so far (gravity, stillness, turns); the summary prints them."""
         extra = self.detector.warnings() if self.detector is not None else []
-        return self._warnings + extra
+        return self._warnings + extra + self._turn.warnings()
 
     # -- state -----------------------------------------------------------------
     def reset(self) -> None:
@@ -478,6 +531,7 @@ class Pipeline:
         self.vertical: tuple[int, float] | None = None  # (axis index, sign) once decided
         self._gravity = np.zeros(3)  # subtracted from every sample, m/s^2
         self._t_first: float | None = None  # the stream's first time (ins), s
+        self._turn = TurnMonitor()  # sensor-frame models: did the board turn?
 
     @property
     def vertical_axis(self) -> str | None:
@@ -577,6 +631,8 @@ class Pipeline:
             axis, sign = self.vertical
             self._gravity[axis] = sign * self.config.gravity_mps2
         self._decided = True
+        if gyro is not None:
+            self._turn.start(gyro[window])
         return self._run(t, a, v_true, gyro)
 
     def _run(
@@ -603,6 +659,8 @@ class Pipeline:
                 raise DataError("a single sample: at least two are needed to take time steps")
             dt = dt.copy()
             dt[0] = dt[1]
+        if gyro is not None:
+            self._turn.update(t, dt, np.asarray(gyro, dtype=float))
         still = self._stillness(t, a_full, gyro)
         zupt = self.config.model.name == "zupt"
         u = a if zupt else None  # zupt: the acceleration is the input, y = 0 while still
@@ -697,6 +755,21 @@ def _zupt_options(
             raise UsageError(f"{flag} must be a finite number {rule}, got {value}") from None
         values[key] = float(value)
     return qa, qb, StillnessConfig(**values), tuple(notes)
+
+
+def _gyro_range(sensor: str | None) -> float | None:
+    """The largest rate the profile's gyro register can hold, rad/s (None: unknown)."""
+    if not sensor:
+        return None
+    from imu_tui.io.profiles import get_profile
+
+    try:
+        profile = get_profile(sensor)
+    except ValueError:
+        return None  # the CLI reports a bad --sensor itself
+    if profile.gyro_scale is None or profile.count_max is None:
+        return None
+    return float(profile.gyro_scale * profile.count_max)
 
 
 def _shoe_options(args: argparse.Namespace, gravity_mps2: float) -> Any:

@@ -33,7 +33,7 @@ sums over the window (O(n) per chunk, values taken relative to a reference
 sample so the sums do not cancel). Acceleration is the calibrated specific
 force in m/s² (gravity *not* removed), ω in rad/s.
 
-``warnings()`` reports the bad cases of issue 7: no still period at all (zupt
+``warnings()`` reports the bad cases: no still period at all (zupt
 cannot bound the drift: the estimate falls back to plain integration), still
 periods shorter than the window (seen by a shadow detector on a quarter
 window), and thresholds that mark (nearly) everything still.
@@ -48,8 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imu_tui.jit import compiled
-
-STANDARD_GRAVITY = 9.80665  # m/s², as imu_tui.io.profiles (kept local: no io import here)
+from imu_tui.units import STANDARD_GRAVITY
 
 #: fraction of still samples above which the thresholds look too loose
 EVERYTHING_STILL = 0.98
