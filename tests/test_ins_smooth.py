@@ -176,7 +176,8 @@ def test_linear_drift_removal_zeroes_each_stance_start_and_improves_on_none():
     np.testing.assert_array_equal(s["q"], o.q)
     np.testing.assert_array_equal(s["bias"], o.bias)
     p = s["p"][k0:]
-    np.testing.assert_allclose(np.diff(p, axis=0), 0.5 * (v[1:] + v[:-1]) * dt[k0 + 1 :, None])
+    step = 0.5 * (v[1:] + v[:-1]) * dt[k0 + 1 :, None]  # trapezoid
+    np.testing.assert_allclose(np.diff(p, axis=0), step, rtol=1e-9, atol=1e-12)
     pt, vt = c.pos_true_m[k0:], c.vel_true_mps[k0:]
     assert rms(v - vt) < rms(vf - vt)
     assert rms(p - pt) < rms(o.p[k0:] - pt)
@@ -199,7 +200,8 @@ def test_smoother_refuses_past_its_limit_and_without_records():
     with pytest.raises(ValueError, match="one of rts, linear"):
         InsSmoother("spline")
     assert RTS_BYTES == 2144
-    assert InsSmoothedRun.bytes_per_sample(1, "rts") > 2 * RTS_BYTES
+    # the records plus the held estimates, not two copies of the records (joined in place)
+    assert RTS_BYTES < InsSmoothedRun.bytes_per_sample(1, "rts") < 2 * RTS_BYTES
 
 
 WIDE = "minimu9v5:accel=4g,gyro=1000dps"

@@ -41,8 +41,9 @@ the forward pass's.
 Memory: the backward pass needs the whole forward run. ``rts`` keeps per sample
 and filter the packed P and P⁻ (2 × 120 floats), δx_inj (15) and C_m, f − b_a,
 Δt (13): ``RTS_BYTES = 2144`` bytes; ``linear`` keeps δx_inj: ``LINEAR_BYTES = 120``.
-While smoothing, one filter's records are joined into one array (one more copy
-of them) and its output δxˢ and diag Pˢ (30 floats, 240 bytes) are written.
+While smoothing, one filter's records are joined into one array chunk by chunk
+(each chunk freed once copied) and its output δxˢ and diag Pˢ (30 floats, 240
+bytes) is written; the nominal state is smoothed in place.
 """
 
 from __future__ import annotations
@@ -75,6 +76,16 @@ LINEAR_BYTES = 8 * STATE_DIM
 #: bytes of one filter's smoothing output per sample (δxˢ, diag Pˢ)
 OUTPUT_BYTES = 8 * 2 * STATE_DIM
 METHODS = ("rts", "linear")
+#: what ``InsSmoother`` keeps per field: (the shape of a row, dtype)
+_FIELDS: dict[str, tuple[tuple[int, ...], type]] = {
+    "dt": ((), np.float64),
+    "still": ((), np.bool_),
+    "nav": ((16,), np.float64),
+    "dx": ((STATE_DIM,), np.float64),
+    "P": ((PACKED,), np.float64),
+    "P_prior": ((PACKED,), np.float64),
+    "phi": ((13,), np.float64),
+}
 
 
 def _cholesky(M: np.ndarray, L: np.ndarray) -> None:
@@ -304,10 +315,9 @@ class InsSmoother:
         self.method = method
         self.max_samples = max_samples
         self.samples = 0
-        self._dt: list[np.ndarray] = []
-        self._still: list[np.ndarray] = []
-        self._nav: list[np.ndarray] = []  # (n, 16) forward posterior [p, v, q, b_a, b_g]
-        self._rec: list[Any] = []
+        # per field, the chunks: dt, still, nav (n, 16) = the forward posterior
+        # [p, v, q, b_a, b_g], and the records dx (+ P, P_prior, phi for rts)
+        self._parts: dict[str, list] = {k: [] for k in _FIELDS}
 
     def add(self, dt: np.ndarray, still: np.ndarray, out: InsOutput) -> None:
         """Record one chunk: dt (n,) s and still (n,) bool as the filter used them, and
@@ -324,44 +334,62 @@ class InsSmoother:
             raise ValueError(
                 f"smoother: the strapdown bank did not record what {self.method} needs"
             )
-        self._dt.append(np.array(dt, dtype=np.float64))
-        self._still.append(np.array(still, dtype=np.bool_))
-        self._nav.append(np.hstack([out.p, out.v, out.q, out.bias, out.gyro_bias]))
-        self._rec.append(rec)
+        parts = self._parts
+        parts["dt"].append(np.array(dt, dtype=np.float64))
+        parts["still"].append(np.array(still, dtype=np.bool_))
+        parts["nav"].append(np.hstack([out.p, out.v, out.q, out.bias, out.gyro_bias]))
+        parts["dx"].append(rec.dx)
+        if self.mode == RECORD_ALL:
+            parts["P"].append(rec.P)
+            parts["P_prior"].append(rec.P_prior)
+            parts["phi"].append(rec.phi)
         self.samples += n
+
+    def _join(self, name: str) -> np.ndarray:
+        """One field's chunks as one array, each chunk freed once copied (the peak is
+        the joined array plus one chunk, not two copies of the field)."""
+        parts = self._parts[name]
+        self._parts[name] = []
+        shape, dtype = _FIELDS[name]
+        out = np.empty((sum(len(c) for c in parts), *shape), dtype=dtype)
+        at = 0
+        for i in range(len(parts)):
+            n = len(parts[i])
+            out[at : at + n] = parts[i]
+            parts[i] = None  # free it
+            at += n
+        return out
 
     def smooth(self) -> dict[str, np.ndarray]:
         """Smoothed navigation over everything added, NaN where the forward pass is:
         ``p`` (N, 3) m, ``v`` (N, 3) m/s, ``q`` (N, 4), ``rpy`` (N, 3) rad, ``bias``
         (N, 3) m/s², ``gyro_bias`` (N, 3) rad/s; ``rts`` adds ``dx`` (N, 15) δxˢ and
-        ``P_diag`` (N, 15) diag Pˢ (NaN before the alignment)."""
-        nav = np.concatenate(self._nav) if self._nav else np.empty((0, 16))
-        self._nav = [nav]
-        N = nav.shape[0]
-        aligned = np.flatnonzero(np.isfinite(nav[:, 0]))
+        ``P_diag`` (N, 15) diag Pˢ (NaN before the alignment). It consumes the
+        records: call it once."""
+        out = self._join("nav")  # smoothed in place
+        N = out.shape[0]
+        aligned = np.flatnonzero(np.isfinite(out[:, 0]))
         k0 = int(aligned[0]) if aligned.size else N
-        dt = np.concatenate(self._dt)[k0:] if self._dt else np.empty(0)
-        out = nav.copy()
+        dt = self._join("dt")[k0:]
+        still = self._join("still")[k0:]
+        dx_inj = self._join("dx")[k0:]
         extra: dict[str, np.ndarray] = {}
-        dx_inj = np.concatenate([r.dx for r in self._rec])[k0:] if self._rec else np.empty((0, 15))
         if self.method == "rts":
-            P = np.concatenate([r.P for r in self._rec])[k0:]
-            Pp = np.concatenate([r.P_prior for r in self._rec])[k0:]
-            phi = np.concatenate([r.phi for r in self._rec])[k0:]
-            self._rec = []  # the joined copies are all that is left
+            P = self._join("P")[k0:]
+            Pp = self._join("P_prior")[k0:]
+            phi = self._join("phi")[k0:]
             dxs = np.full((N, STATE_DIM), np.nan)
             pd = np.full((N, STATE_DIM), np.nan)
-            rts_kernel()(P, Pp, phi, np.ascontiguousarray(dx_inj), dxs[k0:], pd[k0:])
+            rts_kernel()(P, Pp, phi, dx_inj, dxs[k0:], pd[k0:])
             del P, Pp, phi
-            apply_kernel()(np.ascontiguousarray(nav[k0:]), dxs[k0:], out[k0:])
+            apply_kernel()(out[k0:], dxs[k0:], out[k0:])  # x⁺ ⊕ δxˢ (out may be nav)
             extra = {"dx": dxs, "P_diag": pd}
         elif N > k0:
-            still = np.concatenate(self._still)[k0:]
             v_out = np.empty((N - k0, 3))
             p_out = np.empty((N - k0, 3))
-            linear_kernel()(dt, still, np.ascontiguousarray(nav[k0:, 3:6]),
+            linear_kernel()(dt, still, np.ascontiguousarray(out[k0:, 3:6]),
                             np.ascontiguousarray(dx_inj[:, I_V : I_V + 3]),
-                            nav[k0, 0:3].copy(), v_out, p_out)  # fmt: skip
+                            out[k0, 0:3].copy(), v_out, p_out)  # fmt: skip
             out[k0:, 0:3] = p_out
             out[k0:, 3:6] = v_out
         return {
@@ -392,11 +420,11 @@ class InsSmoothedRun(HeldRun):
         """Bytes held per sample: the estimates (t, Δt, still; a, v_meas, v_true (3 each);
         per filter v, λ, K, NIS, b_a, p, rpy, b_g (3 each) and q (4)), per filter the
         smoother's copy of the nominal state (16), Δt, still and its records, and while
-        one filter is smoothed, one more copy of its records and its output."""
-        rec = bytes_per_sample(method)
+        one filter is smoothed, its output (δxˢ, diag Pˢ, rpy) and the velocity
+        columns ``linear`` copies (6 floats)."""
         held = 8 * (2 + 9) + 1
-        per_filter = 8 * 28 + 8 * 16 + 9 + rec
-        return held + n_filters * per_filter + rec + OUTPUT_BYTES + 8 * (16 + 3)
+        per_filter = 8 * 28 + 8 * 16 + 9 + bytes_per_sample(method)
+        return held + n_filters * per_filter + OUTPUT_BYTES + 8 * (3 + 6)
 
     def _record(self, est: Any) -> None:
         for f in self.labels:
