@@ -207,7 +207,31 @@ def _inputs(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """The ``--batch`` mode; returns the exit code (errors are raised for cli.py)."""
+    """The ``--batch`` mode; returns the exit code (errors are raised for cli.py).
+
+    One file: its summary (a table, or ``--json``), ``--out``, ``--plot``. Several
+    files or a folder: ``imu_tui.multibatch`` (one summary row per file).
+    """
+    files = list(args.batch) if isinstance(args.batch, list | tuple) else [args.batch]
+    if len(files) == 1 and not Path(files[0]).is_dir():
+        one = argparse.Namespace(**{**vars(args), "batch": files[0]})
+        summary, notes, plot = run_file(one)
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print_summary(summary, notes=notes)
+        if plot is not None:
+            stream = sys.stderr if args.json else sys.stdout
+            stream.write(plot.render(color=stream.isatty()))
+        return 0
+    from imu_tui.multibatch import run_many
+
+    return run_many(args, files)
+
+
+def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotData | None]:
+    """Filter the one recording ``args.batch``: (the summary, its note lines, the plot
+    data or None). Writes ``--out``; errors are raised (DataError, UsageError)."""
     config = PipelineConfig.from_args(args)
     if args.out:  # a refused --out fails before any work
         from imu_tui.io.outfile import check_target
@@ -273,14 +297,7 @@ def run(args: argparse.Namespace) -> int:
     warnings = _warnings(args, reader, pipe, metrics, config)
     detector = getattr(pipe, "detector", None) or getattr(pipe, "navigator", None)
     summary = _finite(build_summary(path, metrics, config.model, warnings, detector))
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        print_summary(summary, notes=_notes(pipe, config))
-    if plot is not None:
-        stream = sys.stderr if args.json else sys.stdout
-        stream.write(plot.render(color=stream.isatty()))
-    return 0
+    return summary, _notes(pipe, config), plot
 
 
 def _named(path: str, func: Any, *args: Any) -> EstimateChunk:

@@ -79,7 +79,7 @@ _ESTIMATION = frozenset(
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
-    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth"},
+    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth", "jobs"},
     "record": frozenset({"port", "baud", "sensor", "duration", "force"}),
     "calibrate": frozenset(
         {
@@ -211,7 +211,13 @@ def build_parser() -> argparse.ArgumentParser:
     modes = p.add_argument_group("modes").add_mutually_exclusive_group()
     modes.add_argument("--demo", action="store_true", help="TUI on the simulated IMU")
     modes.add_argument("--replay", metavar="FILE", help="TUI replaying a recording CSV")
-    modes.add_argument("--batch", metavar="FILE", help="headless: filter a recording")
+    modes.add_argument(
+        "--batch",
+        metavar="FILE",
+        nargs="+",
+        help="headless: filter a recording (several files or a folder: one summary row "
+        "each, --jobs N in parallel)",
+    )
     modes.add_argument("--record", metavar="FILE", help="headless: capture from --port to FILE")
     modes.add_argument(
         "--calibrate", metavar="FILE", nargs="+", help="calibrate from static captures"
@@ -494,7 +500,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="output file: --batch estimates CSV, --calibrate CAL.json, --allan JSON, "
         "--simulate recording; TUI: the folder for recordings (default recordings/)",
     )
-    out.add_argument("--json", action="store_true", help="print the summary as JSON")
+    out.add_argument(
+        "--json",
+        action="store_true",
+        help="print the summary as JSON (several --batch files: one object per line)",
+    )
+    out.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        metavar="N",
+        help="--batch with several files: run N at once, in separate processes (default 1)",
+    )
     out.add_argument("--plot", action="store_true", help="terminal plots of the result")
     out.add_argument(
         "--rate",
