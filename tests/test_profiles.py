@@ -63,3 +63,60 @@ def test_counts_stay_inside_the_register(spec, lo, hi):
     p = get_profile(spec)
     counts = p.accel_from_si(np.array([-1e4, 1e4]))
     assert counts.tolist() == [lo, hi]
+
+
+@pytest.mark.parametrize(
+    "spec, counts_per_g, counts_per_dps",
+    [
+        ("mpu6050", 16384, 131.0),
+        ("mpu6500:accel=4g,gyro=500dps", 8192, 65.5),
+        ("mpu9250:accel=±8g,gyro=1000dps", 4096, 32.8),
+        ("icm20948:accel=16g,gyro=2000°/s", 2048, 16.4),
+        ("bmi160", 16384, 16.4),
+        ("bmi160:gyro=125dps", 16384, 262.4),
+        ("bmi270:gyro=250dps", 16384, 131.072),
+        ("lsm6dsox", 1 / 0.061e-3, 1 / 8.75e-3),
+        ("lsm6dsl:accel=16g,gyro=2000dps", 1 / 0.488e-3, 1 / 70e-3),
+    ],
+)
+def test_digital_imus_datasheet_sensitivity(spec, counts_per_g, counts_per_dps):
+    p = get_profile(spec)
+    assert p.accel_to_si(np.array([counts_per_g]))[0] == pytest.approx(STANDARD_GRAVITY, rel=1e-9)
+    assert p.gyro_to_si(np.array([counts_per_dps]))[0] == pytest.approx(math.pi / 180, rel=1e-9)
+    assert (p.count_min, p.count_max, p.gyro_count_max) == (-32768, 32767, 32767)
+
+
+def test_mpu6050_gyro_differs_from_the_lsm6_scale():
+    # the LSM6 at 245 dps reads 8.75 mdps/LSB; an MPU-6050 at 250 dps 1/131 dps/LSB
+    ratio = get_profile("minimu9v5").gyro_scale / get_profile("mpu6050").gyro_scale
+    assert ratio == pytest.approx(8.75e-3 * 131.0) and abs(ratio - 1) > 0.14
+
+
+def test_lsm303_is_unshifted_and_adxl345_is_3_9_mg():
+    lsm = get_profile("lsm303:accel=4g")
+    assert lsm.accel_shift == 0 and lsm.accel_to_si(np.array([500]))[0] == pytest.approx(
+        STANDARD_GRAVITY
+    )
+    adxl = get_profile("adxl345")
+    assert adxl.accel_to_si(np.array([256]))[0] == pytest.approx(0.9984 * STANDARD_GRAVITY)
+    assert (adxl.count_min, adxl.count_max) == (-512, 511)
+
+
+def test_offset_binary_adc_zero_and_counts_per_unit():
+    p = get_profile("adc:bits=12,zero=2048,per_g=400,per_dps=10")
+    assert p.accel_to_si(np.array([2048, 2448]))[0] == pytest.approx(0.0, abs=1e-12)
+    assert p.accel_to_si(np.array([2448]))[0] == pytest.approx(STANDARD_GRAVITY)
+    assert p.gyro_to_si(np.array([2058]))[0] == pytest.approx(math.pi / 180)
+    assert p.gyro_from_si(p.gyro_to_si(np.array([3000])))[0] == 3000
+    assert p.count_max == 4095 and p.gyro_count_max == 4095
+    with pytest.raises(ValueError, match="per_g"):
+        get_profile("adc:zero=512")
+
+
+def test_out_of_range_counts_are_named():
+    p = get_profile("minimu9v2")
+    accel = np.array([[2047 * 16, 0, 0], [2048 * 16, 0, 0]])
+    assert p.out_of_range(accel, np.zeros((2, 3))) == "1 accelerometer count(s) outside -2048..2047"
+    gyro = np.array([[40000.0, np.nan, 0.0], [0.0, 0.0, 0.0]])
+    assert p.out_of_range(np.zeros((2, 3)), gyro) == "1 gyro count(s) outside -32768..32767"
+    assert p.out_of_range(np.zeros((2, 3)), np.zeros((2, 3))) is None
