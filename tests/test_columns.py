@@ -74,7 +74,7 @@ def test_truth_columns():
 
 
 def test_missing_time_or_acceleration_maps_to_none():
-    m = map_columns(["Time", "AccX", "AccY", "AccZ"])
+    m = map_columns(["Time", "Speed", "Heading"])
     assert (m.time, m.accel, m.gyro, m.cols) == ("Time", None, None, [Column(0, "Time", "time")])
     assert map_columns(["ax_mps2"]).time is None
     assert map_columns([]).cols == []

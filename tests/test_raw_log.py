@@ -177,12 +177,16 @@ def test_plain_numbers_with_a_time_column_seconds_or_milliseconds(tmp_path):
     for name, text, unit in (("ms.txt", ms, "t_ms"), ("s.txt", s, "t_s")):
         path = tmp_path / name
         path.write_text(text)
-        reader = open_table(path, rate_hz=200.0)
+        reader = open_table(path)
         data = reader.read_all()
         assert reader.columns["time"] == unit and reader.columns["accel"] == "mps2"
         np.testing.assert_allclose(data.t_s, t_ms / 1000.0, rtol=0, atol=1e-12)
         np.testing.assert_allclose(data.accel_mps2, np.round(a, 5), rtol=0, atol=1e-12)
-        assert any("--rate ignored" in w for w in reader.warnings)
+        # an explicit --rate wins over the lines' own time column, with a warning
+        reader = open_table(path, rate_hz=200.0)
+        np.testing.assert_allclose(reader.read_all().t_s, np.arange(50) / 200.0, rtol=0, atol=0)
+        assert reader.columns["time"] is None
+        assert any("--rate 200 Hz used" in w for w in reader.warnings)
 
 
 def test_a_line_whose_time_does_not_increase_is_malformed(tmp_path):
@@ -260,7 +264,7 @@ def test_batch_on_a_log_without_data_exits_1_naming_the_file(tmp_path):
     assert proc.returncode == 1
     assert proc.stderr.strip() == (
         f"imu-tui: {log}: no data line in a raw serial log (3 lines: 2 device message(s), "
-        "1 malformed)"
+        "1 malformed: 1 × non-UTF-8 bytes)"
     )
     assert not out.exists()
 

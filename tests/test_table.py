@@ -90,11 +90,12 @@ def test_rate_when_there_is_no_time_column(tmp_path):
     )
 
 
-def test_time_column_wins_over_rate_with_a_warning(tmp_path):
+def test_an_explicit_rate_wins_over_the_time_column_with_a_warning(tmp_path):
     path = write(tmp_path / "a.csv", "t_s,ax_mps2\n0,1\n0.5,2\n")
     r = open_table(path, rate_hz=100)
-    np.testing.assert_array_equal(r.read_all().t_s, [0, 0.5])
-    assert any("--rate ignored" in w for w in r.warnings)
+    np.testing.assert_array_equal(r.read_all().t_s, [0, 0.01])
+    assert any("--rate 100 Hz used, the time column t_s ignored" in w for w in r.warnings)
+    assert r.columns["time"] is None and r.mapping_note.startswith("t=k/100 Hz")
 
 
 def test_missing_axes_are_nan_and_unknown_columns_are_ignored(tmp_path):
@@ -237,6 +238,9 @@ def test_no_acceleration_column(tmp_path):
 
 def test_another_tools_header_is_not_taken_for_a_raw_log(tmp_path):
     path = write(tmp_path / "a.csv", "Time,AccX,AccY,AccZ\n0.01,0.1,0.2,9.8\n0.02,0.1,0.2,9.8\n")
+    r = open_table(path)
+    assert r.columns["accel"] == "mps2" and r.read_all().accel_mps2[0].tolist() == [0.1, 0.2, 9.8]
+    path = write(tmp_path / "b.csv", "Time,Speed,Heading\n0.01,0.1,0.2\n0.02,0.1,0.2\n")
     assert error_of(path).startswith(f"{path}:1: no acceleration column")
 
 
@@ -299,8 +303,8 @@ def test_ragged_row_in_an_unused_column(tmp_path):
     assert error_of(path) == f"{path}:3: ragged row: 4 cells, the header has 3"
 
 
-@pytest.mark.parametrize("t_bad, what", [("0.010000", "repeats"), ("0.005000", "goes backwards")])
-def test_time_must_increase(tmp_path, t_bad, what):
+@pytest.mark.parametrize("t_bad, what", [("0.005000", "goes backwards")])
+def test_time_must_not_go_backwards(tmp_path, t_bad, what):
     text, _ = numbers_csv(100)
     lines = text.splitlines()
     cells = lines[3].split(",")  # file line 4, t = 0.02

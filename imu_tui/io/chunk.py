@@ -12,7 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile
 from imu_tui.io.sidecar import load_sidecar
+
+PLAUSIBLE_G = (0.5, 2.0)  # median |a| of the first rows outside this (g): warn of the profile
 
 
 @dataclass
@@ -91,6 +94,38 @@ class ChunkReader:
         self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
         self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
         self.bytes_read = 0
+        self.sensor: SensorProfile | None = None
+        from imu_tui.io.timeline import TimeRules  # (timeline builds on this module)
+
+        self.time_rules = TimeRules(self._where, self.warnings)
+
+    @property
+    def time_stats(self) -> dict[str, Any]:
+        """What the time rules did in the last pass (``imu_tui.io.timeline``):
+        ``repeats``, ``gaps``, ``longest_gap_s``, ``median_dt_s``, ``bursty_rate_hz``."""
+        return dict(self.time_rules.stats)
+
+    def _check_range(self, accel_raw: np.ndarray, gyro_raw: np.ndarray, line_no: int) -> None:
+        """Warn when the first chunk's counts (n, 3) do not fit the sensor profile:
+        beyond its registers, or a median |a| far from 1 g (a wrong range or shift)."""
+        prof = self.sensor
+        if prof is None or prof.raw_is_float:
+            return
+        note = prof.out_of_range(accel_raw, gyro_raw)
+        if note:
+            self.warnings.append(
+                f"{self._where}:{line_no}: {note} of profile {prof.name}: wrong --sensor or range?"
+            )
+        a = prof.accel_to_si(accel_raw)
+        a = a[np.isfinite(a).all(axis=1)]
+        if a.size:
+            med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
+            if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
+                self.warnings.append(
+                    f"{self._where}:{line_no}: median |a| = {med:.3g} g with profile {prof.name} "
+                    "(about 1 g expected): wrong --sensor, range or shift? (lsm303 reads "
+                    "counts already shifted to 12 bits)"
+                )
 
     def __iter__(self) -> Iterator[TableChunk]:
         raise NotImplementedError

@@ -16,6 +16,7 @@ import numpy as np
 
 from imu_tui.errors import DataError
 from imu_tui.io.columns import Column
+from imu_tui.io.guess import iso_seconds
 
 
 class BlockParser:
@@ -40,6 +41,10 @@ class BlockParser:
         self.usecols = tuple(c.index for c in cols)
         self.mode = "lean"  # "counted" once a block's last column is not numeric
         self.lean_cols = self.usecols + (ncells - 1,)
+        # ISO 8601 time cells: converted per cell (their column index in the file)
+        self.converters = {c.index: iso_seconds for c in cols if c.iso} or None
+        if self.converters and ncells - 1 in self.converters:
+            self.lean_cols = self.usecols  # the last column is the ISO one: no number
 
     def parse(
         self, data: bytes, first_line: int, cut: bool
@@ -108,6 +113,7 @@ class BlockParser:
                 ndmin=2,
                 comments=None,
                 quotechar='"',
+                converters=self.converters,
             )
         except ValueError:
             if self.mode == "lean":
@@ -135,7 +141,7 @@ class BlockParser:
             if not cell:
                 raise DataError.at(self.where, line_no, f"empty cell in column {col.name}")
             try:
-                out[j] = float(cell)
+                out[j] = iso_seconds(cell) if col.iso else float(cell)
             except ValueError:
                 shown = cell if len(cell) <= 40 else cell[:37] + "..."
                 raise DataError.at(

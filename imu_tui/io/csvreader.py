@@ -39,14 +39,25 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from imu_tui.errors import DataError
+from imu_tui.errors import DataError, UsageError
+from imu_tui.io import guess
 from imu_tui.io.chunk import ChunkReader, TableChunk
-from imu_tui.io.columns import map_columns
+from imu_tui.io.columns import (
+    COLUMNS_HINT,
+    Column,
+    ColumnMap,
+    column_options,
+    found_list,
+    map_columns,
+)
 from imu_tui.io.csvblocks import BlockParser
+from imu_tui.io.guess import iso_seconds
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
 from imu_tui.io.sniff import looks_like_raw_log, looks_numeric
 from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
+
+PEEK_ROWS = 200  # rows read at opening to settle units the header does not state
 
 
 class TableReader(ChunkReader):
@@ -67,13 +78,21 @@ class TableReader(ChunkReader):
         sensor: str | SensorProfile | None = None,
         chunk_rows: int = 65536,
         extras: bool = False,
+        columns: str | dict[str, str] | None = None,
+        units: str | dict[str, str] | None = None,
+        time_unit: str | None = None,
     ):
         super().__init__(path, rate_hz, chunk_rows)
         self.extras = bool(extras)
+        self._overrides, self._units = column_options(columns, units, time_unit)
+        self._header_lines = 1
         stream = LineStream(self.path, self.warnings)
         try:
             self._read_header(stream)
-            self._first_len = self._peek_first_row(stream)
+            if self._header_lines == 0:  # the first line is data: peek from the start
+                stream.close()
+                stream = LineStream(self.path, self.warnings)
+            self._first_len, self._peek = self._peek_rows(stream)
         finally:
             stream.close()
         self._map_columns(sensor)
@@ -89,6 +108,11 @@ class TableReader(ChunkReader):
             raise DataError.at(self._where, 1, "binary data, not a CSV text file")
         text = line.decode("utf-8").lstrip("\ufeff").strip()
         self.delimiter, self.header = split_header(text)
+        if self._overrides and all(looks_numeric(c) for c in self.header if c):
+            # no header, but --columns names the columns by position
+            self.header = [str(i + 1) for i in range(len(self.header))]
+            self._header_lines = 0
+            return
         if looks_like_raw_log(text):
             self._raw_log_hook()
         if all(looks_numeric(c) for c in self.header if c):
@@ -111,37 +135,145 @@ class TableReader(ChunkReader):
             "3, 4, 6, 7, 9, 10 or 11+ per line); or add a CSV header row",
         )
 
-    def _peek_first_row(self, stream: LineStream) -> int:
-        for _ in range(1000):
+    def _peek_rows(self, stream: LineStream) -> tuple[int, list[list[str]]]:
+        """(length of the first data line, the cells of up to ``PEEK_ROWS`` rows)."""
+        rows: list[list[str]] = []
+        first = 0
+        for _ in range(PEEK_ROWS + 1000):
             line = stream.readline(HEADER_MAX)
-            if not line:
+            if not line or len(rows) >= PEEK_ROWS:
                 break
             if line.strip():
-                return len(line)
-        raise DataError.at(self._where, 1, "header only: no data rows")
+                first = first or len(line)
+                text = line.decode("utf-8", errors="replace").strip()
+                rows.append([c.strip().strip('"') for c in text.split(self.delimiter)])
+        if not rows:
+            raise DataError.at(self._where, 1, "header only: no data rows")
+        return first, rows
+
+    def _peek_values(self, cols: list[Column]) -> np.ndarray:
+        """(rows, len(cols)) floats of the peeked rows (NaN where a cell is no number)."""
+        out = np.full((len(self._peek), len(cols)), np.nan)
+        for i, cells in enumerate(self._peek):
+            for j, c in enumerate(cols):
+                try:
+                    out[i, j] = float(cells[c.index])
+                except (ValueError, IndexError):
+                    pass
+        return out
 
     def _map_columns(self, sensor: str | SensorProfile | None) -> None:
-        m = map_columns(self.header, self.extras)
-        if m.time is None and self.rate_hz is None:
-            raise DataError.at(self._where, 1, "no time column (t_s, time or t): give --rate HZ")
-        if m.time is not None and self.rate_hz is not None:
-            self.warnings.append(
-                f"{self._where}: --rate ignored, the file has a time column {m.time}"
-            )
+        try:
+            m = map_columns(self.header, self.extras, self._overrides, self._units)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        found = found_list(self.header)
         if m.accel is None:
             raise DataError.at(
                 self._where,
                 1,
-                "no acceleration column (ax_mps2, ax_g or ax_raw, ...): found "
-                + ", ".join(self.header[:12]),
+                f"no acceleration column (ax_mps2, AccX, acc_x, Accelerometer X (g), ...): "
+                f"found {found}; name them with {COLUMNS_HINT}",
             )
+        if m.time is None and self.rate_hz is None:
+            raise DataError.at(
+                self._where,
+                1,
+                f"no time column (t_s, time, timestamp, ...): give --rate HZ or --columns t=NAME "
+                f"(found {found})",
+            )
+        if m.time is not None and self.rate_hz is not None:
+            self.warnings.append(
+                f"{self._where}: --rate {self.rate_hz:g} Hz used, the time column {m.time} "
+                "ignored (an explicit --rate wins)"
+            )
+            m.cols = [c for c in m.cols if c.kind != "time"]
+            m.time = None
+            m.labels.pop("time", None)
+            if "time" in m.unknown:
+                m.unknown.remove("time")
         self.sensor: SensorProfile | None = None
+        self._settle_units(m, sensor)
         if m.need_profile:
             self.sensor = self._profile(sensor)
         elif isinstance(sensor, SensorProfile):
             self.sensor = sensor
         self.columns = m.summary()
+        self.mapping = m
         self._cols = m.cols
+        self._t0 = self._time_origin()
+        self._counts_checked = not m.need_profile
+
+    @property
+    def mapping_note(self) -> str:
+        """The column mapping chosen, one line (``t=Time (s) [s], ax..az=...``);
+        with a rate: ``t=k/100 Hz`` in front."""
+        note = self.mapping.note
+        if self.mapping.time is None and self.rate_hz is not None:
+            note = f"t=k/{self.rate_hz:g} Hz" + (", " + note if note else "")
+        return note + "".join(f" ({g})" for g in self._guessed)
+
+    def _settle_units(self, m: ColumnMap, sensor: str | SensorProfile | None) -> None:
+        """Units neither the header nor --units state, from the peeked rows."""
+        self._guessed: list[str] = []
+        tcol = next((c for c in m.cols if c.kind == "time"), None)
+        if tcol is not None and self._peek and not looks_numeric(self._peek[0][tcol.index]):
+            cell = self._peek[0][tcol.index]
+            try:
+                iso_seconds(cell)
+            except ValueError:
+                raise DataError.at(
+                    self._where,
+                    self._header_lines + 1,
+                    f"time column {tcol.name} is neither a number nor ISO 8601 date-time: "
+                    f"{cell[:40]!r}",
+                ) from None
+            tcol.iso = True
+            m.set_unit("time", "s")
+            m.units["time"] = "ISO 8601"
+        if "time" in m.unknown and tcol is not None:
+            unit, why = guess.time_unit(self._peek_values([tcol])[:, 0])
+            m.set_unit("time", unit)
+            self._guessed.append(f"time unit {unit}: {why}; --time-unit sets it")
+        accel_unit: str | None = m.units.get("accel")
+        if "accel" in m.unknown:
+            cols = [c for c in m.cols if c.kind == "accel"]
+            accel_unit, why = guess.accel_unit(self._peek_values(cols))
+            has_profile = sensor_option(sensor) is not None or bool(self.meta.get("sensor"))
+            if accel_unit is None or (accel_unit == "counts" and not has_profile):
+                what = "reads like raw counts" if accel_unit == "counts" else "cannot be told"
+                raise DataError.at(
+                    self._where,
+                    1,
+                    f"the acceleration unit of {m.labels['accel'][0]} is not in the header and "
+                    f"{what} ({why}): give --units accel=g|mg|m/s2"
+                    + (" or --sensor PROFILE" if accel_unit == "counts" else ""),
+                )
+            m.set_unit("accel", accel_unit)
+            self._guessed.append(f"accel unit {accel_unit}: {why}")
+        if "gyro" in m.unknown:
+            cols = [c for c in m.cols if c.kind == "gyro"]
+            unit, why = guess.gyro_unit(self._peek_values(cols), accel_unit)
+            m.set_unit("gyro", unit)
+            self._guessed.append(f"gyro unit {unit}: {why}")
+            if why == "assumed":
+                self.warnings.append(
+                    f"{self._where}: the gyro unit of {m.labels['gyro'][0]} is not in the "
+                    "header: read as deg/s; give --units gyro=rad/s if it is not"
+                )
+
+    def _time_origin(self) -> float:
+        """The time subtracted from every stamp (s): the first one when it is
+        epoch-like (> ``EPOCH_S``, e.g. ns since 1970), else 0."""
+        tcol = next((c for c in self._cols if c.kind == "time"), None)
+        if tcol is None or not self._peek:
+            return 0.0
+        try:
+            cell = self._peek[0][tcol.index]
+            t = iso_seconds(cell) if tcol.iso else float(cell) * tcol.scale
+        except (ValueError, IndexError):
+            return 0.0
+        return t if t > guess.EPOCH_S else 0.0
 
     def _profile(self, sensor: str | SensorProfile | None) -> SensorProfile:
         given = sensor_option(sensor)
@@ -165,14 +297,14 @@ class TableReader(ChunkReader):
         self.rows = 0
         stream = LineStream(self.path, self.warnings)
         try:
-            yield from self._chunks(stream)
+            yield from self.time_rules.run(self._chunks(stream))
         finally:
             stream.close()
 
     def _chunks(self, stream: LineStream) -> Iterator[TableChunk]:
         # header and leading blank lines
         line_no = 0
-        while True:
+        while self._header_lines:
             line = stream.readline(HEADER_MAX)
             line_no += 1
             if line.strip():
@@ -202,8 +334,9 @@ class TableReader(ChunkReader):
     def _validate(self, values: np.ndarray, lines: np.ndarray) -> tuple[int, DataError | None]:
         """(number of leading good rows, DataError of the first bad row or None).
 
-        Bad: NaN/inf in a column that does not allow NaN, time not strictly
-        increasing (also across chunks). Only the first bad row is named.
+        Bad: NaN/inf in a column that does not allow NaN, time going backwards
+        (also across chunks; a repeated stamp is fine: ``imu_tui.io.timeline``
+        spreads it). Only the first bad row is named.
         """
         n = values.shape[0]
         first, error = n, None
@@ -225,16 +358,15 @@ class TableReader(ChunkReader):
             col = self._cols[tcol]
             t = values[:first, tcol] * col.scale
             prev = np.concatenate([[-np.inf if self._t_last is None else self._t_last], t[:-1]])
-            back = np.flatnonzero(t <= prev)
+            back = np.flatnonzero(t < prev)
             if back.size:
                 i = int(back[0])
-                what = "repeats" if t[i] == prev[i] else "goes backwards"
                 name = self.columns["time"]
                 first = i
                 error = DataError.at(
                     self._where,
                     int(lines[i]),
-                    f"time {what}: {name}={t[i]:.9g} after {prev[i]:.9g} (must increase)",
+                    f"time goes backwards: {name}={t[i]:.9g} after {prev[i]:.9g} (must increase)",
                 )
         return first, error
 
@@ -256,6 +388,9 @@ class TableReader(ChunkReader):
             v = values[:, j]
             if col.kind == "time":
                 t = v * col.scale if col.scale != 1.0 else v.copy()
+                self._t_last = float(t[-1])  # as _validate compares it
+                if self._t0:
+                    t -= self._t0
             elif col.kind == "seq":
                 out["seq"] = v.astype(np.int64)
             else:
@@ -270,6 +405,11 @@ class TableReader(ChunkReader):
                 target = out[key]
                 assert target is not None
                 target[:, col.axis] = v * col.scale if col.scale != 1.0 else v
+        if not self._counts_checked:
+            self._counts_checked = True
+            assert out["accel_raw"] is not None
+            gyro_raw = out["gyro_raw"] if out["gyro_raw"] is not None else nan3()
+            self._check_range(out["accel_raw"], gyro_raw, int(lines[0]))
         if self.columns["accel"] == "raw":
             assert self.sensor is not None and out["accel_raw"] is not None
             out["accel"] = self.sensor.accel_to_si(out["accel_raw"])
@@ -278,8 +418,6 @@ class TableReader(ChunkReader):
             out["gyro"] = self.sensor.gyro_to_si(out["gyro_raw"])
         if t is None:
             t = self._rate_times(n)
-        else:
-            self._t_last = float(t[-1])
         self.rows += n
         return TableChunk(
             t_s=t,

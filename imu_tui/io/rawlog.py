@@ -45,16 +45,19 @@ import os
 import re
 from collections import Counter
 from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from imu_tui.errors import DataError
+from imu_tui.errors import DataError, UsageError
 from imu_tui.io.chunk import ChunkReader, TableChunk
+from imu_tui.io.columns import UNIT_SCALES, column_options
 from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.textstream import HEADER_MAX, LineStream
+from imu_tui.io.timeline import DeviceClock
 
 VOTE_LINES = 50  # data lines whose most common format is the stream's
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
@@ -82,12 +85,18 @@ class RawLogReader(ChunkReader):
         rate_hz: float | None = None,
         sensor: str | SensorProfile | None = None,
         chunk_rows: int = 65536,
+        units: str | dict[str, str] | None = None,
+        time_unit: str | None = None,
     ):
         super().__init__(path, rate_hz, chunk_rows)
         self.malformed = 0
         self.messages = 0
+        self.metadata = 0
+        self.skips = Skips()
         self._sensor_arg = sensor
         self._counts_checked = sensor is not None
+        self._range_checked = False
+        _, self._units = column_options(None, units, time_unit)
         self._open()
 
     # -- opening ------------------------------------------------------------
@@ -102,22 +111,30 @@ class RawLogReader(ChunkReader):
         framer = LineFramer()
         stream = LineStream(self.path, self.warnings)
         found: list[tuple[str, int, ParsedLine, int]] = []  # (fmt, count, line, length)
-        lines = messages = errors = 0
+        lines = messages = 0
+        skips = Skips()
+        rates: set[float] = set()
         try:
             while len(found) < VOTE_LINES:
                 raw = stream.readline(HEADER_MAX)
                 if not raw:
                     break
                 lines += 1
-                for line in framer.feed(raw if raw.endswith(b"\n") else raw + b"\n"):
+                framed = framer.feed(raw if raw.endswith(b"\n") else raw + b"\n")
+                if not framed and raw.strip() and len(raw) >= framer.max_line:
+                    skips.add(lines, f"line longer than {framer.max_line} bytes")
+                for line in framed:
                     p = parse_line(line)
-                    if p.kind == "data":
+                    rate = metadata_rate(line)
+                    if rate is not None:
+                        rates.add(rate)
+                    elif p.kind == "data":
                         count = count_values(p.text) if p.fmt == "csv" else 0
                         found.append((str(p.fmt), count, p, len(raw)))
                     elif p.kind == "message":
                         messages += 1
                     else:
-                        errors += 1
+                        skips.add(lines, p.text)
         finally:
             stream.close()
         if not found:
@@ -125,7 +142,13 @@ class RawLogReader(ChunkReader):
                 self._where,
                 None,
                 f"no data line in a raw serial log ({lines} lines: {messages} device "
-                f"message(s), {errors + framer.errors} malformed)",
+                f"message(s), {skips.count} malformed{skips.why()})",
+            )
+        self.file_rate_hz: float | None = rates.pop() if len(rates) == 1 else None
+        if len(rates) > 1:
+            self.warnings.append(
+                f"{self._where}: rate lines disagree ({', '.join(f'{r:g}' for r in sorted(rates))}"
+                " Hz): none used"
             )
         votes = Counter((f, c) for f, c, _, _ in found)
         (fmt, count), _ = votes.most_common(1)[0]
@@ -141,13 +164,28 @@ class RawLogReader(ChunkReader):
             )
         self.sensor = self._profile(self._sensor_arg)
         self._time_scale: float | None = None  # time divisor: 1000 for ms, 1 for s
-        if first.time is not None:
-            is_int = _INT_TEXT.match(first.text) is not None
-            self._time_scale = 1000.0 if is_int else 1.0  # divisor
-            if self.rate_hz is not None:
-                self.warnings.append(
-                    f"{self._where}: --rate ignored, the lines carry a time column"
-                )
+        self._time_name: str | None = None
+        if first.time is not None and self.rate_hz is not None:
+            self.warnings.append(
+                f"{self._where}: --rate {self.rate_hz:g} Hz used, the lines' time column "
+                "ignored (an explicit --rate wins)"
+            )
+        elif first.time is not None:
+            # ms when every voting line's time is an integer (millis()), else s
+            voters = [p for f, c, p, _ in found if (f, c) == (fmt, count)]
+            is_int = all(_INT_TEXT.match(p.text) is not None for p in voters)
+            unit = self._units.get("time") or ("ms" if is_int else "s")
+            self._time_scale = 1.0 / UNIT_SCALES["time"][unit]  # type: ignore[operator]
+            self._time_name = f"t_{unit}"
+            stamps = np.array([p.time for p in voters], dtype=float) / self._time_scale
+            steps = np.diff(stamps)
+            steps = steps[steps > 0]
+            self._typical_dt = float(np.median(steps)) if steps.size else 0.01
+        elif self.rate_hz is None and self.file_rate_hz is not None:
+            self.rate_hz = self.file_rate_hz
+            self.warnings.append(
+                f"{self._where}: rate {self.rate_hz:g} Hz from the file's own rate line"
+            )
         elif self.rate_hz is None and self.fmt == "csv":
             raise DataError.at(
                 self._where,
@@ -169,7 +207,7 @@ class RawLogReader(ChunkReader):
             )
         si = self.sensor.raw_is_float
         self.columns: dict[str, Any] = {
-            "time": None if self._time_scale is None else ("t_ms" if is_int else "t_s"),
+            "time": self._time_name,
             "accel": "mps2" if si else "raw",
             "gyro": "radps" if si else "raw",
             "truth": False,
@@ -179,17 +217,42 @@ class RawLogReader(ChunkReader):
         }
 
     def _profile(self, sensor: str | SensorProfile | None) -> SensorProfile:
-        """``--sensor`` when given, else the line format's default profile."""
+        """``--sensor`` when given, else the line format's default profile; plain
+        numbers (``si``) scaled by ``--units accel=g,gyro=deg/s`` when given."""
         given = sensor_option(sensor)
-        return given if given is not None else get_profile(DEFAULT_PROFILE[self.fmt])
+        prof = given if given is not None else get_profile(DEFAULT_PROFILE[self.fmt])
+        accel, gyro = self._units.get("accel"), self._units.get("gyro")
+        if prof.raw_is_float and (accel or gyro):
+            a = UNIT_SCALES["accel"][accel or "m/s^2"]
+            w = UNIT_SCALES["gyro"][gyro or "rad/s"]
+            if a is None or w is None:
+                raise UsageError("--units: counts need --sensor PROFILE, not --units")
+            name = f"si:accel={accel or 'm/s^2'},gyro={gyro or 'rad/s'}"
+            prof = replace(prof, name=name, accel_scale=a, gyro_scale=w)
+        return prof
+
+    @property
+    def mapping_note(self) -> str:
+        """How the lines were read, one line (``csv lines: t=col 1 [ms], a, g [si]``)."""
+        t = (
+            f"t=k/{self.rate_hz:g} Hz"
+            if self._time_scale is None
+            else f"t=col 1 [{self._time_name}]"
+        )
+        return f"{self.fmt} lines: {t}, profile {self.sensor.name}"
 
     # -- reading ------------------------------------------------------------
     def __iter__(self) -> Iterator[TableChunk]:
         """Chunks from the start of the file (each iteration reads the file anew)."""
-        self.rows = self.malformed = self.messages = 0
-        self._bad: tuple[int, str] | None = None
+        self.rows = self.malformed = self.messages = self.metadata = 0
+        self.skips = Skips()
+        self._data_seen = False
         self._msg: tuple[int, str] | None = None
-        self._t_last: float | None = None
+        self._clock = DeviceClock(getattr(self, "_typical_dt", 0.01))
+        yield from self.time_rules.run(self._raw_chunks())
+
+    def _raw_chunks(self) -> Iterator[TableChunk]:
+        """The chunks as the lines give them (the time rules come after)."""
         framer, parser = LineFramer(), LineParser(self.fmt)
         parser.n_values = self.n_values
         stream = LineStream(self.path, self.warnings)
@@ -205,14 +268,24 @@ class RawLogReader(ChunkReader):
                 line_no += data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
                 if rows:
                     yield self._make_chunk(rows)
+            ok, bad = self._clock.finish()
+            self._settle(ok, bad, rows := [])
+            if rows:
+                yield self._make_chunk(rows)
         finally:
             stream.close()
         self._report()
 
+    def _settle(self, ok: list, bad: list, rows: list) -> None:
+        """The device clock's verdicts: accepted rows appended, rejected ones skipped."""
+        for item, why in bad:
+            self._skip(item[0], why)
+        for t, item in ok:
+            rows.append((*item, t))
+
     def _skip(self, line_no: int, what: str) -> None:
         self.malformed += 1
-        if self._bad is None:
-            self._bad = (line_no, what)
+        self.skips.add(line_no, what, before_data=not self._data_seen)
 
     def _parse_block(
         self, data: bytes, first_line: int, framer: LineFramer, parser: LineParser
@@ -243,14 +316,14 @@ class RawLogReader(ChunkReader):
                 line = lines[0]
             p = parser.parse(line)
             if p.kind == "data":
-                t = None
-                if scale is not None:
-                    t = p.time / scale  # type: ignore[operator]
-                    if self._t_last is not None and not t > self._t_last:
-                        self._skip(line_no, f"time does not increase: {p.text[:60]!r}")
-                        continue
-                    self._t_last = t
-                rows.append((line_no, p.accel or nan3, p.gyro or nan3, t))
+                self._data_seen = True
+                item = (line_no, p.accel or nan3, p.gyro or nan3)
+                if scale is None:
+                    rows.append((*item, None))
+                else:
+                    self._settle(*self._clock.feed(p.time / scale, item), rows)  # type: ignore[operator]
+            elif p.kind != "message" and metadata_rate(line) is not None:
+                self.metadata += 1
             elif p.kind == "message":
                 self.messages += 1
                 if self._msg is None:
@@ -266,6 +339,9 @@ class RawLogReader(ChunkReader):
         gyro_raw = np.array([r[2] for r in rows], dtype=np.float64).reshape(n, 3)
         if not self._counts_checked:
             self._check_counts(accel_raw, int(lines[0]))
+        if not self._range_checked:
+            self._range_checked = True
+            self._check_range(accel_raw, gyro_raw, int(lines[0]))
         if self._time_scale is None:
             t = self._rate_times(n)
         else:
@@ -302,14 +378,88 @@ class RawLogReader(ChunkReader):
             )
 
     def _report(self) -> None:
-        """Warnings for the lines skipped by the iteration just finished."""
-        if self.malformed and self._bad is not None:
-            line, what = self._bad
+        """Warnings for the lines skipped by the iteration just finished; DataError
+        when most lines after the first data line were malformed."""
+        sk = self.skips
+        if sk.count:
+            line, what = sk.first[0]
+            more = "".join(f"; line {n}: {w}" for n, w in sk.first[1:])
             self.warnings.append(
-                f"{self._where}:{line}: {self.malformed} malformed line(s) skipped (first: {what})"
+                f"{self._where}:{line}: {sk.count} malformed line(s) skipped (first: {what}"
+                f"{more}){sk.why()}"
+            )
+        if sk.boot:
+            self.warnings.append(
+                f"{self._where}: {sk.boot} of them before the first data line (garbled start: "
+                "a wrong baud rate at boot?)"
             )
         if self.messages and self._msg is not None:
             line, text = self._msg
             self.warnings.append(
                 f"{self._where}:{line}: {self.messages} device message(s) skipped (first: {text!r})"
             )
+        if self._clock.wraps:
+            self.warnings.append(
+                f"{self._where}: the device clock wrapped {self._clock.wraps} time(s); "
+                "later stamps shifted to continue one typical Δt after the last"
+            )
+        after = sk.count - sk.boot
+        if after > self.rows:
+            raise DataError.at(
+                self._where,
+                None,
+                f"{after} of {after + self.rows} lines after the first data line are malformed"
+                f"{sk.why()}: refusing to read the {self.rows} left (wrong line format, baud "
+                "rate or clock?)",
+            )
+
+
+class Skips:
+    """Skipped lines counted by reason (the text before its first ``:``).
+
+    Attributes:
+        count: lines skipped; ``boot``: of them before the first data line.
+        first: (line, what) of the first ``EXAMPLES`` skipped lines.
+        reasons: how many lines per reason.
+    """
+
+    EXAMPLES = 3
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.boot = 0
+        self.first: list[tuple[int, str]] = []
+        self.reasons: Counter[str] = Counter()
+
+    def add(self, line_no: int, what: str, before_data: bool = False) -> None:
+        """Count one skipped line (``what``: why, e.g. ``malformed lsm6 line: '...'``)."""
+        self.count += 1
+        self.boot += before_data
+        self.reasons[what.split(":", 1)[0].split(" (")[0].strip()] += 1
+        if len(self.first) < self.EXAMPLES:
+            self.first.append((line_no, what))
+
+    def why(self) -> str:
+        """``: 12 × NUL bytes, 3 × malformed lsm6 line`` (most common first), or ""."""
+        if not self.count:
+            return ""
+        return ": " + ", ".join(f"{n} × {r}" for r, n in self.reasons.most_common(4))
+
+
+_RE_RATE_LINE = re.compile(
+    r"\s*[#;/%]*\s*(?:fs|rate|sample[ _-]?rate|sampling[ _-]?rate|sampling[ _-]?frequency|odr|"
+    r"freq|frequency|sample[ _-]?freq)\s*(?:\(hz\)|\[hz\])?\s*[:=,\t ]\s*"
+    r"([0-9]+(?:\.[0-9]*)?)\s*(?:hz)?\s*",
+    re.IGNORECASE,
+)
+
+
+def metadata_rate(line: bytes | str) -> float | None:
+    """The rate (Hz) a metadata line states (``Fs,100``, ``# rate: 100``,
+    ``sample rate = 104 Hz``), or None."""
+    text = line.decode("utf-8", errors="replace") if isinstance(line, bytes) else line
+    m = _RE_RATE_LINE.fullmatch(text.strip())
+    if m is None:
+        return None
+    rate = float(m.group(1))
+    return rate if rate > 0 else None

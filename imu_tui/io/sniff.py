@@ -86,3 +86,20 @@ def is_raw_log(path: str | os.PathLike) -> bool:
         return p.kind == "message" and not any(s in text for s in ",;\t")
     finally:
         stream.close()
+
+
+def has_device_lines(path: str | os.PathLike) -> bool:
+    """The first non-blank line is a device line other than plain numbers
+    (``A: … G: …``, ``!ANG:…``, ``label:value`` pairs): never a headerless table."""
+    stream = LineStream(Path(path), [])
+    try:
+        for _ in range(SNIFF_LINES):
+            line = stream.readline(HEADER_MAX)
+            if not line:
+                return False
+            if line.strip():
+                p = parse_line(line.rstrip(b"\r\n"))
+                return p.kind == "data" and p.fmt != "csv"
+        return False
+    finally:
+        stream.close()

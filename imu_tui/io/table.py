@@ -18,15 +18,17 @@ rows in SI units (memory bounded however long the file), and bad input raises
 
 from __future__ import annotations
 
+import argparse
 import os
+from typing import Any
 
 from imu_tui.io.chunk import TableChunk, check_reader_args
 from imu_tui.io.csvreader import TableReader
 from imu_tui.io.profiles import SensorProfile
 from imu_tui.io.rawlog import RawLogReader
-from imu_tui.io.sniff import is_raw_log
+from imu_tui.io.sniff import has_device_lines, is_raw_log
 
-__all__ = ["TableChunk", "TableReader", "RawLogReader", "open_table"]
+__all__ = ["TableChunk", "TableReader", "RawLogReader", "open_table", "table_options"]
 
 
 def open_table(
@@ -35,6 +37,9 @@ def open_table(
     sensor: str | SensorProfile | None = None,
     chunk_rows: int = 65536,
     extras: bool = False,
+    columns: str | dict[str, str] | None = None,
+    units: str | dict[str, str] | None = None,
+    time_unit: str | None = None,
 ) -> TableReader | RawLogReader:
     """Open a CSV table (or a raw serial log) for chunked reading; DataError
     ``file:line: what`` on bad input.
@@ -52,8 +57,42 @@ def open_table(
         extras: also parse ``seq`` and the raw-count columns of a file that has SI
             columns (``chunk.seq``, ``chunk.accel_raw``, ``chunk.gyro_raw``); off by
             default because the pipeline needs neither and parsing them costs time.
+        columns: ``--columns`` (``"t=Time,ax=AccX,..."``, names or 1-based
+            positions): a file of numbers separated by ``,``, ``;`` or tab without
+            a header is then a table too (``imu_tui.io.columns``).
+        units: ``--units`` (``"accel=g,gyro=rad/s,time=ms"``); time_unit:
+            ``--time-unit`` (``s``, ``ms``, ``us``, ``ns``). Both override the header.
     """
     check_reader_args(rate_hz, chunk_rows)
-    if is_raw_log(path):
-        return RawLogReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows)
-    return TableReader(path, rate_hz=rate_hz, sensor=sensor, chunk_rows=chunk_rows, extras=extras)
+    named = bool(columns) and not has_device_lines(path)
+    if not named and is_raw_log(path):
+        return RawLogReader(
+            path,
+            rate_hz=rate_hz,
+            sensor=sensor,
+            chunk_rows=chunk_rows,
+            units=units,
+            time_unit=time_unit,
+        )
+    return TableReader(
+        path,
+        rate_hz=rate_hz,
+        sensor=sensor,
+        chunk_rows=chunk_rows,
+        extras=extras,
+        columns=columns,
+        units=units,
+        time_unit=time_unit,
+    )
+
+
+def table_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The reader options of the command line (``--rate``, ``--sensor``,
+    ``--columns``, ``--units``, ``--time-unit``) as ``open_table`` keywords."""
+    return {
+        "rate_hz": getattr(args, "rate", None),
+        "sensor": getattr(args, "sensor", None),
+        "columns": getattr(args, "columns", None),
+        "units": getattr(args, "units", None),
+        "time_unit": getattr(args, "time_unit", None),
+    }

@@ -1,0 +1,292 @@
+"""The time rules every reader applies to its stamps, chunk by chunk.
+
+A reader hands :class:`TimeRules` its chunks with non-decreasing times (s);
+:meth:`TimeRules.run` yields the same rows with times the filters can use
+(every Δt > 0) and counts what it changed in ``stats`` and ``warnings``:
+
+- **repeated stamps** (a quantised clock, e.g. 2.5 ms ticks at 204.8 Hz): a run
+  of k equal stamps t followed by the next distinct stamp t' is spread evenly,
+  t + j (t' − t) / k for j = 0..k−1; a run at the very end of the file is placed
+  one median Δt apart. The rows of a run at the end of a chunk wait for the next
+  chunk (so chunks may shift by a few rows).
+- **bursty stamps** (a host stamping lines as they arrive in bursts): over the
+  first chunk, median Δt below half of duration / (N − 1) and more than 5 % of
+  the Δt above twice that mean. Then the times are t0 + k · duration / (N − 1)
+  (the honest mean rate of the first chunk) with a warning; ``--rate`` sets it.
+- **gaps** (lost lines, reconnects): Δt above ``GAP_FACTOR`` × the median Δt of
+  the first chunk; counted, the longest named by its file line. The times are
+  kept, so the filters predict across a gap (one step over the whole Δt).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import fields
+
+import numpy as np
+
+from imu_tui.errors import DataError
+from imu_tui.io.chunk import TableChunk, concat_chunks
+
+GAP_FACTOR = 5.0  # Δt above this many median Δt is a gap
+BURST_MEDIAN = 0.5  # bursty: median Δt below this fraction of the mean Δt ...
+BURST_LONG = 0.05  # ... and more than this fraction of Δt above twice the mean
+BURST_MIN_ROWS = 50  # fewer rows than this in the first chunk: no burst test
+
+
+def slice_chunk(c: TableChunk, start: int, stop: int) -> TableChunk:
+    """Rows ``start:stop`` of a chunk (array fields sliced, optional ones kept None)."""
+    out = {}
+    for f in fields(c):
+        v = getattr(c, f.name)
+        out[f.name] = v[start:stop] if isinstance(v, np.ndarray) else v
+    out["first_line"] = int(c.lines[start]) if stop > start else c.first_line
+    return TableChunk(**out)
+
+
+def spread_repeats(t: np.ndarray, end_dt: float | None) -> tuple[np.ndarray, int, int]:
+    """(times with repeats spread, rows moved, rows settled) for non-decreasing ``t`` (s).
+
+    A last run of equal stamps (two or more) is settled only with ``end_dt`` (the
+    Δt to place them apart, at the end of the file); else its rows are left out
+    of the settled count (the caller holds them for the next chunk)."""
+    n = t.shape[0]
+    if n == 0:
+        return t, 0, 0
+    new = np.flatnonzero(np.diff(t) > 0) + 1  # first row of each run after the first
+    starts = np.concatenate([[0], new])
+    lengths = np.diff(np.concatenate([starts, [n]]))
+    settled = n if end_dt is not None or lengths[-1] == 1 else int(starts[-1])
+    if np.all(lengths == 1):
+        return t, 0, settled
+    out = t.copy()
+    nxt = np.concatenate([t[starts[1:]], [np.nan]])
+    moved = 0
+    for s, k, t_next in zip(starts, lengths, nxt, strict=True):
+        if k == 1:
+            continue
+        if np.isnan(t_next):
+            if end_dt is None:
+                break
+            step = end_dt
+        else:
+            step = (t_next - t[s]) / k
+        out[s : s + k] = t[s] + step * np.arange(k)
+        moved += int(k) - 1
+    return out, moved, settled
+
+
+class TimeRules:
+    """The rules of the module docstring over one pass of a reader's chunks.
+
+    Attributes:
+        stats: ``repeats`` (rows moved), ``gaps``, ``longest_gap_s``,
+            ``longest_gap_line``, ``median_dt_s``, ``bursty_rate_hz`` (None
+            unless bursty) after the pass.
+    """
+
+    def __init__(self, where: str, warnings: list[str]):
+        self.where = where
+        self.warnings = warnings
+        self.stats: dict[str, float | int | None] = {}
+
+    def run(self, chunks: Iterator[TableChunk]) -> Iterator[TableChunk]:
+        """The chunks with repeats spread, bursts re-timed and gaps counted."""
+        st: dict[str, float | int | None] = {
+            "repeats": 0,
+            "gaps": 0,
+            "longest_gap_s": 0.0,
+            "longest_gap_line": None,
+            "median_dt_s": None,
+            "bursty_rate_hz": None,
+        }
+        self.stats = st
+        held: TableChunk | None = None
+        rows = 0  # rows yielded so far
+        t_last: float | None = None
+        burst: tuple[float, float] | None = None  # (t0, dt) once bursty
+        first = True
+        error: DataError | None = None
+        while True:
+            try:
+                chunk = next(chunks)
+            except StopIteration:
+                break
+            except DataError as exc:  # the rows before a bad line still come first
+                error = exc
+                break
+            c = chunk if held is None else concat_chunks([held, chunk])
+            held = None
+            if first:
+                first = False
+                burst = self._burst_test(c.t_s)
+            if burst is not None:
+                c.t_s = burst[0] + burst[1] * np.arange(rows, rows + len(c))
+                settled = len(c)
+            else:
+                # the last yielded stamp leads, so a run across chunks spreads from it
+                lead = np.empty(0) if t_last is None else np.array([t_last])
+                t, moved, settled = spread_repeats(np.concatenate([lead, c.t_s]), None)
+                settled = max(settled - lead.size, 0)
+                st["repeats"] += moved  # type: ignore[operator]
+                c.t_s = t[lead.size :]
+                if settled < len(c):
+                    held = slice_chunk(c, settled, len(c))
+                    c = slice_chunk(c, 0, settled)
+            if len(c):
+                t_last = self._gaps(c, t_last)
+                rows += len(c)
+                yield c
+        if held is not None:
+            dt = float(st["median_dt_s"] or 0.0)
+            lead = np.empty(0) if t_last is None else np.array([t_last])
+            t, moved, _ = spread_repeats(np.concatenate([lead, held.t_s]), dt)
+            st["repeats"] += moved  # type: ignore[operator]
+            held.t_s = t[lead.size :]
+            self._gaps(held, t_last)
+            rows += len(held)
+            yield held
+        if error is not None:
+            raise error
+        self._report(rows)
+
+    def _burst_test(self, t: np.ndarray) -> tuple[float, float] | None:
+        """(t0, mean Δt) when the first chunk's stamps come in bursts, else None."""
+        n = t.shape[0]
+        if n < BURST_MIN_ROWS:
+            return None
+        d = np.diff(t)
+        mean = float(t[-1] - t[0]) / (n - 1)
+        if not mean > 0:
+            return None
+        if np.median(d) < BURST_MEDIAN * mean and np.mean(d > 2 * mean) > BURST_LONG:
+            self.stats["bursty_rate_hz"] = 1.0 / mean
+            self.warnings.append(
+                f"{self.where}: time stamps come in bursts (median Δt {np.median(d) * 1e3:.3g} ms "
+                f"but duration / samples {mean * 1e3:.3g} ms: stamped by the host as lines "
+                f"arrived?); read at the mean rate {1.0 / mean:.6g} Hz, t = t0 + k / rate "
+                "(--rate HZ sets it)"
+            )
+            return float(t[0]), mean
+        return None
+
+    def _gaps(self, c: TableChunk, t_last: float | None) -> float:
+        """Count the gaps of a settled chunk (after ``t_last``); its last time."""
+        t = c.t_s
+        d = np.diff(t) if t_last is None else np.diff(t, prepend=t_last)
+        lines = c.lines[1:] if t_last is None else c.lines
+        st = self.stats
+        if st["median_dt_s"] is None and d.size:
+            st["median_dt_s"] = float(np.median(d))
+        med = st["median_dt_s"]
+        if med is not None and med > 0 and d.size:
+            big = np.flatnonzero(d > GAP_FACTOR * med)
+            if big.size:
+                st["gaps"] += int(big.size)  # type: ignore[operator]
+                j = int(big[np.argmax(d[big])])
+                if d[j] > st["longest_gap_s"]:  # type: ignore[operator]
+                    st["longest_gap_s"] = float(d[j])
+                    st["longest_gap_line"] = int(lines[j])
+        return float(t[-1])
+
+    def _report(self, rows: int) -> None:
+        st = self.stats
+        if st["repeats"]:
+            share = 100.0 * st["repeats"] / max(rows, 1)  # type: ignore[operator]
+            self.warnings.append(
+                f"{self.where}: {st['repeats']} repeated time stamp(s) ({share:.2g} % of rows; "
+                "a quantised clock?) spread evenly between their neighbouring distinct stamps"
+            )
+        if st["gaps"]:
+            med = float(st["median_dt_s"] or 0.0)
+            self.warnings.append(
+                f"{self.where}:{st['longest_gap_line']}: {st['gaps']} gap(s) in time "
+                f"(Δt > {GAP_FACTOR:g} × the median {med * 1e3:.3g} ms: lost lines or "
+                f"reconnects), longest {float(st['longest_gap_s']):.6g} s ending here; "  # type: ignore[arg-type]
+                "the filters predict across them"
+            )
+
+
+JUMP_FACTOR = 100.0  # a device stamp this many typical Δt away from the last is held
+JUMP_MIN_S = 1.0  # ... and at least this far (s)
+
+
+class DeviceClock:
+    """A raw log's per-line device stamps (s), one line at a time, with one line of
+    look-ahead where a stamp jumps (``RawLogReader``'s time rules):
+
+    - a stamp equal to the last is kept (``TimeRules`` spreads repeats); one a
+      little below the last (less than a jump) is rejected;
+    - a stamp far ahead of the last (more than ``JUMP_FACTOR`` typical Δt and
+      ``JUMP_MIN_S``) waits for the next line: if that one continues from the
+      last, the far stamp was a garbled value (rejected); else it was a gap (kept);
+    - a stamp far below the last waits likewise: if the next continues from the
+      last it was garbled (rejected); if the next continues from it, the clock
+      wrapped (``millis()`` overflow, a 16-bit counter): later stamps are shifted
+      so the wrapped line comes one typical Δt after the last (``wraps`` counts);
+      anything else rejects it.
+
+    Items are the reader's rows; ``feed`` and ``finish`` return (accepted
+    ``(t, item)`` pairs, rejected ``(item, reason)`` pairs).
+    """
+
+    def __init__(self, typical_dt_s: float):
+        self.typ = typical_dt_s if typical_dt_s > 0 else 0.01
+        self.jump = max(JUMP_FACTOR * self.typ, JUMP_MIN_S)
+        self.last: float | None = None
+        self.offset = 0.0
+        self.wraps = 0
+        self.pending: tuple[str, float, object] | None = None  # ("ahead"|"below", t, item)
+
+    def feed(self, t_raw: float, item: object) -> tuple[list, list]:
+        """One data line's stamp (s, as written × unit) and row."""
+        ok: list = []
+        bad: list = []
+        t = t_raw + self.offset
+        if self.pending is not None:
+            kind, tp, pitem = self.pending
+            self.pending = None
+            last = self.last
+            assert last is not None
+            if kind == "ahead":
+                if t > tp:  # a real gap: the held line is kept
+                    ok.append((tp, pitem))
+                    self.last = tp
+                else:
+                    bad.append((pitem, f"time value out of line ({tp:.6g} s after {last:.6g} s)"))
+            else:
+                if last <= t:
+                    bad.append((pitem, f"time value out of line ({tp:.6g} s after {last:.6g} s)"))
+                elif t > tp:  # the clock wrapped at the held line
+                    shift = last + self.typ - tp
+                    self.offset += shift
+                    self.wraps += 1
+                    ok.append((tp + shift, pitem))
+                    self.last = tp + shift
+                    t += shift
+                else:
+                    bad.append((pitem, f"time does not increase ({tp:.6g} s after {last:.6g} s)"))
+        if self.last is None:
+            self.last = t
+            ok.append((t, item))
+        elif t - self.last > self.jump:
+            self.pending = ("ahead", t, item)
+        elif self.last - t > self.jump:
+            self.pending = ("below", t, item)
+        elif t < self.last:
+            bad.append((item, f"time does not increase ({t:.6g} s after {self.last:.6g} s)"))
+        else:
+            self.last = t
+            ok.append((t, item))
+        return ok, bad
+
+    def finish(self) -> tuple[list, list]:
+        """At the end of the file: a held stamp far ahead is kept (a gap), one far below is not."""
+        held, self.pending = self.pending, None
+        if held is None:
+            return [], []
+        kind, tp, item = held
+        if kind == "ahead":
+            self.last = tp
+            return [(tp, item)], []
+        return [], [(item, f"time does not increase ({tp:.6g} s at the end)")]
