@@ -95,9 +95,7 @@ class ChunkReader:
         self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
         self.bytes_read = 0
         self.sensor: SensorProfile | None = None
-        from imu_tui.io.timeline import TimeRules  # (timeline builds on this module)
-
-        self.time_rules = TimeRules(self._where, self.warnings)
+        self.time_rules: Any = None  # the reader's imu_tui.io.timeline.TimeRules
 
     @property
     def time_stats(self) -> dict[str, Any]:

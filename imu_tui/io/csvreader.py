@@ -56,6 +56,7 @@ from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
 from imu_tui.io.sniff import looks_like_raw_log, looks_numeric
 from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
+from imu_tui.io.timeline import TimeRules
 
 PEEK_ROWS = 200  # rows read at opening to settle units the header does not state
 
@@ -83,6 +84,7 @@ class TableReader(ChunkReader):
         time_unit: str | None = None,
     ):
         super().__init__(path, rate_hz, chunk_rows)
+        self.time_rules = TimeRules(self._where, self.warnings)
         self.extras = bool(extras)
         self._overrides, self._units = column_options(columns, units, time_unit)
         self._header_lines = 1
@@ -264,7 +266,8 @@ class TableReader(ChunkReader):
 
     def _time_origin(self) -> float:
         """The time subtracted from every stamp (s): the first one when it is
-        epoch-like (> ``EPOCH_S``, e.g. ns since 1970), else 0."""
+        text (ISO 8601, a clock time) or epoch-like (> ``EPOCH_S``, e.g. ns since
+        1970), else 0."""
         tcol = next((c for c in self._cols if c.kind == "time"), None)
         if tcol is None or not self._peek:
             return 0.0
@@ -273,7 +276,7 @@ class TableReader(ChunkReader):
             t = iso_seconds(cell) if tcol.iso else float(cell) * tcol.scale
         except (ValueError, IndexError):
             return 0.0
-        return t if t > guess.EPOCH_S else 0.0
+        return t if tcol.iso or t > guess.EPOCH_S else 0.0
 
     def _profile(self, sensor: str | SensorProfile | None) -> SensorProfile:
         given = sensor_option(sensor)

@@ -57,7 +57,7 @@ from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.textstream import HEADER_MAX, LineStream
-from imu_tui.io.timeline import DeviceClock
+from imu_tui.io.timeline import DeviceClock, TimeRules
 
 VOTE_LINES = 50  # data lines whose most common format is the stream's
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
@@ -89,6 +89,7 @@ class RawLogReader(ChunkReader):
         time_unit: str | None = None,
     ):
         super().__init__(path, rate_hz, chunk_rows)
+        self.time_rules = TimeRules(self._where, self.warnings)
         self.malformed = 0
         self.messages = 0
         self.metadata = 0

@@ -13,9 +13,10 @@ from pathlib import Path
 
 from imu_tui.io.columns import is_known_column
 from imu_tui.io.parsers import parse_line
-from imu_tui.io.textstream import HEADER_MAX, LineStream, split_header
+from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
 
 SNIFF_LINES = 200  # non-blank lines looked at to tell a raw log from a CSV
+BOOT_LINES = 20000  # ... and as many as this while every line so far is garbled (bad baud)
 _RE_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _RAW_LOG_STARTS = ("A:", "G:", "G X:", "!ANG", "M:")
 
@@ -54,14 +55,16 @@ def is_raw_log(path: str | os.PathLike) -> bool:
     to the CSV reader's "no acceleration column" message), and either one of
     the first ``SNIFF_LINES`` non-blank lines is a device data line, or the
     first line is a device message without separators (a banner, ``Failed
-    to detect…``). Anything else is left to the CSV reader and its messages.
+    to detect…``). While every line so far is garbled (NUL or non-UTF-8 bytes:
+    a wrong baud rate at boot), up to ``BOOT_LINES`` are looked at. Anything
+    else is left to the CSV reader and its messages.
     DataError only for a missing or unreadable file.
     """
     stream = LineStream(Path(path), [])
     try:
         first: bytes | None = None
-        seen = 0
-        while seen < SNIFF_LINES:
+        seen = garbled = 0
+        while seen < SNIFF_LINES or (garbled == seen and seen < BOOT_LINES):
             line = stream.readline(HEADER_MAX)
             if not line:
                 break
@@ -69,6 +72,9 @@ def is_raw_log(path: str | os.PathLike) -> bool:
                 continue
             seen += 1
             line = line.rstrip(b"\r\n")
+            if garbled == seen - 1 and is_binary(line):
+                garbled += 1
+                continue
             if first is None:
                 first = line
                 text = line.decode("utf-8", errors="replace").lstrip("\ufeff").strip()

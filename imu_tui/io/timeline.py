@@ -10,16 +10,19 @@ A reader hands :class:`TimeRules` its chunks with non-decreasing times (s);
   one median Δt apart. The rows of a run at the end of a chunk wait for the next
   chunk (so chunks may shift by a few rows).
 - **bursty stamps** (a host stamping lines as they arrive in bursts): over the
-  first chunk, median Δt below half of duration / (N − 1) and more than 5 % of
-  the Δt above twice that mean. Then the times are t0 + k · duration / (N − 1)
-  (the honest mean rate of the first chunk) with a warning; ``--rate`` sets it.
-- **gaps** (lost lines, reconnects): Δt above ``GAP_FACTOR`` × the median Δt of
-  the first chunk; counted, the longest named by its file line. The times are
-  kept, so the filters predict across a gap (one step over the whole Δt).
+  first ``WINDOW_ROWS`` rows, median Δt below half of duration / (N − 1) and
+  more than 5 % of the Δt above twice that mean. Then the times are
+  t0 + k · duration / (N − 1) (the honest mean rate of those rows) with a
+  warning; ``--rate`` sets it.
+- **gaps** (lost lines, reconnects): Δt above ``GAP_FACTOR`` × the median
+  positive Δt of the first ``WINDOW_ROWS`` rows; counted, the longest named by
+  its file line. The times are kept, so the filters predict across a gap (one
+  step over the whole Δt).
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator
 from dataclasses import fields
 
@@ -31,7 +34,8 @@ from imu_tui.io.chunk import TableChunk, concat_chunks
 GAP_FACTOR = 5.0  # Δt above this many median Δt is a gap
 BURST_MEDIAN = 0.5  # bursty: median Δt below this fraction of the mean Δt ...
 BURST_LONG = 0.05  # ... and more than this fraction of Δt above twice the mean
-BURST_MIN_ROWS = 50  # fewer rows than this in the first chunk: no burst test
+BURST_MIN_ROWS = 50  # fewer rows than this in the window: no burst test
+WINDOW_ROWS = 4096  # the first rows, where the burst test and the median Δt are taken
 
 
 def slice_chunk(c: TableChunk, start: int, stop: int) -> TableChunk:
@@ -105,11 +109,16 @@ class TimeRules:
         rows = 0  # rows yielded so far
         t_last: float | None = None
         burst: tuple[float, float] | None = None  # (t0, dt) once bursty
-        first = True
-        error: DataError | None = None
+        window, error = self._window(chunks)
+        if window:
+            t_window = np.concatenate([c.t_s for c in window])
+            burst = self._burst_test(t_window)
+            d = np.diff(t_window)
+            st["median_dt_s"] = float(np.median(d[d > 0])) if np.any(d > 0) else None
+        source = iter(window) if error is not None else itertools.chain(window, chunks)
         while True:
             try:
-                chunk = next(chunks)
+                chunk = next(source)
             except StopIteration:
                 break
             except DataError as exc:  # the rows before a bad line still come first
@@ -117,9 +126,6 @@ class TimeRules:
                 break
             c = chunk if held is None else concat_chunks([held, chunk])
             held = None
-            if first:
-                first = False
-                burst = self._burst_test(c.t_s)
             if burst is not None:
                 c.t_s = burst[0] + burst[1] * np.arange(rows, rows + len(c))
                 settled = len(c)
@@ -150,8 +156,25 @@ class TimeRules:
             raise error
         self._report(rows)
 
+    @staticmethod
+    def _window(chunks: Iterator[TableChunk]) -> tuple[list[TableChunk], DataError | None]:
+        """The first chunks, up to ``WINDOW_ROWS`` rows (or all), and the DataError
+        that ended them early, if any: the tests on them do not depend on the chunk size."""
+        window: list[TableChunk] = []
+        rows = 0
+        try:
+            while rows < WINDOW_ROWS:
+                c = next(chunks, None)
+                if c is None:
+                    break
+                window.append(c)
+                rows += len(c)
+        except DataError as exc:
+            return window, exc
+        return window, None
+
     def _burst_test(self, t: np.ndarray) -> tuple[float, float] | None:
-        """(t0, mean Δt) when the first chunk's stamps come in bursts, else None."""
+        """(t0, mean Δt) when the window's stamps come in bursts, else None."""
         n = t.shape[0]
         if n < BURST_MIN_ROWS:
             return None
@@ -176,8 +199,6 @@ class TimeRules:
         d = np.diff(t) if t_last is None else np.diff(t, prepend=t_last)
         lines = c.lines[1:] if t_last is None else c.lines
         st = self.stats
-        if st["median_dt_s"] is None and d.size:
-            st["median_dt_s"] = float(np.median(d))
         med = st["median_dt_s"]
         if med is not None and med > 0 and d.size:
             big = np.flatnonzero(d > GAP_FACTOR * med)

@@ -1,0 +1,318 @@
+"""Other tools' CSV headers: spellings, units from the header or the data,
+``--columns`` / ``--units`` / ``--time-unit``, ISO 8601 time, EuRoC files."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from imu_tui.errors import DataError, UsageError
+from imu_tui.io.columns import map_columns, recognise
+from imu_tui.io.profiles import STANDARD_GRAVITY, get_profile
+from imu_tui.io.table import open_table
+
+DEG = math.pi / 180.0
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "name, what, axis, unit",
+    [
+        ("Time (s)", "time", 0, "s"),
+        ("timestamp", "time", 0, None),
+        ("#timestamp [ns]", "time", 0, "ns"),
+        ("Time since start in ms", "time", 0, "ms"),
+        ("timestamp_us", "time", 0, "us"),
+        ("millis", "time", 0, "ms"),
+        ("AccX", "accel", 0, None),
+        ("acc_y", "accel", 1, None),
+        ("Accelerometer X (g)", "accel", 0, "g"),
+        ("ACCELEROMETER Z (m/s²)", "accel", 2, "m/s^2"),
+        ("a_RS_S_x [m s^-2]", "accel", 0, "m/s^2"),
+        ("accel_z_mg", "accel", 2, "mg"),
+        ("AccY [counts]", "accel", 1, "counts"),
+        ("Gyroscope X (deg/s)", "gyro", 0, "deg/s"),
+        ("gyr_x", "gyro", 0, None),
+        ("w_RS_S_z [rad s^-1]", "gyro", 2, "rad/s"),
+        ("GyroY (°/s)", "gyro", 1, "deg/s"),
+        ("gyro_z_mdps", "gyro", 2, "mdeg/s"),
+        ("MagX", "mag", 0, None),
+        ("temp", "temp", 0, None),
+        ("Temperature (C)", "temp", 0, None),
+        ("date", "date", 0, None),
+    ],
+)
+def test_recognised_spellings(name, what, axis, unit):
+    r = recognise(name)
+    assert r is not None and (r.what, r.axis, r.unit) == (what, axis, unit)
+
+
+@pytest.mark.parametrize("name", ["speed", "deltaVelX", "notes", "", "state", "qw"])
+def test_other_names_are_not_recognised(name):
+    assert recognise(name) is None
+
+
+_PREFIXES = {"accel": ["acc", "Acc", "accel", "Accelerometer", "a"], "gyro": ["gyr", "Gyro", "w"]}
+_UNITS = {
+    "accel": [("g", "g"), ("m/s^2", "m/s^2"), ("mg", "mg")],
+    "gyro": [("deg/s", "deg/s"), ("rad/s", "rad/s"), ("dps", "deg/s")],
+}
+
+
+@st.composite
+def spelled(draw, what: str):
+    prefix = draw(st.sampled_from(_PREFIXES[what]))
+    sep = draw(st.sampled_from(["", "_", " "]))
+    upper = draw(st.booleans())
+    written, unit = draw(st.sampled_from(_UNITS[what]))
+    style = draw(st.sampled_from(["({})", "[{}]", " ({})"]))
+    names = [f"{prefix}{sep}{a.upper() if upper else a}{style.format(written)}" for a in "xyz"]
+    return names, unit
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    accel=spelled("accel"),
+    gyro=spelled("gyro"),
+    junk=st.lists(st.sampled_from(["notes", "speed", "qw", "state"]), max_size=3),
+    order=st.randoms(use_true_random=False),
+)
+def test_hypothesis_any_spelling_and_order_maps_to_the_right_columns(accel, gyro, junk, order):
+    (a_names, a_unit), (g_names, g_unit) = accel, gyro
+    header = ["Time (ms)", *a_names, *g_names, *junk]
+    order.shuffle(header)
+    m = map_columns(header)
+    assert m.units == {"time": "ms", "accel": a_unit, "gyro": g_unit} and m.unknown == []
+    for c in m.cols:
+        want = {"time": ["Time (ms)"], "accel": a_names, "gyro": g_names}[c.kind]
+        assert header[c.index] == want[c.axis]
+    assert [c.kind for c in m.cols] == ["time"] + ["accel"] * 3 + ["gyro"] * 3
+
+
+def foot_imu_text(n: int, header: bool, seed: int = 1) -> tuple[str, np.ndarray, np.ndarray]:
+    """A foot-IMU maker's CSV: 204.8 Hz with 1 ms jitter on a 2.5 ms clock (so some
+    stamps repeat), columns t, gyro (deg/s), acc (g). Returns (text, true t (s), rows)."""
+    rng = np.random.default_rng(seed)
+    t_true = np.maximum.accumulate(np.arange(n) / 204.8 + rng.normal(0, 0.001, n))
+    t_true -= t_true[0]
+    t = np.round(np.floor(t_true / 0.0025) * 0.0025, 4)
+    gyro = rng.normal(0, 20, (n, 3))
+    acc = rng.normal(0, 0.05, (n, 3)) + [0, 0, 1]
+    rows = np.column_stack([t, gyro, acc])
+    head = "Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s),"
+    head += "Accelerometer X (g),Accelerometer Y (g),Accelerometer Z (g)\n"
+    body = "".join(",".join(f"{v:.6g}" for v in r) + "\n" for r in rows)
+    return (head if header else "") + body, t_true, rows
+
+
+def test_foot_imu_header_quantised_clock_is_read_with_repeats_counted(tmp_path):
+    text, _, _ = foot_imu_text(2000, header=True)
+    r = open_table(write(tmp_path / "foot.csv", text))
+    rows = np.loadtxt(tmp_path / "foot.csv", delimiter=",", skiprows=1)  # as written
+    d = r.read_all()
+    assert r.mapping_note == (
+        "t=Time (s) [s], ax..az=Accelerometer X..Z (g) [g], gx..gz=Gyroscope X..Z (deg/s) [deg/s]"
+    )
+    np.testing.assert_allclose(d.accel_mps2, rows[:, 4:7] * STANDARD_GRAVITY, rtol=1e-12)
+    np.testing.assert_allclose(d.gyro_radps, rows[:, 1:4] * DEG, rtol=1e-12)
+    assert np.all(np.diff(d.t_s) > 0)
+    stamps = rows[:, 0]
+    repeats = int(np.sum(np.diff(stamps) == 0))
+    assert repeats > 0 and r.time_stats["repeats"] == repeats
+    assert any(f"{repeats} repeated time stamp(s)" in w for w in r.warnings)
+    # the distinct stamps are kept as written; the rate comes out right
+    first_of_run = np.concatenate([[True], np.diff(stamps) > 0])
+    np.testing.assert_array_equal(d.t_s[first_of_run], stamps[first_of_run])
+    assert (len(d) - 1) / (d.t_s[-1] - d.t_s[0]) == pytest.approx(204.8, rel=2e-3)
+
+
+def test_foot_imu_without_header_needs_and_takes_columns(tmp_path):
+    text, _, _ = foot_imu_text(500, header=False)
+    path = write(tmp_path / "foot.csv", text)
+    rows = np.loadtxt(path, delimiter=",")
+    cols = "t=1,gx=2,gy=3,gz=4,ax=5,ay=6,az=7"
+    r = open_table(path, columns=cols, units="accel=g,gyro=deg/s", time_unit="s")
+    d = r.read_all()
+    assert len(d) == 500 and d.lines[0] == 1  # the first line is data
+    np.testing.assert_allclose(d.accel_mps2, rows[:, 4:7] * STANDARD_GRAVITY, rtol=1e-5)
+    np.testing.assert_allclose(d.gyro_radps, rows[:, 1:4] * DEG, rtol=1e-5)
+    assert d.t_s[0] == 0 and np.all(np.diff(d.t_s) > 0)
+    assert r.mapping_note.startswith("t=1 [s], ax..az=5..7 [g], gx..gz=2..4 [deg/s]")
+
+
+def test_headerless_raw_log_time_is_seconds_when_any_voting_line_has_a_decimal(tmp_path):
+    text, _, _ = foot_imu_text(300, header=False)
+    r = open_table(write(tmp_path / "foot.txt", text.replace(",", " ")))
+    d = r.read_all()
+    assert text.startswith("0,") and r.columns["time"] == "t_s"
+    assert d.t_s[-1] == pytest.approx(299 / 204.8, abs=0.003)
+
+
+def test_euroc_imu0_data_reads_as_is(tmp_path):
+    rng = np.random.default_rng(7)
+    n = 400
+    t_ns = 1403636579758555392 + np.arange(n) * 5_000_000
+    w = rng.normal(0, 0.1, (n, 3))
+    a = rng.normal(0, 0.1, (n, 3)) + [9.8, 0, 0]
+    head = "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+    head += "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n"
+    body = "".join(
+        f"{t_ns[k]}," + ",".join(repr(float(v)) for v in [*w[k], *a[k]]) + "\n" for k in range(n)
+    )
+    r = open_table(write(tmp_path / "data.csv", head + body))
+    d = r.read_all()
+    assert r.columns == {
+        "time": "#timestamp [ns]",
+        "accel": "mps2",
+        "gyro": "radps",
+        "truth": False,
+    }
+    np.testing.assert_array_equal(d.gyro_radps, w)
+    np.testing.assert_array_equal(d.accel_mps2, a)
+    # epoch-like stamps are taken relative to the first (float64 keeps 256 ns there)
+    np.testing.assert_allclose(d.t_s, np.arange(n) * 0.005, rtol=0, atol=1e-6)
+
+
+def test_unknown_layout_lists_the_columns_and_the_columns_form(tmp_path):
+    path = write(tmp_path / "a.csv", "when,foo,bar,baz\n1,2,3,4\n")
+    with pytest.raises(DataError) as info:
+        open_table(path, rate_hz=100)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}:1: no acceleration column")
+    assert "found when, foo, bar, baz" in msg and "--columns t=NAME,ax=NAME" in msg
+    r = open_table(path, columns="t=when,ax=foo,ay=bar,az=baz", units="accel=m/s2")
+    assert r.read_all().accel_mps2.tolist() == [[2, 3, 4]]
+    path = write(tmp_path / "b.csv", "foo,AccX,AccY,AccZ\n1,0,0,9.8\n")
+    with pytest.raises(DataError, match=r"no time column .*--rate HZ or --columns t=NAME"):
+        open_table(path)
+
+
+@pytest.mark.parametrize(
+    "kw, words",
+    [
+        ({"columns": "t=nope,ax=AccX"}, "--columns: no column 'nope'; found"),
+        ({"columns": "q=AccX"}, "--columns: unknown key 'q'"),
+        ({"columns": "t"}, "--columns: 't' is not key=value"),
+        ({"columns": "ax=9"}, "--columns: column 9 is beyond the 4 columns"),
+        ({"units": "accel=furlongs"}, "--units: accel=furlongs is not a unit of accel"),
+        ({"units": "speed=g"}, "--units: unknown key 'speed'"),
+        ({"time_unit": "weeks"}, "time=weeks is not a unit of time"),
+    ],
+)
+def test_bad_column_options_are_usage_errors(tmp_path, kw, words):
+    path = write(tmp_path / "a.csv", "Time,AccX,AccY,AccZ\n0,0,0,9.8\n")
+    with pytest.raises(UsageError, match=words):
+        open_table(path, **kw)
+
+
+def test_units_options_override_and_complete_the_header(tmp_path):
+    path = write(tmp_path / "a.csv", "timestamp,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n")
+    path.write_text(path.read_text() + "0,0,0,1,1,0,0\n10,0,0,1,1,0,0\n")
+    r = open_table(path, units="accel=g,gyro=rad/s", time_unit="ms")
+    d = r.read_all()
+    assert d.t_s.tolist() == [0, 0.01] and d.accel_mps2[0, 2] == STANDARD_GRAVITY
+    assert d.gyro_radps[0, 0] == 1.0 and r.columns["gyro"] == "radps"
+    path2 = write(tmp_path / "b.csv", "t_s,ax_g\n0,1\n1,1\n")  # a recording's own names too
+    assert open_table(path2, units="accel=m/s^2").read_all().accel_mps2[0, 0] == 1.0
+
+
+@pytest.mark.parametrize(
+    "az, unit, scale",
+    [("1.0", "g", STANDARD_GRAVITY), ("9.81", "m/s^2", 1.0)],
+)
+def test_a_unitless_acceleration_is_settled_from_its_magnitude(tmp_path, az, unit, scale):
+    path = write(tmp_path / "a.csv", f"Time,AccX,AccY,AccZ\n0,0,0,{az}\n0.01,0,0,{az}\n")
+    r = open_table(path)
+    assert r.mapping.units["accel"] == unit and f"accel unit {unit}: median |a|" in r.mapping_note
+    assert r.read_all().accel_mps2[0, 2] == pytest.approx(float(az) * scale)
+
+
+def test_unitless_counts_need_a_sensor_profile(tmp_path):
+    path = write(tmp_path / "a.csv", "time,AccX,AccY,AccZ,GyroX,GyroY,GyroZ\n")
+    path.write_text(path.read_text() + "0,120,-40,16500,131,0,-262\n0.01,110,-30,16390,0,0,0\n")
+    with pytest.raises(DataError, match=r"reads like raw counts \(median \|a\| = 1.6\d+e\+04\)"):
+        open_table(path)
+    d = open_table(path, sensor="mpu6050").read_all()
+    prof = get_profile("mpu6050")
+    np.testing.assert_allclose(d.accel_mps2[0], prof.accel_to_si(np.array([120, -40, 16500])))
+    np.testing.assert_allclose(d.gyro_radps[0], [DEG, 0, -2 * DEG])
+
+
+def test_counts_out_of_range_and_a_wrong_shift_warn(tmp_path):
+    path = write(tmp_path / "a.csv", "t_s,ax_raw,ay_raw,az_raw\n0,0,0,16384\n0.01,0,0,16400\n")
+    r = open_table(
+        path, sensor="minimu9v2"
+    )  # left-aligned 12-bit: 16384 >> 4 = 1024 counts of 1 mg
+    r.read_all()
+    assert r.warnings == []
+    shifted = write(tmp_path / "b.csv", "t_s,ax_raw,ay_raw,az_raw\n0,0,0,1000\n0.01,0,0,1010\n")
+    r = open_table(shifted, sensor="minimu9v2")  # 1 mg/LSB counts shifted again: 1/16 g
+    r.read_all()
+    assert any("median |a| = 0.0625 g with profile minimu9v2" in w for w in r.warnings)
+    assert open_table(shifted, sensor="lsm303").read_all().accel_mps2[0, 2] == pytest.approx(
+        STANDARD_GRAVITY
+    )
+    r = open_table(path, sensor="lsm303")  # already shifted: 16384 mg is out of range
+    r.read_all()
+    assert any("2 accelerometer count(s) outside -2048..2047" in w for w in r.warnings)
+    assert any("median |a| = 16.4 g" in w for w in r.warnings)
+
+
+def test_iso_8601_time_column(tmp_path):
+    text = "datetime,AccX (g),AccY (g),AccZ (g)\n"
+    text += "2024-05-01T12:00:00.000Z,0,0,1\n2024-05-01T12:00:00.010Z,0,0,1\n"
+    text += "2024-05-01T12:00:00.020Z,0,0,1\n"
+    r = open_table(write(tmp_path / "a.csv", text))
+    np.testing.assert_allclose(r.read_all().t_s, [0, 0.01, 0.02], atol=1e-6)
+    assert r.mapping_note.startswith("t=datetime [ISO 8601]")
+    bad = write(tmp_path / "b.csv", "date,AccX (g),AccY (g),AccZ (g)\nyesterday,0,0,1\n")
+    with pytest.raises(DataError, match="neither a number nor ISO 8601"):
+        open_table(bad)
+
+
+def test_clock_time_column_and_a_gyro_unit_assumed(tmp_path):
+    text = "time,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n"
+    text += "".join(f"12:00:{k / 100:06.3f},0,0,1,0.5,0,0\n" for k in range(20))
+    r = open_table(write(tmp_path / "a.csv", text))
+    d = r.read_all()
+    np.testing.assert_allclose(d.t_s, np.arange(20) / 100, atol=1e-9)
+    assert d.gyro_radps[0, 0] == pytest.approx(0.5 * DEG)
+    assert any("gyro unit of gyr_x is not in the header: read as deg/s" in w for w in r.warnings)
+
+
+# -- the real files (outside the project) -------------------------------------------
+
+
+def real(rel: str) -> Path:
+    path = DATA / rel
+    if not path.exists():
+        pytest.skip(f"{path} not present (third-party data lives outside the project)")
+    return path
+
+
+def test_real_android_accel_reads_with_its_header_units():
+    path = real("android-car-gps-speed/accel.2020-10-15-21.csv")
+    r = open_table(path)
+    d = r.read_all()
+    assert r.mapping_note.startswith("t=Time since start in ms [ms], ax..az=ACCELEROMETER X..Z")
+    assert len(d) > 5000 and np.median(np.linalg.norm(d.accel_mps2, axis=1)) == pytest.approx(
+        9.8, abs=0.3
+    )
+
+
+def test_real_ferraris_counts_are_refused_without_a_profile():
+    path = real("imucal-ferraris/annotated_session.csv")
+    with pytest.raises(DataError, match=r"acc_x .* reads like raw counts \(median \|a\| = 20"):
+        open_table(path, rate_hz=204.8)
+    r = open_table(real("imucal-ferraris/example_ferraris_session.csv"), rate_hz=102.4)
+    assert r.mapping.units == {"accel": "m/s^2", "gyro": "deg/s"}
