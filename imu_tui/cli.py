@@ -57,7 +57,8 @@ _ESTIMATION = frozenset(
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
-    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth"},
+    "batch": _ESTIMATION
+    | {"rate", "out", "json", "plot", "smooth", "columns", "units", "time_unit"},
     "record": frozenset({"port", "baud", "sensor", "duration"}),
     "calibrate": frozenset(
         {
@@ -207,8 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument(
         "--sensor",
         metavar="PROFILE",
-        help="counts -> SI profile: minimu9v2, minimu9v5, minimu9-ahrs, analog, si; "
-        "ranges as minimu9v5:accel=8g,gyro=500dps (default: from the line format)",
+        help="counts -> SI profile: minimu9v2, minimu9v5, minimu9-ahrs, analog, si, mpu6050, "
+        "mpu6500, mpu9250, icm20948, bmi160, bmi270, lsm6dsox, lsm6dsl, adxl345, lsm303, adc; "
+        "ranges as mpu6050:accel=±8g,gyro=1000dps (default: from the line format)",
     )
     dev.add_argument(
         "--duration",
@@ -407,8 +409,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--rate",
         type=float,
         metavar="HZ",
-        help="sample rate when a file has no time column; "
+        help="sample rate, Hz: t = k / rate (given, it wins over a file's time column); "
         "with --emulate/--simulate the output rate",
+    )
+    out.add_argument(
+        "--columns",
+        metavar="MAP",
+        help="--batch: which columns are which where the header does not say: "
+        "t=NAME,ax=NAME,ay=NAME,az=NAME[,gx=NAME,gy=NAME,gz=NAME] (names or 1-based "
+        "positions; then a file without a header row works too)",
+    )
+    out.add_argument(
+        "--units",
+        metavar="MAP",
+        help="--batch: units over what the header says: accel=g|mg|m/s2|counts, "
+        "gyro=deg/s|rad/s|mdps|counts, time=s|ms|us|ns",
+    )
+    out.add_argument(
+        "--time-unit",
+        choices=["s", "ms", "us", "ns"],
+        help="--batch: unit of the time column (over what the header says)",
     )
     out.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     out.add_argument("-q", "--quiet", action="store_true", help="no progress or status on stderr")

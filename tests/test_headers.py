@@ -316,3 +316,57 @@ def test_real_ferraris_counts_are_refused_without_a_profile():
         open_table(path, rate_hz=204.8)
     r = open_table(real("imucal-ferraris/example_ferraris_session.csv"), rate_hz=102.4)
     assert r.mapping.units == {"accel": "m/s^2", "gyro": "deg/s"}
+
+
+def logger_file(path: Path, n: int = 300) -> Path:
+    """A data logger's LSM303 CSV: a preamble with a rate line, date and clock-time
+    columns, counts at 1 mg/LSB (already shifted), CRLF, NUL padding at the end."""
+    rng = np.random.default_rng(4)
+    a = np.round(rng.normal(0, 20, (n, 3))).astype(int) + [0, 0, 1000]
+    text = "LOGGER v2.1 SN 00123\r\nFs,50\r\nstart 2024-01-01\r\n"
+    text += "date,time,ax,ay,az,mx,my,mz\r\n"
+    text += "".join(
+        f"2024-01-01,12:00:{k * 0.02:06.3f},{a[k, 0]},{a[k, 1]},{a[k, 2]},1,2,3\r\n"
+        for k in range(n)
+    )
+    path.write_bytes(text.encode() + b"\x00" * 4096)
+    return path
+
+
+def test_logger_file_with_preamble_clock_times_and_nul_padding(tmp_path):
+    path = logger_file(tmp_path / "LOG00001.CSV")
+    r = open_table(path, sensor="lsm303")
+    d = r.read_all()
+    assert len(d) == 300 and d.lines[0] == 5
+    np.testing.assert_allclose(d.t_s, np.arange(300) * 0.02, atol=1e-6)
+    assert np.median(np.linalg.norm(d.accel_mps2, axis=1)) == pytest.approx(9.81, rel=0.01)
+    assert r.mapping_note == (
+        "t=time [ISO 8601], ax..az=ax..z [counts] (accel unit counts: median |a| = 998.7)"
+    )
+    assert any("3 line(s) before the header skipped" in w for w in r.warnings)
+    assert any("1 line(s) of NUL bytes only skipped" in w for w in r.warnings)
+    with pytest.raises(DataError, match="reads like raw counts"):
+        open_table(path)  # counts without a profile are refused, not read as m/s^2
+
+
+def test_a_preamble_rate_line_gives_the_rate_of_a_table_without_time(tmp_path):
+    path = write(tmp_path / "a.csv", "Fs,100\nAccX (g),AccY (g),AccZ (g)\n0,0,1\n0,0,1\n0,0,1\n")
+    r = open_table(path)
+    np.testing.assert_allclose(r.read_all().t_s, [0, 0.01, 0.02])
+    assert any("rate 100 Hz from the file's own rate line" in w for w in r.warnings)
+
+
+def test_command_line_takes_columns_units_and_time_unit(tmp_path):
+    from imu_tui.cli import build_parser
+    from imu_tui.io.table import table_options
+
+    args = build_parser().parse_args(
+        ["--batch", "f.csv", "--columns", "t=1,ax=2", "--units", "accel=g", "--time-unit", "ms"]
+    )
+    assert table_options(args) == {
+        "rate_hz": None,
+        "sensor": None,
+        "columns": "t=1,ax=2",
+        "units": "accel=g",
+        "time_unit": "ms",
+    }

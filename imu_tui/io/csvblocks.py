@@ -40,6 +40,7 @@ class BlockParser:
         self.warnings = warnings
         self.usecols = tuple(c.index for c in cols)
         self.mode = "lean"  # "counted" once a block's last column is not numeric
+        self.padding = 0  # lines of NUL bytes only, skipped
         self.lean_cols = self.usecols + (ncells - 1,)
         # ISO 8601 time cells: converted per cell (their column index in the file)
         self.converters = {c.index: iso_seconds for c in cols if c.iso} or None
@@ -160,6 +161,9 @@ class BlockParser:
         for i, raw in enumerate(data.split(b"\n")[:-1]):
             line_no = first_line + i
             try:
+                if b"\x00" in raw and not raw.strip(b"\x00\r \t"):
+                    self.padding += 1  # a logger's NUL padding (preallocated file): no data
+                    continue
                 if b"\x00" in raw:
                     raise DataError.at(self.where, line_no, "binary data (NUL bytes) in a CSV")
                 try:
@@ -182,6 +186,9 @@ class BlockParser:
     def _tail_row(self, tail: bytes, line_no: int) -> np.ndarray | None:
         """The last line (no newline): kept when it parses, else dropped with a warning."""
         try:
+            if b"\x00" in tail and not tail.strip(b"\x00\r \t"):
+                self.padding += 1
+                return None
             if b"\x00" in tail:
                 raise DataError("binary")
             return self.parse_line(tail.decode("utf-8").rstrip("\r"), line_no)

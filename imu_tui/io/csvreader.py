@@ -54,11 +54,12 @@ from imu_tui.io.csvblocks import BlockParser
 from imu_tui.io.guess import iso_seconds
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
-from imu_tui.io.sniff import looks_like_raw_log, looks_numeric
+from imu_tui.io.sniff import looks_like_raw_log, looks_numeric, metadata_rate
 from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
 from imu_tui.io.timeline import TimeRules
 
 PEEK_ROWS = 200  # rows read at opening to settle units the header does not state
+PREAMBLE_LINES = 50  # non-blank lines before a header looked at (a logger's preamble)
 
 
 class TableReader(ChunkReader):
@@ -91,9 +92,11 @@ class TableReader(ChunkReader):
         stream = LineStream(self.path, self.warnings)
         try:
             self._read_header(stream)
-            if self._header_lines == 0:  # the first line is data: peek from the start
-                stream.close()
-                stream = LineStream(self.path, self.warnings)
+        finally:
+            stream.close()
+        stream = LineStream(self.path, self.warnings)
+        try:
+            self._skip_header(stream)
             self._first_len, self._peek = self._peek_rows(stream)
         finally:
             stream.close()
@@ -110,6 +113,7 @@ class TableReader(ChunkReader):
             raise DataError.at(self._where, 1, "binary data, not a CSV text file")
         text = line.decode("utf-8").lstrip("\ufeff").strip()
         self.delimiter, self.header = split_header(text)
+        text = self._skip_preamble(stream, text)
         if self._overrides and all(looks_numeric(c) for c in self.header if c):
             # no header, but --columns names the columns by position
             self.header = [str(i + 1) for i in range(len(self.header))]
@@ -125,6 +129,40 @@ class TableReader(ChunkReader):
                 "add one, e.g. t_s,ax_mps2,ay_mps2,az_mps2",
             )
 
+    def _skip_preamble(self, stream: LineStream, text: str) -> str:
+        """A logger's preamble (``Logger v2``, ``Fs,100``, ...) before the header:
+        when the first line names no acceleration column but one of the next
+        ``PREAMBLE_LINES`` non-blank lines does, that line is the header. A rate
+        line in the preamble is kept (``file_rate_hz``). Returns the header's text."""
+        self.file_rate_hz: float | None = metadata_rate(text)
+        if self._overrides or map_columns(self.header).accel is not None:
+            return text
+        if all(looks_numeric(c) for c in self.header if c):
+            return text
+        seen: list[str] = [text]
+        for _ in range(PREAMBLE_LINES * 4):
+            line = stream.readline(HEADER_MAX)
+            if not line or len(seen) > PREAMBLE_LINES or is_binary(line):
+                break
+            cand = line.decode("utf-8").strip()
+            if not cand:
+                continue
+            delimiter, cells = split_header(cand)
+            if all(looks_numeric(c) for c in cells if c):
+                break  # data before any header: the first line stays the header
+            if map_columns(cells).accel is not None:
+                rates = {r for r in map(metadata_rate, seen) if r is not None}
+                self.file_rate_hz = rates.pop() if len(rates) == 1 else None
+                self.delimiter, self.header = delimiter, cells
+                self._header_lines = len(seen) + 1
+                self.warnings.append(
+                    f"{self._where}: {len(seen)} line(s) before the header skipped "
+                    f"(first: {seen[0][:40]!r})"
+                )
+                return cand
+            seen.append(cand)
+        return text
+
     def _raw_log_hook(self) -> None:
         """A first line of device shape that ``open_table`` did not hand to the raw
         log reader (``imu_tui.io.rawlog``): none of the first lines fits a device
@@ -136,6 +174,18 @@ class TableReader(ChunkReader):
             "(lsm6 'A: ... G: ...', lsm303, ahrs '!ANG:...', or plain numbers: "
             "3, 4, 6, 7, 9, 10 or 11+ per line); or add a CSV header row",
         )
+
+    def _skip_header(self, stream: LineStream) -> int:
+        """Read past the preamble, the header and the blank lines among them; the
+        number of lines read."""
+        line_no = skipped = 0
+        while skipped < self._header_lines:
+            line = stream.readline(HEADER_MAX)
+            if not line:
+                break
+            line_no += 1
+            skipped += bool(line.strip())
+        return line_no
 
     def _peek_rows(self, stream: LineStream) -> tuple[int, list[list[str]]]:
         """(length of the first data line, the cells of up to ``PEEK_ROWS`` rows)."""
@@ -176,6 +226,11 @@ class TableReader(ChunkReader):
                 1,
                 f"no acceleration column (ax_mps2, AccX, acc_x, Accelerometer X (g), ...): "
                 f"found {found}; name them with {COLUMNS_HINT}",
+            )
+        if m.time is None and self.rate_hz is None and self.file_rate_hz is not None:
+            self.rate_hz = self.file_rate_hz
+            self.warnings.append(
+                f"{self._where}: rate {self.rate_hz:g} Hz from the file's own rate line"
             )
         if m.time is None and self.rate_hz is None:
             raise DataError.at(
@@ -305,13 +360,7 @@ class TableReader(ChunkReader):
             stream.close()
 
     def _chunks(self, stream: LineStream) -> Iterator[TableChunk]:
-        # header and leading blank lines
-        line_no = 0
-        while self._header_lines:
-            line = stream.readline(HEADER_MAX)
-            line_no += 1
-            if line.strip():
-                break
+        line_no = self._skip_header(stream)
         block_bytes = self.chunk_rows * max(self._first_len, 8)
         self._t_last: float | None = None
         parser = BlockParser(
@@ -321,6 +370,11 @@ class TableReader(ChunkReader):
             data = stream.block(block_bytes)
             self.bytes_read = stream.raw.tell()
             if not data:
+                if parser.padding:
+                    self.warnings.append(
+                        f"{self._where}: {parser.padding} line(s) of NUL bytes only skipped "
+                        "(a logger's padding)"
+                    )
                 return
             values, lines, n_lines, error = parser.parse(data, line_no + 1, stream.cut)
             line_no += n_lines

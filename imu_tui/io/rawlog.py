@@ -56,6 +56,7 @@ from imu_tui.io.columns import UNIT_SCALES, column_options
 from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
+from imu_tui.io.sniff import metadata_rate
 from imu_tui.io.textstream import HEADER_MAX, LineStream
 from imu_tui.io.timeline import DeviceClock, TimeRules
 
@@ -445,22 +446,3 @@ class Skips:
         if not self.count:
             return ""
         return ": " + ", ".join(f"{n} × {r}" for r, n in self.reasons.most_common(4))
-
-
-_RE_RATE_LINE = re.compile(
-    r"\s*[#;/%]*\s*(?:fs|rate|sample[ _-]?rate|sampling[ _-]?rate|sampling[ _-]?frequency|odr|"
-    r"freq|frequency|sample[ _-]?freq)\s*(?:\(hz\)|\[hz\])?\s*[:=,\t ]\s*"
-    r"([0-9]+(?:\.[0-9]*)?)\s*(?:hz)?\s*",
-    re.IGNORECASE,
-)
-
-
-def metadata_rate(line: bytes | str) -> float | None:
-    """The rate (Hz) a metadata line states (``Fs,100``, ``# rate: 100``,
-    ``sample rate = 104 Hz``), or None."""
-    text = line.decode("utf-8", errors="replace") if isinstance(line, bytes) else line
-    m = _RE_RATE_LINE.fullmatch(text.strip())
-    if m is None:
-        return None
-    rate = float(m.group(1))
-    return rate if rate > 0 else None

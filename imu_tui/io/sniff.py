@@ -11,7 +11,7 @@ import os
 import re
 from pathlib import Path
 
-from imu_tui.io.columns import is_known_column
+from imu_tui.io.columns import is_known_column, map_columns
 from imu_tui.io.parsers import parse_line
 from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
 
@@ -47,12 +47,21 @@ def _csv_header(text: str, cells: list[str]) -> bool:
     return all(c and _RE_NUMBER.fullmatch(c) is None for c in cells)
 
 
+def _names_accel(line: bytes) -> bool:
+    """A separated line of names that maps acceleration columns (a table's header)."""
+    text = line.decode("utf-8", errors="replace").strip()
+    cells = split_header(text)[1]
+    return _csv_header(text, [c.lower() for c in cells]) and map_columns(cells).accel is not None
+
+
 def is_raw_log(path: str | os.PathLike) -> bool:
     """True when ``path`` holds device lines rather than a CSV with a header.
 
     A raw log: the first non-blank line names no column of a recording (t_s,
     ax_mps2, ...) and is no separated row of names (another tool's header, left
-    to the CSV reader's "no acceleration column" message), and either one of
+    to the CSV reader's "no acceleration column" message), no later line before
+    a data line is a header naming acceleration columns (after a logger's
+    preamble), and either one of
     the first ``SNIFF_LINES`` non-blank lines is a device data line, or the
     first line is a device message without separators (a banner, ``Failed
     to detect…``). While every line so far is garbled (NUL or non-UTF-8 bytes:
@@ -83,6 +92,8 @@ def is_raw_log(path: str | os.PathLike) -> bool:
                     return False
                 if _csv_header(text, cells):
                     return False  # another tool's header: the CSV reader names what is missing
+            elif _names_accel(line):
+                return False  # a table's header after a preamble
             if parse_line(line).kind == "data":
                 return True
         if first is None:
@@ -109,3 +120,22 @@ def has_device_lines(path: str | os.PathLike) -> bool:
         return False
     finally:
         stream.close()
+
+
+_RE_RATE_LINE = re.compile(
+    r"\s*[#;/%]*\s*(?:fs|rate|sample[ _-]?rate|sampling[ _-]?rate|sampling[ _-]?frequency|odr|"
+    r"freq|frequency|sample[ _-]?freq)\s*(?:\(hz\)|\[hz\])?\s*[:=,\t ]\s*"
+    r"([0-9]+(?:\.[0-9]*)?)\s*(?:hz)?\s*",
+    re.IGNORECASE,
+)
+
+
+def metadata_rate(line: bytes | str) -> float | None:
+    """The rate (Hz) a metadata line states (``Fs,100``, ``# rate: 100``,
+    ``sample rate = 104 Hz``), or None."""
+    text = line.decode("utf-8", errors="replace") if isinstance(line, bytes) else line
+    m = _RE_RATE_LINE.fullmatch(text.strip())
+    if m is None:
+        return None
+    rate = float(m.group(1))
+    return rate if rate > 0 else None
