@@ -370,3 +370,42 @@ def test_command_line_takes_columns_units_and_time_unit(tmp_path):
         "units": "accel=g",
         "time_unit": "ms",
     }
+
+
+def test_headerless_t_gyro_acc_log_read_in_the_wrong_order_warns(tmp_path):
+    text, _, _ = foot_imu_text(300, header=False)
+    r = open_table(write(tmp_path / "foot.txt", text.replace(",", " ")))
+    r.read_all()  # t, a, g assumed: the gyro (deg/s) is read as m/s^2
+    (w,) = [w for w in r.warnings if "not about 1 g" in w]
+    assert "--columns t=..,ax=.." in w and "--units accel=g" in w
+    ok = open_table(write(tmp_path / "acc.txt", "0 0 0 9.8\n0.01 0 0 9.81\n"))
+    ok.read_all()
+    assert ok.warnings == []
+
+
+def test_batch_command_line_on_other_tools_files(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    text, _, _ = foot_imu_text(3000, header=True)
+    path = write(tmp_path / "foot.csv", text)
+    proc = subprocess.run(
+        [sys.executable, "-m", "imu_tui", "--batch", str(path), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["samples"] == 3000 and summary["rate_hz"] == pytest.approx(204.8, rel=2e-3)
+    assert any("repeated time stamp(s)" in w for w in summary["warnings"])
+    bad = write(tmp_path / "b.csv", "when,foo,bar\n1,2,3\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "imu_tui", "--batch", str(bad), "--rate", "100"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 1 and "found when, foo, bar" in proc.stderr
+    assert "--columns t=NAME" in proc.stderr

@@ -220,3 +220,21 @@ def test_device_clock_keeps_a_real_gap():
         assert bad == []
     ok, _ = clock.finish()
     assert [t for t, _ in accepted + ok] == [0.0, 0.01, 0.02, 5.0, 5.01, 5.02]
+
+
+def test_batch_on_a_mostly_garbled_log_exits_1_and_writes_nothing(tmp_path):
+    import subprocess
+    import sys
+
+    lines, _ = ms_log(400)
+    bad = [line if k % 4 == 0 else line.replace(",", ";;x") for k, line in enumerate(lines)]
+    log = write(tmp_path / "log.txt", "\n".join(bad) + "\n")
+    out = tmp_path / "est.csv"
+    proc = subprocess.run(
+        [sys.executable, "-m", "imu_tui", "--batch", str(log), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 1 and "lines after the first data line are malformed" in proc.stderr
+    assert not out.exists()

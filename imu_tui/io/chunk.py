@@ -103,11 +103,29 @@ class ChunkReader:
         ``repeats``, ``gaps``, ``longest_gap_s``, ``median_dt_s``, ``bursty_rate_hz``."""
         return dict(self.time_rules.stats)
 
+    def _check_si(self, a: np.ndarray, line_no: int) -> None:
+        """Warn when plain numbers (n, 3) read as m/s^2 are not about 1 g: values in
+        g, or columns in another order (t, gyro, acc) than the layout assumed."""
+        a = a[np.isfinite(a).all(axis=1)]
+        if not a.size:
+            return
+        med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
+        if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
+            self.warnings.append(
+                f"{self._where}:{line_no}: median |a| = {med * STANDARD_GRAVITY:.3g} m/s^2 "
+                f"({med:.3g} g), not about 1 g: --units accel=g if the values are in g; "
+                "--columns t=..,ax=..,... if the columns are in another order (a , ; or tab "
+                "separated file); --sensor PROFILE if they are counts"
+            )
+
     def _check_range(self, accel_raw: np.ndarray, gyro_raw: np.ndarray, line_no: int) -> None:
         """Warn when the first chunk's counts (n, 3) do not fit the sensor profile:
         beyond its registers, or a median |a| far from 1 g (a wrong range or shift)."""
         prof = self.sensor
-        if prof is None or prof.raw_is_float:
+        if prof is None:
+            return
+        if prof.raw_is_float:
+            self._check_si(prof.accel_to_si(accel_raw), line_no)
             return
         note = prof.out_of_range(accel_raw, gyro_raw)
         if note:

@@ -97,7 +97,7 @@ class RawLogReader(ChunkReader):
         self.skips = Skips()
         self._sensor_arg = sensor
         self._counts_checked = sensor is not None
-        self._range_checked = False
+        self._range_checked = bool(units)  # --units: the user has said what the numbers are
         _, self._units = column_options(None, units, time_unit)
         self._open()
 
