@@ -7,8 +7,17 @@ file is (a 1 GB file is never loaded whole). Accepted (interfaces.md
 "Recordings"):
 
 - one header row, comma separated (tab or semicolon when the header has no
-  comma), names case-insensitive; unknown columns are ignored;
-- time in s or ms, strictly increasing; or no time column and ``rate_hz``
+  comma), names case-insensitive, other tools' spellings and units too
+  (``imu_tui.io.columns``: ``Time (s)``, ``AccX``, ``a_RS_S_x [m s^-2]``...);
+  unknown columns are ignored; a logger's preamble before the header is
+  skipped (``PREAMBLE_LINES``); ``columns`` / ``units`` / ``time_unit``
+  (``--columns``, ``--units``, ``--time-unit``) name what a header does not, and
+  with ``columns`` a file without a header row is read by position;
+- units the header does not state settled from the first ``PEEK_ROWS`` rows
+  (``imu_tui.io.guess``), said in ``reader.mapping_note``;
+- time in s, ms, us, ns or ISO 8601 / clock-time text, never going backwards
+  (repeats are spread, bursts and gaps handled by ``imu_tui.io.timeline``);
+  epoch-like and text times start at 0; or ``rate_hz``, which always wins
   (then t_k = k / rate_hz, k from 0);
 - acceleration in m/s^2, g, or raw counts with a sensor profile (argument,
   else the sidecar's ``sensor``); a missing axis reads as NaN;
@@ -21,7 +30,7 @@ file is (a 1 GB file is never loaded whole). Accepted (interfaces.md
 Bad input raises ``DataError`` ``file:line: what``: missing or unreadable
 file, empty file, header only, no acceleration column, raw counts without a
 profile, text (or an empty cell) in a used numeric column, NaN/inf, binary
-data, a ragged row, time going backwards or repeating. Nothing before a bad
+data, a ragged row, time going backwards. Nothing before a bad
 line is lost: the iteration yields the rows before it (as a last, shorter
 chunk) and raises the DataError on the next step. A last line without its
 newline that does not parse (a recording killed mid-write) is dropped with a

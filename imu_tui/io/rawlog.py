@@ -21,21 +21,28 @@ Rules:
   integers whose acceleration is far beyond any real one (median |a| > 100,
   i.e. > 10 g read as m/s^2) are raw counts: without ``--sensor`` that is a
   DataError asking for it, not a silent guess.
-- **time**: from ``rate_hz`` (``--rate``): t_k = k / rate_hz, k counting the
-  data lines from 0 (malformed lines and device messages take no time slot).
-  Plain-number lines with a leading time column (4, 7 or 10 numbers:
-  ``t,ax,ay,az[,gx,gy,gz[,mx,my,mz]]``) carry their own time instead: seconds
-  when the first data line's time is written with a decimal point or exponent
-  (``0.010``), **milliseconds** when it is an integer (``10``, as Arduino's
-  ``millis()`` prints); a line whose time does not increase is malformed.
-  Eleven or more numbers are read as a, g, m and the rest ignored (with a
-  warning): the pololu-sensors layout ``ax ay az gx gy gz mx my mz t_ms t_ms``,
-  so such a log needs ``--rate``.
+- **time**: an explicit ``rate_hz`` (``--rate``) always wins: t_k = k / rate_hz,
+  k counting the data lines from 0 (malformed lines and device messages take no
+  time slot). Else plain-number lines with a leading time column (4, 7 or 10
+  numbers: ``t,ax,ay,az[,gx,gy,gz[,mx,my,mz]]``) carry their own time:
+  **milliseconds** when every voting line's time is an integer (``millis()``),
+  else seconds; ``time_unit`` (``--time-unit``) sets it. Those stamps pass
+  :class:`~imu_tui.io.timeline.DeviceClock` (one garbled value or a wrap does not
+  drop the rest). Else a rate line of the log (``Fs,100``, ``# rate: 100``:
+  ``imu_tui.io.sniff.metadata_rate``) when all such lines agree. Eleven or more
+  numbers are read as a, g, m and the rest ignored (with a warning): the
+  pololu-sensors layout ``ax ay az gx gy gz mx my mz t_ms t_ms``, so such a log
+  needs a rate. Then the time rules of ``imu_tui.io.timeline`` (repeats, bursts,
+  gaps) as for tables.
+- **units**: plain numbers are m/s^2 and rad/s, or ``units`` (``--units
+  accel=g,gyro=deg/s``); a first chunk that is not about 1 g warns.
 - **bad lines**: device messages (banners, ``Failed to …``) are skipped and
-  counted; malformed lines (garbage, cut or overlong lines, another format)
-  are skipped and counted; both are reported in ``reader.warnings`` with the
-  first one's line number. Neither is fatal; a file without a single data line
-  is a DataError ``file: what``.
+  counted; malformed lines (garbage, cut or overlong lines, another format) are
+  skipped and counted by reason (:class:`Skips`), the first three named in
+  ``reader.warnings``, those before the first data line (a wrong baud rate at
+  boot) apart. A file without a single data line is a DataError naming the
+  reasons, and so is one where more than half the lines after the first data line
+  are malformed (raised at the end of the iteration: never a run on the rest).
 """
 
 from __future__ import annotations
