@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -383,29 +386,22 @@ def test_headerless_t_gyro_acc_log_read_in_the_wrong_order_warns(tmp_path):
     assert ok.warnings == []
 
 
-def test_batch_command_line_on_other_tools_files(tmp_path):
-    import json
-    import subprocess
-    import sys
+def cli(*args: str) -> subprocess.CompletedProcess:
+    """``imu-tui`` as a user runs it (a subprocess)."""
+    return subprocess.run(
+        [sys.executable, "-m", "imu_tui", *args], capture_output=True, text=True, timeout=120
+    )
 
+
+def test_batch_command_line_on_other_tools_files(tmp_path):
     text, _, _ = foot_imu_text(3000, header=True)
     path = write(tmp_path / "foot.csv", text)
-    proc = subprocess.run(
-        [sys.executable, "-m", "imu_tui", "--batch", str(path), "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = cli("--batch", str(path), "--json")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["samples"] == 3000 and summary["rate_hz"] == pytest.approx(204.8, rel=2e-3)
     assert any("repeated time stamp(s)" in w for w in summary["warnings"])
     bad = write(tmp_path / "b.csv", "when,foo,bar\n1,2,3\n")
-    proc = subprocess.run(
-        [sys.executable, "-m", "imu_tui", "--batch", str(bad), "--rate", "100"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    proc = cli("--batch", str(bad), "--rate", "100")
     assert proc.returncode == 1 and "found when, foo, bar" in proc.stderr
     assert "--columns t=NAME" in proc.stderr

@@ -238,3 +238,18 @@ def test_batch_on_a_mostly_garbled_log_exits_1_and_writes_nothing(tmp_path):
     )
     assert proc.returncode == 1 and "lines after the first data line are malformed" in proc.stderr
     assert not out.exists()
+
+
+def test_reconnect_gaps_are_not_bursts(tmp_path):
+    # 60 irregular gaps in 1000 rows: the median Δt is far below the mean and 6 % of
+    # the Δt are long, but the long ones are irregular: no host reads, no re-timing
+    rng = np.random.default_rng(9)
+    t = np.arange(1000) * 0.01 + rng.normal(0, 0.0005, 1000)
+    for k in rng.choice(np.arange(1, 1000), 60, replace=False):
+        t[k:] += rng.uniform(0.5, 5.0)
+    t = np.sort(t)
+    r = open_table(csv_with_times(tmp_path / "a.csv", t))
+    d = r.read_all()
+    np.testing.assert_array_equal(d.t_s, t)
+    assert np.median(np.diff(t)) * 10 < (t[-1] - t[0]) / 999
+    assert r.time_stats["bursty_rate_hz"] is None and r.time_stats["gaps"] == 60

@@ -10,8 +10,10 @@ A reader hands :class:`TimeRules` its chunks with non-decreasing times (s);
   one median Δt apart. The rows of a run at the end of a chunk wait for the next
   chunk (so chunks may shift by a few rows).
 - **bursty stamps** (a host stamping lines as they arrive in bursts): over the
-  first ``WINDOW_ROWS`` rows, median Δt below half of duration / (N − 1) and
-  more than 5 % of the Δt above twice that mean. Then the times are
+  first ``WINDOW_ROWS`` rows (at least 200), median Δt below half of
+  duration / (N − 1), and the Δt above twice that mean (the host's reads) are
+  more than 5 % of all and at least 20, and regular (median absolute deviation at
+  most a quarter of their median; a few reconnect gaps are not). Then the times are
   t0 + k · duration / (N − 1) (the honest mean rate of those rows) with a
   warning; ``--rate`` sets it.
 - **gaps** (lost lines, reconnects): Δt above ``GAP_FACTOR`` × the median
@@ -34,7 +36,9 @@ from imu_tui.io.chunk import TableChunk, concat_chunks
 GAP_FACTOR = 5.0  # Δt above this many median Δt is a gap
 BURST_MEDIAN = 0.5  # bursty: median Δt below this fraction of the mean Δt ...
 BURST_LONG = 0.05  # ... and more than this fraction of Δt above twice the mean
-BURST_MIN_ROWS = 50  # fewer rows than this in the window: no burst test
+BURST_MIN_ROWS = 200  # fewer rows than this in the window: no burst test
+BURST_MIN_LONG = 20  # ... at least this many long Δt (the host's reads) ...
+BURST_REGULAR = 0.25  # ... whose median deviation is at most this fraction of their median
 WINDOW_ROWS = 4096  # the first rows, where the burst test and the median Δt are taken
 
 
@@ -182,7 +186,11 @@ class TimeRules:
         mean = float(t[-1] - t[0]) / (n - 1)
         if not mean > 0:
             return None
-        if np.median(d) < BURST_MEDIAN * mean and np.mean(d > 2 * mean) > BURST_LONG:
+        long = d[d > 2 * mean]
+        frequent = long.size >= max(BURST_MIN_LONG, BURST_LONG * d.size)
+        spread = np.median(np.abs(long - np.median(long))) if long.size else np.inf
+        regular = spread <= BURST_REGULAR * np.median(long) if long.size else False
+        if np.median(d) < BURST_MEDIAN * mean and frequent and regular:
             self.stats["bursty_rate_hz"] = 1.0 / mean
             self.warnings.append(
                 f"{self.where}: time stamps come in bursts (median Δt {np.median(d) * 1e3:.3g} ms "
