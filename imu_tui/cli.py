@@ -57,8 +57,7 @@ _ESTIMATION = frozenset(
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
-    "batch": _ESTIMATION
-    | {"rate", "out", "json", "plot", "smooth", "columns", "units", "time_unit"},
+    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth"},
     "record": frozenset({"port", "baud", "sensor", "duration"}),
     "calibrate": frozenset(
         {
@@ -94,6 +93,9 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
     "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity"}),
     "list_ports": frozenset(),
 }
+# the table readers' options (imu_tui.io.table.table_options), which --batch reads
+READER_OPTIONS = frozenset({"columns", "units", "time_unit"})
+MODE_OPTIONS["batch"] |= READER_OPTIONS
 _ALWAYS = frozenset({"quiet", "debug"})
 _MODE_FLAGS = {
     "tui": "the TUI",
