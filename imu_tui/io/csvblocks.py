@@ -16,6 +16,7 @@ import numpy as np
 
 from imu_tui.errors import DataError
 from imu_tui.io.columns import Column
+from imu_tui.io.guess import iso_seconds
 
 
 class BlockParser:
@@ -39,7 +40,12 @@ class BlockParser:
         self.warnings = warnings
         self.usecols = tuple(c.index for c in cols)
         self.mode = "lean"  # "counted" once a block's last column is not numeric
+        self.padding = 0  # lines of NUL bytes only, skipped
         self.lean_cols = self.usecols + (ncells - 1,)
+        # ISO 8601 time cells: converted per cell (their column index in the file)
+        self.converters = {c.index: iso_seconds for c in cols if c.iso} or None
+        if self.converters and ncells - 1 in self.converters:
+            self.lean_cols = self.usecols  # the last column is the ISO one: no number
 
     def parse(
         self, data: bytes, first_line: int, cut: bool
@@ -108,6 +114,7 @@ class BlockParser:
                 ndmin=2,
                 comments=None,
                 quotechar='"',
+                converters=self.converters,
             )
         except ValueError:
             if self.mode == "lean":
@@ -135,7 +142,7 @@ class BlockParser:
             if not cell:
                 raise DataError.at(self.where, line_no, f"empty cell in column {col.name}")
             try:
-                out[j] = float(cell)
+                out[j] = iso_seconds(cell) if col.iso else float(cell)
             except ValueError:
                 shown = cell if len(cell) <= 40 else cell[:37] + "..."
                 raise DataError.at(
@@ -154,6 +161,9 @@ class BlockParser:
         for i, raw in enumerate(data.split(b"\n")[:-1]):
             line_no = first_line + i
             try:
+                if b"\x00" in raw and not raw.strip(b"\x00\r \t"):
+                    self.padding += 1  # a logger's NUL padding (preallocated file): no data
+                    continue
                 if b"\x00" in raw:
                     raise DataError.at(self.where, line_no, "binary data (NUL bytes) in a CSV")
                 try:
@@ -176,6 +186,9 @@ class BlockParser:
     def _tail_row(self, tail: bytes, line_no: int) -> np.ndarray | None:
         """The last line (no newline): kept when it parses, else dropped with a warning."""
         try:
+            if b"\x00" in tail and not tail.strip(b"\x00\r \t"):
+                self.padding += 1
+                return None
             if b"\x00" in tail:
                 raise DataError("binary")
             return self.parse_line(tail.decode("utf-8").rstrip("\r"), line_no)
