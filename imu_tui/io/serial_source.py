@@ -9,9 +9,12 @@ queue counts ``stats.dropped``; overlong, garbled or cut lines count
 ``stats.parse_errors``.
 
 Time stamps: ``t_s`` is host monotonic time since ``start()`` at which the line
-was received. Lines completed by one read are spaced back from the read's time
-evenly over the interval since the previous line (at most twice the recent
-line interval), so ``t_s`` is strictly increasing. ``seq`` counts every line
+was received (``ReceiveClock``): the samples completed by one read are spaced
+back from the read's clock reading evenly over the interval since the previous
+sample (at most twice the recent line interval), at least ``MIN_STEP_S`` apart
+and never later than the clock; samples of a flood that do not fit yet wait
+for a later reading. So ``t_s`` is strictly increasing and never ahead of the
+clock, through pauses (SIGSTOP), floods and bursts. ``seq`` counts every line
 received (data, messages and errors), so a gap in the samples' ``seq`` shows
 a line that was not a sample.
 
@@ -42,11 +45,11 @@ from imu_tui.errors import DataError
 from imu_tui.io.framing import LineFramer
 from imu_tui.io.parsers import LineParser
 from imu_tui.io.profiles import SensorProfile, get_profile
+from imu_tui.io.stamps import MIN_STEP_S, ReceiveClock
 
 READ_SIZE = 65536  # bytes per read at most
 SILENT_AFTER_S = 3.0  # say so when a streaming device printed nothing this long
 BACKOFF_MIN_S, BACKOFF_MAX_S = 0.1, 2.0
-MIN_STEP_S = 1e-5  # smallest step between two samples' t_s, s
 KEEP_TEXT = 20  # messages / errors / raw lines kept between two batches
 DIALOUT_HINT = (
     "add yourself to the dialout group: sudo usermod -aG dialout $USER (then log in again)"
@@ -191,9 +194,8 @@ class SerialSource:
         self._raw: collections.deque[str] = collections.deque(maxlen=KEEP_TEXT)
         self._stats = SourceStats(sensor=self.profile.name if self.profile else None)
         self._t0 = 0.0
-        self._t_last = 0.0  # stamp of the last line, s since start
-        self._t_sample = -1.0  # stamp of the last sample, s since start
-        self._dt_est: float | None = None  # recent line interval, s
+        self._clock = ReceiveClock(MIN_STEP_S)
+        self._held: collections.deque[tuple] = collections.deque()  # samples not yet stamped
         self._seq = 0
         self._last_byte = 0.0
         self._last_data = 0.0
@@ -213,7 +215,7 @@ class SerialSource:
         self._rate_mark = (self._t0, 0)
         try:
             self._open()
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # ValueError: a URL pyserial does not know
             if not retry:
                 with self._lock:
                     self._stats.state = "closed"
@@ -337,7 +339,7 @@ class SerialSource:
                     break
                 try:
                     self._open()
-                except OSError as exc:
+                except (OSError, ValueError) as exc:
                     with self._lock:
                         self._stats.last_error = describe_open_error(self.url, exc)
                     backoff = min(backoff * 2, BACKOFF_MAX_S)
@@ -356,46 +358,42 @@ class SerialSource:
                         self._errors.append(f"partial line of {partial} bytes lost with the link")
                 self._note_loss(exc)
                 continue
-            if data:
+            if data or self._held:
                 self._ingest(data, time.monotonic())
+        while self._held:  # stopping: stamp what waited for the clock
+            time.sleep(MIN_STEP_S)
+            self._ingest(b"", time.monotonic())
 
     def _ingest(self, data: bytes, now: float) -> None:
-        """Frame, parse and queue what one read returned (received at ``now``)."""
+        """Frame, parse and queue what one read returned (received at ``now``,
+        ``time.monotonic()``), with the samples held from earlier reads."""
         cut_before = self._framer.errors
         lines = self._framer.feed(data)
         cut = self._framer.errors - cut_before
-        t_read = now - self._t0
         k = len(lines)
-        if k:
-            span = t_read - self._t_last
-            dt = span / k
-            if self._dt_est is not None and k > 1:
-                dt = min(dt, 2.0 * self._dt_est)  # after a silence: don't spread over the gap
-            self._dt_est = dt if self._dt_est is None else 0.9 * self._dt_est + 0.1 * dt
-        rows: list[tuple] = []
         messages: list[str] = []
         errors: list[str] = []
         seq0 = self._seq
-        t_prev = self._t_sample
         nan3 = (np.nan, np.nan, np.nan)
         parse = self._parser.parse
+        held = self._held
+        dropped = 0
         for i, line in enumerate(lines):
             p = parse(line)
             if p.kind == "data":
                 if p.accel is None and p.gyro is None:
                     continue  # "!ANG:" without AN: angles only, no sensor values
-                # stamps at least MIN_STEP_S apart: strictly increasing at the CSV's µs
-                t = max(t_read - (k - 1 - i) * dt, t_prev + MIN_STEP_S)
-                t_prev = t
-                rows.append((t, seq0 + i, p.accel or nan3, p.gyro or nan3))
+                if len(held) >= self.max_queue:
+                    dropped += 1
+                    continue
+                held.append((seq0 + i, p.accel or nan3, p.gyro or nan3))
             elif p.kind == "message":
                 messages.append(p.text)
             else:
                 errors.append(p.text)
-        if k:
-            self._t_last = max(t_read, t_prev)
         self._seq += k
-        self._t_sample = t_prev
+        stamps = self._clock.stamp(len(held), now - self._t0)
+        rows = [(float(t), *held.popleft()) for t in stamps]
         raw = [line[:200].decode("utf-8", errors="replace") for line in lines[-KEEP_TEXT:]]
         with self._ready:
             st = self._stats
@@ -412,9 +410,11 @@ class SerialSource:
             self._raw.extend(raw)
             room = self.max_queue - len(self._queue)
             if len(rows) > room:
-                st.dropped += len(rows) - max(room, 0)
-                st.last_error = f"queue full: {st.dropped} samples dropped (reader too slow)"
+                dropped += len(rows) - max(room, 0)
                 rows = rows[: max(room, 0)]
+            if dropped:
+                st.dropped += dropped
+                st.last_error = f"queue full: {st.dropped} samples dropped (reader too slow)"
             self._queue.extend(rows)
             st.samples += len(rows)
             if st.fmt is None and self._parser.fmt is not None:
