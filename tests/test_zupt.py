@@ -8,6 +8,7 @@ from filterpy.kalman import KalmanFilter
 from scipy.linalg import expm
 
 from imu_tui.calibration.noisefile import noise_from_allan
+from imu_tui.errors import DataError
 from imu_tui.estimation import FilterBank, FilterConfig, ModelError, ModelSpec, matrices
 from imu_tui.estimation.zupt import DEFAULT_QA, DEFAULT_QB, zupt_matrices
 
@@ -157,7 +158,7 @@ def test_noise_from_allan_takes_the_noisiest_filtered_axis(tmp_path):
 def test_noise_from_allan_refuses_bad_files(tmp_path, text, word):
     path = tmp_path / "bad.json"
     path.write_text(text)
-    with pytest.raises(ValueError, match=word):
+    with pytest.raises((ValueError, DataError), match=word):  # DataError: the file itself
         noise_from_allan(path, ("x",))
-    with pytest.raises(ValueError, match="not found"):
+    with pytest.raises(DataError, match="not found"):
         noise_from_allan(tmp_path / "missing.json", ("x",))

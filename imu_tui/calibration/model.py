@@ -18,7 +18,6 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +28,11 @@ FORMAT_VERSION = 1
 UNITS = "m/s^2"
 KINDS = ("bias-only", "six-position", "full")
 STANDARD_GRAVITY = 9.80665  # m/s^2
+#: bounds on a usable calibration: no accelerometer reads past ±100 g, and a scale
+#: factor beyond 100 is a wrong file, not a sensor (past them results overflow)
+MAX_BIAS_MPS2 = 1000.0
+MAX_MATRIX_ENTRY = 100.0
+MAX_GRAVITY_MPS2 = 1000.0
 
 _REQUIRED = ("format_version", "kind", "units", "bias", "matrix")
 
@@ -74,10 +78,16 @@ class Calibration:
             raise ValueError(f"bias must be 3 finite numbers, got {self.bias!r}")
         if m.shape != (3, 3) or not np.all(np.isfinite(m)):
             raise ValueError(f"matrix must be 3x3 finite numbers, got {self.matrix!r}")
+        if np.max(np.abs(b)) > MAX_BIAS_MPS2:
+            raise ValueError(f"bias must be within ±{MAX_BIAS_MPS2:g} m/s^2, got {list(b)}")
+        if np.max(np.abs(m)) > MAX_MATRIX_ENTRY:
+            raise ValueError(f"matrix entries must be within ±{MAX_MATRIX_ENTRY:g}")
         if abs(np.linalg.det(m)) < 1e-6:
             raise ValueError("matrix must be invertible (|det| >= 1e-6)")
-        if not self.gravity_mps2 > 0:
-            raise ValueError(f"gravity_mps2 must be > 0, got {self.gravity_mps2}")
+        if not 0 < self.gravity_mps2 <= MAX_GRAVITY_MPS2:
+            raise ValueError(
+                f"gravity_mps2 must be in (0, {MAX_GRAVITY_MPS2:g}] m/s^2, got {self.gravity_mps2}"
+            )
         # normalise to plain floats in tuples so equality and hashing work
         object.__setattr__(self, "bias", tuple(float(v) for v in b))
         object.__setattr__(self, "matrix", tuple(tuple(float(v) for v in row) for row in m))
@@ -180,7 +190,7 @@ class Calibration:
                 units=d["units"],
                 format_version=version,
             )
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise DataError.at(where, None, f"bad calibration: {exc}") from None
 
     def to_json(self) -> str:
@@ -198,17 +208,9 @@ class Calibration:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Calibration:
         """Read a calibration file; DataError ``file: what`` when it cannot be used."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise DataError.at(str(path), None, "calibration file not found") from None
-        except UnicodeDecodeError:
-            raise DataError.at(str(path), None, "calibration file is not UTF-8 text") from None
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise DataError.at(str(path), exc.lineno, f"not valid JSON: {exc.msg}") from None
+        from imu_tui.jsonfile import read_json
+
+        d = read_json(path, "calibration file")
         return cls.from_dict(d, where=str(path))
 
     def describe(self) -> str:

@@ -1,12 +1,12 @@
 """Filter noise settings read from an Allan summary (``imu-tui --allan FILE --json``).
 
-Reads the JSON file only (bounded, no numpy): the white-noise density N and the
-rate random walk K of each axis, as the zupt model's qa = N² and qb = K².
+Reads the JSON file only (through ``imu_tui.jsonfile``: bounded, no numpy): the
+white-noise density N and the rate random walk K of each axis, as the zupt model's
+qa = N² and qb = K².
 """
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -20,15 +20,14 @@ def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, fl
     so the noisiest axis sets it). When K was not identified (no +½ slope in the
     capture), qb = 3 B²/τ_B: a rate random walk K gives σ(τ) = K √(τ/3), and the
     curve still at B at τ_B bounds it, K √(τ_B/3) ≤ B; a note says so. Raises
-    ``ValueError`` naming what is missing.
+    ``ValueError`` naming what is missing, and ``DataError`` naming the file when it
+    is not a JSON file ``imu_tui.jsonfile.read_json`` accepts (too large, too deep,
+    not a regular file).
     """
+    from imu_tui.jsonfile import read_json
+
     path = Path(path)
-    try:
-        doc: Any = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError("file not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"not an Allan summary (JSON): {exc}") from None
+    doc: Any = read_json(path, "Allan summary")
     if not isinstance(doc, dict) or not isinstance(doc.get("axes"), dict):
         raise ValueError('not an Allan summary: no "axes" object')
     qa_all: list[float] = []

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
+
+from imu_tui.errors import DataError
+from imu_tui.jsonfile import read_json
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
@@ -16,15 +18,16 @@ def sidecar_path(path: str | os.PathLike) -> Path:
 
 def load_sidecar(path: Path, warnings: list[str]) -> dict[str, Any]:
     """The sidecar dict of ``path`` (``FILE.meta.json``; for ``FILE.gz`` also the
-    uncompressed name's), or {}; an unreadable one is ignored with a warning."""
+    uncompressed name's), or {}; an unreadable one (see ``imu_tui.jsonfile``) is
+    ignored with a warning."""
     side = sidecar_path(path)
     if not side.is_file() and path.suffix == ".gz":
         side = sidecar_path(path.with_suffix(""))  # rec.csv.gz -> rec.csv.meta.json
     if not side.is_file():
         return {}
     try:
-        data = json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        warnings.append(f"{side}: sidecar ignored ({exc})")
+        data = read_json(side, "sidecar")
+    except DataError as exc:
+        warnings.append(f"sidecar ignored: {exc}")
         return {}
     return data if isinstance(data, dict) else {}
