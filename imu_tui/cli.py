@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -545,6 +546,78 @@ def _check_options_fit_mode(args: argparse.Namespace, mode: str) -> None:
         raise UsageError("--speed applies to --replay only")
 
 
+#: ranges of numeric options, checked before any mode runs: dest -> (low, high, unit,
+#: whether low itself is allowed). Every other numeric option must be finite; the
+#: pipeline checks its own ranges.
+NUMBER_RANGES: dict[str, tuple[float, float, str, bool]] = {
+    "rate": (1e-3, 1e6, "Hz", True),
+    "duration": (0.0, 1e9, "s", False),
+    "speed": (1e-3, 1e6, "", True),
+    "gravity": (0.0, 1000.0, "m/s^2", True),
+    "still_window": (0.0, 3600.0, "s", False),
+    "still_threshold": (0.0, 1000.0, "m/s^2", False),
+    "min_still": (0.0, 1e6, "s", False),
+    "garbage": (0.0, 1.0, "", True),
+    "drop_after": (0.0, 1e9, "s", False),
+    "baud": (0.0, 1e8, "bit/s", False),
+    "seed": (0.0, 2.0**63, "", True),
+    "warmup": (0.0, 2.0**63, "steps", True),
+}
+#: options where inf has a meaning ("off"), not an overflow
+INFINITE_ALLOWED = frozenset({"zaru_after"})
+#: largest --model-error bias, m/s^2: as for a calibration's bias (±100 g)
+MAX_MODEL_BIAS_MPS2 = 1000.0
+
+
+def _range_words(dest: str) -> str:
+    """`` in [0.001, 1e+06] Hz`` for ``rate``; empty for an option without a range."""
+    if dest not in NUMBER_RANGES:
+        return ""
+    low, high, unit, low_in = NUMBER_RANGES[dest]
+    unit = f" {unit}" if unit else ""
+    if high >= 2.0**63:  # (a count: no upper end worth naming)
+        return f" {'>=' if low_in else '>'} {low:g}{unit}"
+    return f" in {'[' if low_in else '('}{low:g}, {high:g}]{unit}"
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Every numeric option finite and in range, the error naming the option
+    (``--rate must be a finite number in [0.001, 1e+06] Hz, got inf``)."""
+    for action in build_parser()._actions:
+        dest = action.dest
+        value = getattr(args, dest, None)
+        if action.type not in (float, int, variances) or value is None:
+            continue
+        flag = max(action.option_strings, key=len)
+        for v in value if isinstance(value, tuple) else (value,):
+            if dest in INFINITE_ALLOWED:
+                if math.isnan(v) or v < 0:
+                    raise UsageError(f"{flag} must be a number >= 0 (inf: off), got {v}")
+            elif not math.isfinite(v):
+                raise UsageError(f"{flag} must be a finite number{_range_words(dest)}, got {v}")
+        if dest in NUMBER_RANGES:
+            low, high, _, low_in = NUMBER_RANGES[dest]
+            if not (low <= value <= high) or (value == low and not low_in):
+                raise UsageError(f"{flag} must be a finite number{_range_words(dest)}, got {value}")
+    if args.model_error:
+        _check_model_bias(args.model_error)
+
+
+def _check_model_bias(spec: str) -> None:
+    """``--model-error bias=B``: |B| at most ``MAX_MODEL_BIAS_MPS2`` (1e308 overflowed every
+    result to null). A spec that does not parse is left to the pipeline's message."""
+    from imu_tui.estimation import ModelError
+
+    try:
+        bias = ModelError.parse(spec).bias_mps2
+    except ValueError:
+        return
+    if abs(bias) > MAX_MODEL_BIAS_MPS2:
+        raise UsageError(
+            f"--model-error bias must be within ±{MAX_MODEL_BIAS_MPS2:g} m/s^2, got {bias:g}"
+        )
+
+
 def _check_usage(args: argparse.Namespace, mode: str) -> None:
     if mode == "record" and not args.port:
         raise UsageError("--record needs --port URL")
@@ -552,12 +625,7 @@ def _check_usage(args: argparse.Namespace, mode: str) -> None:
         raise UsageError("--emulate needs exactly one of --listen HOST:PORT or --pty")
     if mode in ("calibrate", "simulate") and not args.out:
         raise UsageError(f"--{mode} needs --out FILE")
-    if args.rate is not None and not args.rate > 0:
-        raise UsageError(f"--rate must be > 0 Hz, got {args.rate}")
-    if args.duration is not None and not args.duration > 0:
-        raise UsageError(f"--duration must be > 0 s, got {args.duration}")
-    if not args.speed > 0:
-        raise UsageError(f"--speed must be > 0, got {args.speed}")
+    _check_numbers(args)
     if args.sensor:  # a typo must not pass unnoticed where the data are SI already
         from imu_tui.io.profiles import get_profile
 

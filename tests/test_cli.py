@@ -59,7 +59,7 @@ def test_emulate_needs_one_transport(capsys):
 
 def test_bad_rate_is_a_usage_error(capsys):
     assert main(["--simulate", "bench", "--out", "x.csv", "--rate", "-5"]) == 2
-    assert "--rate must be > 0" in capsys.readouterr().err
+    assert "--rate must be a finite number in [0.001, 1e+06] Hz, got -5" in capsys.readouterr().err
 
 
 def test_closed_pipe_is_not_an_error(tmp_path):
