@@ -9,19 +9,27 @@ calls compiled (inlined) helpers while the plain loop keeps calling the very sam
 Python functions.
 
 Compiled code is cached on disk (``cache=True``: numba writes next to the
-package, or into ``NUMBA_CACHE_DIR``). Where no cache folder can be written,
-the loop is compiled in memory instead (every run compiles again) and
-``notes()`` says so once; never a traceback.
+package, or into ``NUMBA_CACHE_DIR``, or the user's cache folder). Whether it
+can is probed before compiling (numba otherwise fails only when a caller is
+compiled, with a traceback): where none of numba's folders can be written, a
+private folder under the system's temporary folder is used
+(``imu-tui-numba-UID``, owned by the user and closed to others); where that
+fails too, the loops are compiled in memory (every run compiles again). Either
+way one note goes to stderr (``notes()`` keeps it); never a traceback.
 """
 
 from __future__ import annotations
 
 import os
+import stat
+import sys
+import tempfile
 from collections.abc import Callable, Iterable
 
 _COMPILED: dict[Callable, Callable] = {}
 _REGISTERED: set[Callable] = set()
 _NOTES: list[str] = []
+_CACHE: dict[str, bool] = {}  # file -> numba can cache functions of it
 
 
 def numba_available() -> bool:
@@ -43,6 +51,63 @@ def notes() -> tuple[str, ...]:
 def _note(text: str) -> None:
     if text not in _NOTES:
         _NOTES.append(text)
+        if sys.stderr is not None:
+            print(f"note: {text}", file=sys.stderr)
+
+
+def _cacheable(fn: Callable) -> bool:
+    """True when numba finds a writable folder for ``fn``'s compiled code (probed once
+    per source file)."""
+    from numba.core.caching import FunctionCache
+
+    key = fn.__code__.co_filename
+    if key not in _CACHE:
+        try:
+            FunctionCache(fn)  # finds a locator: makes the folder, writes a test file
+            _CACHE[key] = True
+        except (RuntimeError, OSError):
+            _CACHE[key] = False
+    return _CACHE[key]
+
+
+def _private_prefix() -> str:
+    return os.path.join(tempfile.gettempdir(), "imu-tui-numba-")
+
+
+def private_cache_folder() -> str | None:
+    """``TMPDIR/imu-tui-numba-UID``, made if missing; None unless it is a folder owned by
+    this user and closed to others (compiled code is loaded from it)."""
+    folder = f"{_private_prefix()}{os.getuid()}"
+    try:
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+        st = os.lstat(folder)
+    except OSError:
+        return None
+    ok = stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o077
+    return folder if ok else None
+
+
+def _use_cache(funcs: list[Callable]) -> bool:
+    """Whether to compile ``funcs`` with ``cache=True``: numba's own folders, else the
+    private folder (numba's ``CACHE_DIR`` pointed at it), else no (compile in memory)."""
+    if all(_cacheable(f) for f in funcs):
+        return True
+    import numba
+
+    tried = numba.config.CACHE_DIR.startswith(_private_prefix())
+    folder = None if tried else private_cache_folder()
+    if folder is not None:
+        numba.config.CACHE_DIR = folder
+        _CACHE.clear()
+        if all(_cacheable(f) for f in funcs):
+            _note(f"numba: the package's folder is not writable; compiled code cached in {folder}")
+            return True
+        try:
+            os.rmdir(folder)  # (only when empty: made here for nothing)
+        except OSError:
+            pass
+    _note("numba: no folder can hold compiled code; compiling in memory each run (slower start)")
+    return False
 
 
 def compiled(fn: Callable, helpers: Iterable[Callable] = (), **options: object) -> Callable:
@@ -61,19 +126,12 @@ def compiled(fn: Callable, helpers: Iterable[Callable] = (), **options: object) 
     import numba
     from numba.extending import register_jitable
 
-    cache = True
+    helpers = list(helpers)
+    cache = _use_cache([fn, *(h for h in helpers if h not in _REGISTERED)])
     for h in helpers:
-        if h in _REGISTERED:
-            continue
-        try:
-            register_jitable(cache=True, nogil=True)(h)
-        except RuntimeError:  # no writable cache location for the helper
-            register_jitable(inline="always", nogil=True)(h)
-        _REGISTERED.add(h)
-    try:
-        fast = numba.njit(cache=cache, nogil=True, **options)(fn)
-    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-        _note(f"numba: compiled code cannot be cached ({exc}); compiling in memory each run")
-        fast = numba.njit(nogil=True, **options)(fn)
+        if h not in _REGISTERED:
+            register_jitable(cache=cache, nogil=True)(h)
+            _REGISTERED.add(h)
+    fast = numba.njit(cache=cache, nogil=True, **options)(fn)
     _COMPILED[fn] = fast
     return fast
