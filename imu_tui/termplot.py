@@ -14,6 +14,7 @@ import numpy as np
 import plotext as plt
 
 from imu_tui.calibration.allan import AllanResult
+from imu_tui.errors import DataError
 
 AXES = "xyz"
 
@@ -30,13 +31,17 @@ def allan_plot(doc: dict, res: AllanResult) -> str:
     if not sys.stdout.isatty():
         plt.theme("clear")  # no colour codes in a pipe or a file
     tau = res.tau_s
+    shown = np.isfinite(res.adev) & (res.adev > 0)  # a log scale has no place for 0 or inf
+    if not shown.any():
+        raise DataError("--plot: no positive, finite Allan deviation to plot")
     for i, a in enumerate(AXES):
-        plt.plot(tau.tolist(), res.adev[:, i].tolist(), label=f"adev {a}", marker="dot")
-    lo, hi = float(res.adev.min()) / 2.0, float(res.adev.max()) * 1.2
+        keep = shown[:, i]
+        plt.plot(tau[keep].tolist(), res.adev[keep, i].tolist(), label=f"adev {a}", marker="dot")
+    lo, hi = float(res.adev[shown].min()) / 2.0, float(res.adev[shown].max()) * 1.2
     ax = doc["axes"]["x"]
     k = ax["random_walk"]
     if k is None:  # a +1/2 reference through the minimum, for the eye
-        j = int(np.argmin(res.adev[:, 0]))
+        j = int(np.argmin(np.where(shown[:, 0], res.adev[:, 0], np.inf)))
         k = res.adev[j, 0] / math.sqrt(tau[j] / 3.0)
     refs = (
         ("slope -1/2 (N, x)", ax["white_noise_density"] / np.sqrt(tau)),

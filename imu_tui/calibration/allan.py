@@ -266,9 +266,8 @@ def identify_noise(result: AllanResult, axis: int = 0) -> NoiseParameters:
     n_density, tau_white = white  # σ(1 s) on the −½ line = N
     jmin = int(np.argmin(sig))
     bound = jmin == len(sig) - 1
-    rw = (
-        _fixed_slope_fit(tau, sig, w, slopes, +0.5, last=True) if np.nanmax(slopes) > 0.25 else None
-    )
+    rising = np.isfinite(slopes).any() and np.nanmax(slopes) > 0.25  # (one point: no slope)
+    rw = _fixed_slope_fit(tau, sig, w, slopes, +0.5, last=True) if rising else None
     k_value: float | None = None
     tau_rw: tuple[float, float] | None = None
     if rw is not None:

@@ -43,6 +43,13 @@ RATE_TOLERANCE = 0.02  # files whose rates differ by more than 2 % are refused
 ALLAN_MIN_DURATION_S = 10.0
 ALLAN_MIN_SAMPLES = 100
 DRIFT_WARN_MPS2 = 0.05  # a pose whose half-means differ by more: "not still"
+#: --calibrate and --allan hold the whole capture (time, acceleration, line numbers)
+#: and the still test's windows: about BYTES_PER_SAMPLE at peak. Past MAX_SAMPLES
+#: (about 1.2 GB) they stop with one line instead of exhausting memory.
+BYTES_PER_SAMPLE = 250
+MAX_SAMPLES = 5_000_000  # 14 h at 100 Hz, 83 min at 1 kHz
+MAX_ACCEL_MPS2 = 1000.0  # ±100 g: past it a cell is not a reading (and overflows the sums)
+GAP_WARN_S = 1.0  # a time step longer than this (and 100 intervals) is named in a warning
 
 
 @dataclass
@@ -79,10 +86,20 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
     except ValueError as exc:  # a bad --sensor spec
         raise UsageError(f"--sensor: {exc}") from None
     ts, accs, lines = [], [], []
+    n = 0
     for chunk in reader:
-        ts.append(chunk.t_s)
-        accs.append(chunk.accel_mps2)
-        lines.append(chunk.lines)
+        n += len(chunk.t_s)
+        if n > MAX_SAMPLES:
+            raise DataError.at(
+                path,
+                int(chunk.lines[-1]),
+                f"capture too long: more than {MAX_SAMPLES} samples (held in memory, about "
+                f"{BYTES_PER_SAMPLE} bytes each); split or decimate it",
+            )
+        _check_cells(path, chunk.accel_mps2, chunk.lines)
+        ts.append(np.array(chunk.t_s))  # copies: a view would keep the whole chunk alive
+        accs.append(np.array(chunk.accel_mps2))
+        lines.append(np.array(chunk.lines))
     for w in reader.warnings:
         _warn(w)
     if reader.meta.get("calibration") and reader.columns.get("accel") == "mps2":
@@ -97,7 +114,35 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
             path, None, f"no a{missing[0]} column: --calibrate and --allan need all three axes"
         )
     rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    _warn_gap(path, t, np.concatenate(lines) if lines else np.zeros(0, dtype=np.int64))
     return Capture(path, t, a, np.concatenate(lines), str(reader.columns.get("accel")), rate)
+
+
+def _check_cells(path: str, accel: np.ndarray, lines: np.ndarray) -> None:
+    """Refuse a reading beyond ±``MAX_ACCEL_MPS2`` (1e308 made every result null)."""
+    bad = np.abs(accel) > MAX_ACCEL_MPS2  # (NaN compares False: a missing axis passes)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise DataError.at(
+            path,
+            int(lines[row]),
+            f"a{AXES[col]} = {accel[row, col]:g} m/s^2 is beyond ±{MAX_ACCEL_MPS2:g} m/s^2 "
+            "(±100 g): not an accelerometer reading",
+        )
+
+
+def _warn_gap(path: str, t: np.ndarray, lines: np.ndarray) -> None:
+    """Name the longest time step when it is longer than ``GAP_WARN_S`` and 100
+    intervals (a paused or spliced recording): the capture is used as one."""
+    if len(t) < 3:
+        return
+    dt = np.diff(t)
+    j = int(np.argmax(dt))
+    if dt[j] > max(GAP_WARN_S, 100.0 * float(np.median(dt))):
+        _warn(
+            f"{path}:{int(lines[j + 1])}: time jumps {dt[j]:.6g} s (a paused or joined "
+            "recording?); the samples on both sides are used as one capture"
+        )
 
 
 def _check_same(captures: list[Capture]) -> None:
@@ -180,9 +225,11 @@ def _choose_fit(kind: str, poses: np.ndarray, gravity: float, sources: list[str]
                 "use --fit six-position or full, or capture a single flat pose"
             )
         return fit_bias_only(poses[0], gravity, sources)
-    if kind == "six-position":
-        return fit_six_position(poses, gravity, sources)
-    return fit_full(poses, gravity, sources)
+    fit = fit_six_position if kind == "six-position" else fit_full
+    try:
+        return fit(poses, gravity, sources)
+    except ValueError as exc:  # a non-finite or singular result
+        raise DataError(f"calibration: the {kind} fit gave no usable calibration ({exc})") from None
 
 
 def _inputs(files: list[str], calibration: str | None = None) -> list[str]:
@@ -335,7 +382,15 @@ def allan_summary(cap: Capture, res: AllanResult) -> dict:
     dt = 1.0 / res.rate_hz
     axes = {}
     for i, name in enumerate(AXES):
-        p = identify_noise(res, i)
+        try:
+            p = identify_noise(res, i)
+        except ValueError:  # zero at every tau
+            raise DataError.at(
+                cap.path,
+                None,
+                f"a{name} does not change (Allan deviation 0 at every tau): a stuck or "
+                "unconnected sensor axis, or a column of constants",
+            ) from None
         axes[name] = {
             "tau_s": res.tau_s.tolist(),
             "adev": res.adev[:, i].tolist(),
