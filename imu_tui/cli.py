@@ -565,8 +565,6 @@ NUMBER_RANGES: dict[str, tuple[float, float, str, bool]] = {
 }
 #: options where inf has a meaning ("off"), not an overflow
 INFINITE_ALLOWED = frozenset({"zaru_after"})
-#: largest --model-error bias, m/s^2: as for a calibration's bias (±100 g)
-MAX_MODEL_BIAS_MPS2 = 1000.0
 
 
 def _range_words(dest: str) -> str:
@@ -604,17 +602,18 @@ def _check_numbers(args: argparse.Namespace) -> None:
 
 
 def _check_model_bias(spec: str) -> None:
-    """``--model-error bias=B``: |B| at most ``MAX_MODEL_BIAS_MPS2`` (1e308 overflowed every
+    """``--model-error bias=B``: |B| at most ``MAX_ACCEL_MPS2`` (1e308 overflowed every
     result to null). A spec that does not parse is left to the pipeline's message."""
+    from imu_tui.calibration.model import MAX_ACCEL_MPS2
     from imu_tui.estimation import ModelError
 
     try:
         bias = ModelError.parse(spec).bias_mps2
     except ValueError:
         return
-    if abs(bias) > MAX_MODEL_BIAS_MPS2:
+    if abs(bias) > MAX_ACCEL_MPS2:
         raise UsageError(
-            f"--model-error bias must be within ±{MAX_MODEL_BIAS_MPS2:g} m/s^2, got {bias:g}"
+            f"--model-error bias must be within ±{MAX_ACCEL_MPS2:g} m/s^2, got {bias:g}"
         )
 
 

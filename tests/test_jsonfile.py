@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_safety import one_error_line, snapshot  # (tests/ is on sys.path)
 
 from imu_tui.calibration.model import KINDS, Calibration
 from imu_tui.calibration.noisefile import noise_from_allan
@@ -150,18 +151,6 @@ def run(*args: object, cwd: Path) -> subprocess.CompletedProcess:
     )
 
 
-def one_line(proc: subprocess.CompletedProcess, code: int = 1) -> str:
-    assert proc.returncode == code, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    return lines[0]
-
-
-def _listing(folder: Path) -> list[str]:
-    return sorted(os.listdir(folder))
-
-
 @pytest.mark.parametrize(
     "content, words",
     [
@@ -185,27 +174,28 @@ def test_bad_calibration_file_is_one_line_in_every_mode(tmp_path, mode, content,
     cal.write_text(content)
     rec = tmp_path / ("bench.csv" if mode == "batch" else "static.csv")
     shutil.copyfile(RECORDINGS / rec.name, rec)
-    before = _listing(tmp_path)
+    before = snapshot(tmp_path)
     out = tmp_path / "out.file"
-    line = one_line(run(f"--{mode}", rec, "--calibration", cal, "--out", out, "-q", cwd=tmp_path))
+    argv = (f"--{mode}", rec, "--calibration", cal, "--out", out, "-q")
+    line = one_error_line(run(*argv, cwd=tmp_path))
     assert str(cal) in line and words in line
-    assert _listing(tmp_path) == before  # nothing written, nothing left behind
+    assert snapshot(tmp_path) == before  # nothing written, nothing left behind
 
 
 def test_calibration_from_dev_zero_is_refused_without_reading_it(tmp_path):
     rec = tmp_path / "bench.csv"
     shutil.copyfile(RECORDINGS / "bench.csv", rec)
-    line = one_line(run("--batch", rec, "--calibration", "/dev/zero", "-q", cwd=tmp_path))
+    line = one_error_line(run("--batch", rec, "--calibration", "/dev/zero", "-q", cwd=tmp_path))
     assert line == "imu-tui: /dev/zero: calibration file is not a regular file"
 
 
-def test_noise_from_nested_too_deeply_is_one_line(tmp_path):
+def test_noise_from_nested_too_deeply_is_one_error_line(tmp_path):
     allan = tmp_path / "allan.json"
     allan.write_text(DEEP)
     rec = tmp_path / "bench.csv"
     shutil.copyfile(RECORDINGS / "bench.csv", rec)
     argv = ("--batch", rec, "--model", "zupt", "--noise-from", allan, "-q")
-    line = one_line(run(*argv, cwd=tmp_path))
+    line = one_error_line(run(*argv, cwd=tmp_path))
     assert line == f"imu-tui: {allan}: JSON nested too deeply (more than {MAX_DEPTH} levels)"
 
 

@@ -29,7 +29,7 @@ from imu_tui.calibration.fit import (
     fit_full,
     fit_six_position,
 )
-from imu_tui.calibration.model import STANDARD_GRAVITY, Calibration
+from imu_tui.calibration.model import MAX_ACCEL_MPS2, STANDARD_GRAVITY, Calibration
 from imu_tui.calibration.static import (
     StaticSegment,
     detect_static_segments,
@@ -48,7 +48,6 @@ DRIFT_WARN_MPS2 = 0.05  # a pose whose half-means differ by more: "not still"
 #: (about 1.2 GB) they stop with one line instead of exhausting memory.
 BYTES_PER_SAMPLE = 250
 MAX_SAMPLES = 5_000_000  # 14 h at 100 Hz, 83 min at 1 kHz
-MAX_ACCEL_MPS2 = 1000.0  # ±100 g: past it a cell is not a reading (and overflows the sums)
 GAP_WARN_S = 1.0  # a time step longer than this (and 100 intervals) is named in a warning
 
 

@@ -28,9 +28,10 @@ FORMAT_VERSION = 1
 UNITS = "m/s^2"
 KINDS = ("bias-only", "six-position", "full")
 STANDARD_GRAVITY = 9.80665  # m/s^2
-#: bounds on a usable calibration: no accelerometer reads past ±100 g, and a scale
-#: factor beyond 100 is a wrong file, not a sensor (past them results overflow)
-MAX_BIAS_MPS2 = 1000.0
+#: no accelerometer reads past ±100 g: a bias, a reading or a model error beyond it is a
+#: wrong file or option, not a sensor (and overflows the results); nor is a scale
+#: factor beyond 100
+MAX_ACCEL_MPS2 = 1000.0
 MAX_MATRIX_ENTRY = 100.0
 MAX_GRAVITY_MPS2 = 1000.0
 
@@ -78,8 +79,8 @@ class Calibration:
             raise ValueError(f"bias must be 3 finite numbers, got {self.bias!r}")
         if m.shape != (3, 3) or not np.all(np.isfinite(m)):
             raise ValueError(f"matrix must be 3x3 finite numbers, got {self.matrix!r}")
-        if np.max(np.abs(b)) > MAX_BIAS_MPS2:
-            raise ValueError(f"bias must be within ±{MAX_BIAS_MPS2:g} m/s^2, got {list(b)}")
+        if np.max(np.abs(b)) > MAX_ACCEL_MPS2:
+            raise ValueError(f"bias must be within ±{MAX_ACCEL_MPS2:g} m/s^2, got {list(b)}")
         if np.max(np.abs(m)) > MAX_MATRIX_ENTRY:
             raise ValueError(f"matrix entries must be within ±{MAX_MATRIX_ENTRY:g}")
         if abs(np.linalg.det(m)) < 1e-6:
