@@ -238,10 +238,10 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
 
         check_target(args.out, _inputs(args))
     smoother = _smoother(args, config)  # --smooth (zupt): hold, smooth, then consume
-    from imu_tui.io.table import open_table
+    from imu_tui.io.table import open_table, table_options
 
     path = args.batch
-    reader = open_table(path, rate_hz=args.rate, sensor=args.sensor)
+    reader = open_table(path, **table_options(args))
     chunks = iter(reader)
     # the first chunk before the filters are built: a bad file fails without
     # paying for the compiled kernels' start-up
@@ -297,7 +297,11 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
     warnings = _warnings(args, reader, pipe, metrics, config)
     detector = getattr(pipe, "detector", None) or getattr(pipe, "navigator", None)
     summary = _finite(build_summary(path, metrics, config.model, warnings, detector))
-    return summary, _notes(pipe, config), plot
+    notes = _notes(pipe, config)
+    mapping = getattr(reader, "mapping_note", "")
+    if mapping:
+        notes.insert(0, f"columns: {mapping}")
+    return summary, notes, plot
 
 
 def _named(path: str, func: Any, *args: Any) -> EstimateChunk:

@@ -174,3 +174,25 @@ def test_noise_from_an_allan_summary_sets_the_accelerometer_densities(recordings
     assert proc.returncode == 0, proc.stderr
     line = next(x for x in proc.stdout.splitlines() if x.startswith("ins noise:"))
     assert f"N_a {n_max:.3g} m/s^2" in line, line
+
+
+def test_a_foot_imu_makers_csv_reads_and_navigates(tmp_path):
+    """Another tool's header and units (time s, gyro °/s, accelerometer g, gyro first)."""
+    root = Path(__file__).resolve().parents[1]
+    rec = columns(root / "recordings" / "walk.csv")
+    path = tmp_path / "foot.csv"
+    g = 9.80665
+    header = ("Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s),"
+              "Accelerometer X (g),Accelerometer Y (g),Accelerometer Z (g)")  # fmt: skip
+    data = np.c_[rec["t_s"], np.degrees(np.c_[rec["gx_radps"], rec["gy_radps"], rec["gz_radps"]]),
+                 np.c_[rec["ax_mps2"], rec["ay_mps2"], rec["az_mps2"]] / g]  # fmt: skip
+    np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
+    mine = json.loads(cli("--batch", root / "recordings" / "walk.csv", "--model", "ins",
+                          "--json", "--filter", "kf").stdout)  # fmt: skip
+    proc = cli("--batch", path, "--model", "ins", "--filter", "kf")
+    assert proc.returncode == 0, proc.stderr
+    assert "columns: t=Time (s) [s]" in proc.stdout
+    theirs = json.loads(cli("--batch", path, "--model", "ins", "--json", "--filter", "kf").stdout)
+    a, b = mine["model"]["ins"]["kf"], theirs["model"]["ins"]["kf"]
+    assert b["loop_closure_m"] == pytest.approx(a["loop_closure_m"], abs=0.01)
+    assert b["path_length_m"] == pytest.approx(a["path_length_m"], rel=1e-3)
