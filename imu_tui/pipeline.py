@@ -54,6 +54,7 @@ if TYPE_CHECKING:  # the estimation core is imported when a pipeline is built
 AXES = ("x", "y", "z")
 GRAVITY_WINDOW_S = 1.0  # s of data used to find the vertical axis
 TURN_WARN_DEG = 5.0  # a sensor-frame model warns past this rotation from the start, °
+GAP_S = 1.0  # a sample interval longer than this is a gap (the turn monitor skips it), s
 GRAVITY_TOLERANCE = 0.2  # |mean| must be within 20 % of g to call an axis vertical
 
 
@@ -336,7 +337,8 @@ class TurnMonitor:
             self._t0 = float(t[0])
         angle = np.empty(t.shape[0])
         loop = compiled(strapdown.rotation_angles, strapdown.PER_SAMPLE)
-        loop(np.ascontiguousarray(dt, dtype=np.float64), np.nan_to_num(gyro), self._bias,
+        step = np.where(dt > GAP_S, 0.0, dt)  # no rotation across a gap in the data
+        loop(np.ascontiguousarray(step, dtype=np.float64), np.nan_to_num(gyro), self._bias,
              self._q, angle)  # fmt: skip
         k = int(np.argmax(angle))
         if np.degrees(angle[k]) > self.max_deg:

@@ -71,6 +71,15 @@ PEEK_ROWS = 200  # rows read at opening to settle units the header does not stat
 PREAMBLE_LINES = 50  # non-blank lines before a header looked at (a logger's preamble)
 
 
+#: |value| past which an SI acceleration (m/s², 1000 g) or rate (rad/s, about
+#: 57 000 °/s) is no measurement but a wrong unit or a corrupt cell
+PHYSICAL_LIMITS: dict[str, tuple[float, str]] = {
+    "accel": (1e4, "m/s^2"),
+    "atrue": (1e4, "m/s^2"),
+    "gyro": (1e3, "rad/s"),
+}
+
+
 class TableReader(ChunkReader):
     """A CSV table opened for chunked reading (see the module docstring).
 
@@ -400,7 +409,8 @@ class TableReader(ChunkReader):
     def _validate(self, values: np.ndarray, lines: np.ndarray) -> tuple[int, DataError | None]:
         """(number of leading good rows, DataError of the first bad row or None).
 
-        Bad: NaN/inf in a column that does not allow NaN, time going backwards
+        Bad: NaN/inf in a column that does not allow NaN, an SI value beyond
+        ``PHYSICAL_LIMITS`` (1e308 is no acceleration), time going backwards
         (also across chunks; a repeated stamp is fine: ``imu_tui.io.timeline``
         spreads it). Only the first bad row is named.
         """
@@ -418,6 +428,21 @@ class TableReader(ChunkReader):
                     self._where,
                     int(lines[i]),
                     f"{self._cols[j].name} is {float(values[i, j])}: NaN and inf are not accepted",
+                )
+        for j, col in enumerate(self._cols):  # SI values no sensor can read
+            limit = PHYSICAL_LIMITS.get(col.kind)
+            if limit is None or first == 0:
+                continue
+            with np.errstate(invalid="ignore", over="ignore"):
+                over = np.flatnonzero(np.abs(values[:first, j] * col.scale) > limit[0])
+            if over.size:
+                i = int(over[0])
+                first = i
+                error = DataError.at(
+                    self._where,
+                    int(lines[i]),
+                    f"{col.name} is {float(values[i, j]):g}: beyond ±{limit[0]:g} {limit[1]}, "
+                    "not a measurement (check the column's unit, --units)",
                 )
         tcol = next((j for j, c in enumerate(self._cols) if c.kind == "time"), None)
         if tcol is not None and first > 0:
