@@ -22,7 +22,11 @@ import numpy as np
 
 FILTERS = ("kf", "ffkf", "afkf1", "afkf2")
 ADAPTIVE = ("ffkf", "afkf1", "afkf2")
-MODELS = ("velocity", "joint", "zupt")
+MODELS = ("velocity", "joint", "zupt", "ins")
+#: the axes of the strapdown model's nav frame (level, z up, x the initial heading)
+NAV_AXES = ("x", "y", "z")
+#: the strapdown model's attitude angles, as the ``--batch --out`` columns name them
+ANGLES = ("roll", "pitch", "yaw")
 # model-error presets of the filter panel -> the --model-error spec
 MODEL_ERRORS: dict[str, str | None] = {
     "none": None,
@@ -38,14 +42,16 @@ class FilterSettings:
 
     Attributes:
         filters: filters that run, from ``FILTERS``.
-        model: ``velocity`` | ``joint`` | ``zupt``.
+        model: ``velocity`` | ``joint`` | ``zupt`` | ``ins`` (strapdown: nav-frame
+            velocity, position and attitude; no model error).
         error: model-error preset key of ``MODEL_ERRORS``, or ``"custom"`` for the
             command line's own ``--model-error`` spec.
         q: white-acceleration variance per step, (m/s^2)^2 (one, or one per axis).
         r: measured-velocity noise variance, (m/s)^2 (one, or one per axis).
         fading: constant fading factor c >= 1 of ``ffkf``.
         lambda_max: cap on λ.
-        axis: axis shown in the plots (one of the filtered axes).
+        axis: axis shown in the plots (one of the filtered axes; with ``ins`` one of
+            the nav frame's x, y, z).
     """
 
     filters: tuple[str, ...] = ("kf", "afkf1", "afkf2")
@@ -112,19 +118,29 @@ class Estimates:
     axes: tuple[str, ...] = ()
 
 
-def series_names(filters: tuple[str, ...], axes: tuple[str, ...]) -> list[str]:
-    """Every column an :class:`Estimates` of these filters and axes may hold."""
+def series_names(
+    filters: tuple[str, ...], axes: tuple[str, ...], model: str = "velocity"
+) -> list[str]:
+    """Every column an :class:`Estimates` of these filters, axes and model may hold
+    (``ins`` adds each filter's position ``p_<f>_<x|y|z>_m`` and attitude
+    ``roll_<f>_rad``, ``pitch_<f>_rad``, ``yaw_<f>_rad``, on the nav axes)."""
+    if model == "ins":
+        axes = NAV_AXES
     names = [f"v_meas_{a}_mps" for a in axes]
     for f in filters:
         for a in axes:
             names += [f"v_{f}_{a}_mps", f"lambda_{f}_{a}", f"gain_{f}_{a}", f"nis_{f}_{a}"]
-            names.append(f"bias_{f}_{a}_mps2")  # zupt only (NaN otherwise)
-    return names + ["still"]  # zupt only: 1 still, 0 moving
+            names.append(f"bias_{f}_{a}_mps2")  # zupt and ins only (NaN otherwise)
+        if model == "ins":
+            names += [f"p_{f}_{a}_m" for a in NAV_AXES]
+            names += [f"{angle}_{f}_rad" for angle in ANGLES]
+    return names + ["still"]  # zupt and ins only: 1 still, 0 moving
 
 
 class Engine:
     """Thread-safe wrapper of one Pipeline (the reader thread calls ``process``,
-    the UI calls ``configure`` / ``reset``).
+    the UI calls ``configure`` / ``reset``). ``axes`` are the running pipeline's
+    (``--axes``; with ``ins`` the nav frame's x, y, z).
 
     Args:
         args: the parsed command line (calibration, gravity, axes, ...).
@@ -161,17 +177,35 @@ class Engine:
         with self._lock:
             self.settings = settings
             self._pipe = pipe
+            self._first: Any = None  # a one-sample first batch, waiting for more
+            self._pipe_fresh = True  # no sample reached the pipeline yet
+            self.axes = tuple(pipe.config.axes)  # ins: the nav frame's x, y, z
             self.generation += 1
 
     def reset(self) -> None:
         """Zero the velocities (the filter panel's reset)."""
         with self._lock:
             self._pipe.reset()
+            self._first = None
+            self._pipe_fresh = True
             self.generation += 1
 
     def process(self, batch: Any) -> tuple[Estimates, int]:
-        """Run one batch through the pipeline; returns (estimates, generation)."""
+        """Run one batch through the pipeline; returns (estimates, generation).
+
+        The stream's first batch waits for a second sample when it holds only one
+        (the pipeline needs two to take its first time step, and ``ins`` holds
+        nothing back itself: a replay releases its first row alone).
+        """
         with self._lock:
+            if self._first is not None:
+                from imu_tui.tui.session import merge_batches
+
+                batch, self._first = merge_batches([self._first, batch]), None
+            elif self._pipe_fresh and int(np.asarray(batch.t_s).shape[0]) < 2:
+                self._first = batch
+                return Estimates(t_s=np.empty(0), filters=self.settings.filters), self.generation
+            self._pipe_fresh = False
             est = self._pipe.process(batch)
             return self._flatten(est), self.generation
 
@@ -199,8 +233,13 @@ class Engine:
                 out.series[f"lambda_{label}_{a}"] = np.asarray(fo.lam)[:, j]
                 out.series[f"gain_{label}_{a}"] = np.asarray(fo.gain)[:, j]
                 out.series[f"nis_{label}_{a}"] = np.asarray(fo.nis)[:, j]
-                if getattr(fo, "bias", None) is not None:  # zupt: bias estimate, m/s^2
+                if getattr(fo, "bias", None) is not None:  # zupt, ins: bias estimate, m/s^2
                     out.series[f"bias_{label}_{a}_mps2"] = np.asarray(fo.bias)[:, j]
-        if getattr(est, "still", None) is not None:  # zupt: stillness mask as 0/1
+            if getattr(fo, "p", None) is not None:  # ins: position (m) and attitude (rad)
+                for j, a in enumerate(NAV_AXES):
+                    out.series[f"p_{label}_{a}_m"] = np.asarray(fo.p)[:, j]
+                for j, angle in enumerate(ANGLES):
+                    out.series[f"{angle}_{label}_rad"] = np.asarray(fo.rpy)[:, j]
+        if getattr(est, "still", None) is not None:  # zupt, ins: stillness mask as 0/1
             out.series["still"] = np.asarray(est.still, dtype=float)
         return out
