@@ -31,6 +31,7 @@ from imu_tui.errors import DataError, UsageError
 from imu_tui.tui.buffers import RingTable
 from imu_tui.tui.capture import StaticCapture
 from imu_tui.tui.engine import FILTERS, MODEL_ERRORS, Engine, FilterSettings, series_names
+from imu_tui.tui.insview import ins_view
 from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
 from imu_tui.tui.recorder import Recorder
 from imu_tui.tui.screens.help import HelpScreen
@@ -117,13 +118,14 @@ class ImuApp(App[int]):
         self.engine = Engine(args)
         self.settings = self.engine.settings
         self.recorder = Recorder(recordings)
-        self.table = RingTable(series_names(FILTERS, self.engine.axes))
+        self.table = self._new_table()
         self.feeder: Feeder | None = None
         self.source: Any = None
         self.redraw_hz = redraw_hz
         self.window_s = float(WINDOWS_S[0])
         self.paused = False
-        self.lower_plot = "lambda"  # the bottom plot: "lambda", "nis" or "bias" (zupt)
+        # the bottom plot: "lambda", "nis", "bias" (zupt, ins) or "track" (ins)
+        self.lower_plot = "track" if self.settings.model == "ins" else "lambda"
         self.samples_seen = 0  # samples that reached the UI (every DataBatch)
         self.batches_seen = 0
         self.redraws = 0
@@ -138,6 +140,12 @@ class ImuApp(App[int]):
         self._problem_kind = ""
         self.wizard_capture_s = 2.0  # s per pose in the six-position wizard
         self.zupt: Any = None  # the last ZuptView shown (zupt model), else None
+        self.ins: Any = None  # the last InsView shown (ins model), else None
+
+    def _new_table(self) -> RingTable:
+        """An empty plot buffer with the columns of the running filters and model."""
+        s = self.settings
+        return RingTable(series_names(s.filters, self.engine.axes, s.model))
 
     # -- layout --------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -274,18 +282,27 @@ class ImuApp(App[int]):
             note,
             lower=self.lower_plot,
             draw_lower=full or self.redraws % 2 == 0,
+            nav=s.model == "ins",
         )
-        self._show_zupt()
+        self._show_model_view()
 
-    def _show_zupt(self) -> None:
-        """The stillness indicator and bias estimates (zupt model), or nothing."""
+    def _show_model_view(self) -> None:
+        """The zupt indicator (stillness, bias) or the ins readout (stance, attitude,
+        position), or nothing, in the filter panel and the status bar."""
         s = self.settings
-        view = None
+        zupt = ins = None
         if s.model == "zupt":
-            view = zupt_view(self.table, s.axis, s.filters, self.window_s)
-        self.zupt = view
-        self._main.query_one(FilterPanel).show_zupt(view)
-        self._status(zupt=view.line() if view is not None else "")
+            zupt = zupt_view(self.table, s.axis, s.filters, self.window_s)
+        elif s.model == "ins":
+            ins = ins_view(self.table, s.filters, self.window_s)
+        self.zupt, self.ins = zupt, ins
+        panel = self._main.query_one(FilterPanel)
+        panel.show_zupt(zupt)
+        panel.show_ins(ins)
+        self._status(
+            zupt=zupt.line() if zupt is not None else "",
+            ins=ins.line() if ins is not None else "",
+        )
 
     def _status(self, **parts: str) -> None:
         self._main.query_one(StatusBar).set(**parts)
@@ -302,24 +319,43 @@ class ImuApp(App[int]):
 
     # -- settings ------------------------------------------------------------------
     def apply_settings(self, new: FilterSettings) -> bool:
-        """Use new filter settings (rebuild the pipeline if more than the axis changed)."""
+        """Use new filter settings (rebuild the pipeline if more than the axis changed;
+        ``ins`` runs without a model error, on the nav frame's x, y, z)."""
         old = self.settings
+        panel = self._main.query_one(FilterPanel)
+        if new.model == "ins" and new.error != "none":
+            new = replace(new, error="none")
+            self._status(extra="model error: none with ins")
         if new == old:
+            panel.show(old, self.engine.axes)  # undo what the panel shows, if it differs
             return True
         if replace(new, axis=old.axis) != old:
             try:
                 self.engine.configure(new)
             except USER_ERRORS as exc:
                 self._problem(str(exc))
-                self._main.query_one(FilterPanel).show(old)
+                panel.show(old, self.engine.axes)
                 return False
-            self.table.clear()
+        if new.axis not in self.engine.axes:  # z of the nav frame, back on x,y
+            new = replace(new, axis=self.engine.axes[0])
         self.settings = new
-        if new.model != "zupt" and self.lower_plot == "bias":
+        if new.model != old.model or new.filters != old.filters:
+            self.table = self._new_table()  # the columns differ
+        elif new != replace(old, axis=new.axis):
+            self.table.clear()
+        if new.model == "ins" and old.model != "ins":
+            self.lower_plot = "track"
+        elif self.lower_plot not in self._lower_plots():
             self.lower_plot = "lambda"
-        self._main.query_one(FilterPanel).show(new)
+        panel.show(new, self.engine.axes)
         self._redraw()
         return True
+
+    def _lower_plots(self) -> list[str]:
+        """What the bottom plot can show with the running model, in ``n``'s order."""
+        model = self.settings.model
+        first = ["track"] if model == "ins" else []
+        return first + ["lambda", "nis"] + (["bias"] if model in ("zupt", "ins") else [])
 
     @on(Checkbox.Changed, "#filters Checkbox")
     @on(Select.Changed, "#filters Select")
@@ -444,6 +480,9 @@ class ImuApp(App[int]):
 
     def action_model_error(self) -> None:
         """Cycle the model error: none -> wrong Φ -> Q too small."""
+        if self.settings.model == "ins":
+            self._problem("model error: for the velocity, joint and zupt models (not ins)")
+            return
         keys = list(MODEL_ERRORS)
         i = keys.index(self.settings.error) if self.settings.error in keys else -1
         nxt = keys[(i + 1) % len(keys)]
@@ -464,9 +503,9 @@ class ImuApp(App[int]):
         self._redraw()
 
     def action_lower_plot(self) -> None:
-        """Bottom plot: λ of the adaptive filters -> NIS of every filter -> (zupt) the
-        estimated accelerometer bias -> λ."""
-        order = ["lambda", "nis"] + (["bias"] if self.settings.model == "zupt" else [])
+        """Bottom plot: (ins) the x-y track -> λ of the adaptive filters -> NIS of every
+        filter -> (zupt, ins) the estimated accelerometer bias -> back to the first."""
+        order = self._lower_plots()
         i = order.index(self.lower_plot) if self.lower_plot in order else -1
         self.lower_plot = order[(i + 1) % len(order)]
         self._redraw()
@@ -586,7 +625,7 @@ class ImuApp(App[int]):
             ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),
             ("axis", "Cycle axis shown", "the plotted axis"),
             ("window", "Cycle plot window", "10 / 30 / 120 s"),
-            ("lower_plot", "λ / NIS / bias plot", "bottom plot: fading factor, NIS, zupt bias"),
+            ("lower_plot", "Track / λ / NIS / bias plot", "bottom plot: ins track, λ, NIS, bias"),
             ("reset", "Reset velocities", "zero the filters and the integration"),
             ("pause", "Pause / resume", "replay clock, or the plots when live"),
             ("help", "Keys and help", "what every key does"),

@@ -143,3 +143,25 @@ def _arg_reduce(y: np.ndarray, starts: np.ndarray, op: np.ufunc) -> np.ndarray:
     pos = np.flatnonzero(hit)
     first = np.unique(group[pos], return_index=True)[1]
     return pos[first]
+
+
+def decimate_path(xy: np.ndarray, n_points: int) -> np.ndarray:
+    """Reduce a path (n, 2) to at most ``n_points`` of its finite rows, evenly spaced
+    by index, the first and the newest always kept (a path has no min and max per
+    column: every point matters as much as its neighbours).
+
+    Args:
+        xy: (n, 2) points, e.g. x–y positions in metres; rows with a NaN are dropped.
+        n_points: most points returned (>= 2).
+
+    Returns:
+        (m, 2) float64, m <= n_points, in the input's order.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    n_points = max(2, int(n_points))
+    n = xy.shape[0]
+    if n <= n_points:
+        return xy
+    idx = np.unique(np.linspace(0, n - 1, n_points).round().astype(np.int64))
+    return xy[idx]

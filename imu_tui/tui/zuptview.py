@@ -67,6 +67,18 @@ def _last_finite(y: np.ndarray) -> float | None:
     return float(y[ok[-1]]) if ok.shape[0] else None
 
 
+def still_state(table: RingTable, window_s: float) -> tuple[bool | None, float]:
+    """(newest flag, fraction of the last ``window_s`` seconds marked still) of the
+    ``still`` column (1 still, 0 moving, NaN where the model has no detector);
+    (None, NaN) without a known flag."""
+    sl = table.window(window_s)
+    still_col = table.column("still")[sl] if "still" in table.columns else np.empty(0)
+    known = still_col[np.isfinite(still_col)]
+    if known.shape[0] == 0:
+        return None, float("nan")
+    return bool(known[-1] >= 0.5), float(np.mean(known >= 0.5))
+
+
 def zupt_view(table: RingTable, axis: str, filters: tuple[str, ...], window_s: float) -> ZuptView:
     """The indicator from the last ``window_s`` seconds of ``table``.
 
@@ -77,11 +89,10 @@ def zupt_view(table: RingTable, axis: str, filters: tuple[str, ...], window_s: f
         filters: running filters' labels, in display order.
         window_s: plot window, s (> 0).
     """
-    sl = table.window(window_s)
-    still_col = table.column("still")[sl] if "still" in table.columns else np.empty(0)
-    known = still_col[np.isfinite(still_col)]
-    if known.shape[0] == 0:
+    still, fraction = still_state(table, window_s)
+    if still is None:
         return ZuptView(None, float("nan"), window_s, axis)
+    sl = table.window(window_s)
     bias: dict[str, float] = {}
     for f in filters:
         col = f"bias_{f}_{axis}_mps2"
@@ -89,4 +100,4 @@ def zupt_view(table: RingTable, axis: str, filters: tuple[str, ...], window_s: f
             b = _last_finite(table.column(col)[sl])
             if b is not None:
                 bias[f] = b
-    return ZuptView(bool(known[-1] >= 0.5), float(np.mean(known >= 0.5)), window_s, axis, bias)
+    return ZuptView(still, fraction, window_s, axis, bias)

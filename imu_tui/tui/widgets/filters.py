@@ -1,5 +1,6 @@
 """Filter panel: which filters run, model, model error, q, r, c, λ cap, axis, window;
-with the ``zupt`` model, the stillness indicator and the bias estimates."""
+with the ``zupt`` model, the stillness indicator and the bias estimates; with
+``ins``, the stance indicator, each filter's roll/pitch/yaw and the position."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from textual.widgets import Button, Checkbox, Input, Label, Select, Static
 
 from imu_tui.cli import format_variances, variances
 from imu_tui.tui.engine import FILTERS, MODEL_ERROR_LABELS, MODELS, FilterSettings
+from imu_tui.tui.insview import InsView
 from imu_tui.tui.zuptview import ZuptView
 
 WINDOWS_S = (10, 30, 120)
@@ -47,6 +49,9 @@ class FilterPanel(VerticalScroll):
         info = Static("", id="zupt-info")
         info.display = s.model == "zupt"
         yield info
+        nav = Static("", id="ins-info")
+        nav.display = s.model == "ins"
+        yield nav
         with Horizontal(classes="row"):
             yield Label("error", classes="key")
             options = [(v, k) for k, v in MODEL_ERROR_LABELS.items()]
@@ -119,19 +124,37 @@ class FilterPanel(VerticalScroll):
             **values,
         )
 
-    def show(self, s: FilterSettings) -> None:
-        """Show settings changed from elsewhere (keys, command palette)."""
+    def show(self, s: FilterSettings, axes: tuple[str, ...] | None = None) -> None:
+        """Show settings changed from elsewhere (keys, command palette); ``axes``: the
+        running pipeline's (the axis choice follows them: ins offers x, y, z)."""
         with self.prevent(Checkbox.Changed, Select.Changed):
             for f in FILTERS:
                 self.query_one(f"#use-{f}", Checkbox).value = f in s.filters
             self.query_one("#model", Select).value = s.model
             self.query_one("#model-error", Select).value = s.error
-            self.query_one("#axis", Select).value = s.axis
+            axis = self.query_one("#axis", Select)
+            if axes is not None and tuple(axes) != self._axes:
+                self._axes = tuple(axes)
+                axis.set_options([(a, a) for a in self._axes])
+            axis.value = s.axis
         self.query_one("#zupt-info", Static).display = s.model == "zupt"
+        self.query_one("#ins-info", Static).display = s.model == "ins"
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """The axes the axis choice offers."""
+        return self._axes
 
     def show_zupt(self, view: ZuptView | None) -> None:
         """The zupt indicator (None hides it: the model is not zupt)."""
-        info = self.query_one("#zupt-info", Static)
+        self._show_info("#zupt-info", view)
+
+    def show_ins(self, view: InsView | None) -> None:
+        """The ins readout (None hides it: the model is not ins)."""
+        self._show_info("#ins-info", view)
+
+    def _show_info(self, selector: str, view: ZuptView | InsView | None) -> None:
+        info = self.query_one(selector, Static)
         info.display = view is not None
         if view is not None:
             info.update(Text(view.lines(), no_wrap=True, overflow="ellipsis"), layout=False)

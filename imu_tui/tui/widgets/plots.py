@@ -1,5 +1,6 @@
-"""Live plots: velocity (measured vs each filter; zupt: a band under the still
-periods) and log10 λ of the adaptive filters (or NIS, or the zupt bias).
+"""Live plots: velocity (measured vs each filter; zupt and ins: a band under the
+still periods) and log10 λ of the adaptive filters (or NIS, or the zupt/ins bias,
+or with ``ins`` the top-down x–y trajectory of each filter in the nav frame).
 
 Plots never redraw per sample: the app appends batches to a bounded
 :class:`RingTable` and calls :meth:`LivePlots.redraw` from a timer (≤ 10 Hz),
@@ -17,8 +18,9 @@ from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual_plotext import PlotextPlot
 
-from imu_tui.tui.buffers import RingTable, decimate
+from imu_tui.tui.buffers import RingTable, decimate, decimate_path
 from imu_tui.tui.engine import ADAPTIVE
+from imu_tui.tui.insview import equal_limits, positions
 
 COLORS = {"meas": "white", "kf": "red", "ffkf": "magenta", "afkf1": "green", "afkf2": "cyan"}
 
@@ -35,7 +37,7 @@ class CountingPlot(PlotextPlot):
 
 
 class LivePlots(Vertical):
-    """Velocity plot above; λ (or NIS) plot below."""
+    """Velocity plot above; λ (or NIS, bias, the ins trajectory) plot below."""
 
     def compose(self) -> ComposeResult:
         yield CountingPlot(id="plot-velocity")
@@ -57,6 +59,30 @@ class LivePlots(Vertical):
         centres = 0.5 * (edges[hit] + edges[hit + 1])
         p.scatter(centres.tolist(), [y] * hit.shape[0], label="still", color="gray", marker="▁")
 
+    @staticmethod
+    def _draw_track(plot: Any, table: RingTable, filters: tuple[str, ...]) -> None:
+        """ins: each filter's x–y path over the buffer (about four points per column),
+        equal metres per braille dot on both axes, its newest position marked ``●``."""
+        q = plot.plt
+        q.title("track x-y [m], nav frame")
+        # the canvas: the widget less the y tick labels, the title and the x axis
+        cols, rows = max(4, plot.size.width - 9), max(2, plot.size.height - 4)
+        paths = [(f, decimate_path(positions(table, f), 4 * cols)) for f in filters]
+        paths = [(f, xy) for f, xy in paths if xy.shape[0]]
+        if not paths:
+            q.xlim(-1, 1)
+            q.ylim(-1, 1)
+            return
+        for f, xy in paths:
+            color = COLORS.get(f, "yellow")
+            q.plot(xy[:, 0].tolist(), xy[:, 1].tolist(), label=f, color=color, marker="braille")
+            q.scatter([float(xy[-1, 0])], [float(xy[-1, 1])], color=color, marker="●")
+        every = np.concatenate([xy for _, xy in paths])
+        lo, hi = every.min(axis=0), every.max(axis=0)
+        xlim, ylim = equal_limits((lo[0], hi[0]), (lo[1], hi[1]), cols, rows)
+        q.xlim(*xlim)
+        q.ylim(*ylim)
+
     def redraw(
         self,
         table: RingTable,
@@ -66,10 +92,12 @@ class LivePlots(Vertical):
         note: str = "",
         lower: str = "lambda",
         draw_lower: bool = True,
+        nav: bool = False,
     ) -> None:
         """Rebuild both figures from the last ``window_s`` seconds of ``table``
-        (``lower``: ``"lambda"``, ``"nis"`` or ``"bias"`` (zupt) for the bottom plot; ``draw_lower``
-        False leaves the bottom plot as it is)."""
+        (``lower``: ``"lambda"``, ``"nis"``, ``"bias"`` (zupt, ins) or ``"track"`` (ins: the
+        whole buffer) for the bottom plot; ``draw_lower`` False leaves the bottom plot
+        as it is; ``nav``: the axes are the ins nav frame's)."""
         vel = self.query_one("#plot-velocity", CountingPlot)
         lam = self.query_one("#plot-lambda", CountingPlot)
         sl = table.window(window_s)
@@ -82,7 +110,8 @@ class LivePlots(Vertical):
 
         p = vel.plt
         p.clear_data()
-        p.title(f"velocity {axis} [m/s]  {note}".rstrip())
+        frame = "nav " if nav else ""
+        p.title(f"{frame}velocity {axis} [m/s]  {note}".rstrip())
         series = [("meas", f"v_meas_{axis}_mps")] + [(f, f"v_{f}_{axis}_mps") for f in filters]
         lows: list[float] = []  # each series' minimum (the still band goes under them)
         for name, col in series:
@@ -107,12 +136,16 @@ class LivePlots(Vertical):
 
         q = lam.plt
         q.clear_data()
+        if lower == "track":
+            self._draw_track(lam, table, filters)
+            lam.refresh()
+            return
         drawn = False
         log = lower != "bias"
         if lower == "nis":  # innovation consistency of every filter (≈ 1 when consistent)
             q.title(f"log10 NIS {axis}")
             cols = [(f, f"nis_{f}_{axis}") for f in filters]
-        elif lower == "bias":  # zupt: the estimated accelerometer bias
+        elif lower == "bias":  # zupt, ins: the estimated accelerometer bias
             q.title(f"bias {axis} [m/s²]")
             cols = [(f, f"bias_{f}_{axis}_mps2") for f in filters]
         else:

@@ -40,18 +40,20 @@ class StatusBar(Static):
         self.link = "disconnected"
         self.recording = ""
         self.zupt = ""  # the zupt model's stillness and bias (ZuptView.line)
+        self.ins = ""  # the ins model's attitude (InsView.line): first, it is short
         self.problem = ""
         self.extra = ""
 
     def set(self, **parts: str) -> None:
-        """Update some of: link, zupt, recording, problem, extra; redraws once."""
+        """Update some of: ins, link, zupt, recording, problem, extra; redraws once."""
         changed = False
         for k, v in parts.items():
             if getattr(self, k) != v:
                 setattr(self, k, v)
                 changed = True
         if changed:
-            line1 = " │ ".join(p for p in (self.link, self.zupt, self.recording, self.extra) if p)
+            parts1 = (self.ins, self.link, self.zupt, self.recording, self.extra)
+            line1 = " │ ".join(p for p in parts1 if p)
             line2 = f"⚠ {self.problem}" if self.problem else ""
             # fixed height (app.tcss): a repaint, no layout pass
             text = Text(line1 + ("\n" + line2 if line2 else ""), no_wrap=True, overflow="ellipsis")
