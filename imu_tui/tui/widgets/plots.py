@@ -22,6 +22,9 @@ from imu_tui.tui.buffers import RingTable, decimate, decimate_path
 from imu_tui.tui.engine import ADAPTIVE
 from imu_tui.tui.insview import equal_limits, positions
 
+#: the track plot names its series only from this many canvas rows (its legend
+#: would hide the path on a small one)
+TRACK_LEGEND_ROWS = 10
 COLORS = {"meas": "white", "kf": "red", "ffkf": "magenta", "afkf1": "green", "afkf2": "cyan"}
 
 
@@ -73,9 +76,11 @@ class LivePlots(Vertical):
             q.xlim(-1, 1)
             q.ylim(-1, 1)
             return
+        legend = rows >= TRACK_LEGEND_ROWS  # else the colours are the velocity plot's
         for f, xy in paths:
             color = COLORS.get(f, "yellow")
-            q.plot(xy[:, 0].tolist(), xy[:, 1].tolist(), label=f, color=color, marker="braille")
+            label = f if legend else None
+            q.plot(xy[:, 0].tolist(), xy[:, 1].tolist(), label=label, color=color, marker="braille")
             q.scatter([float(xy[-1, 0])], [float(xy[-1, 1])], color=color, marker="●")
         every = np.concatenate([xy for _, xy in paths])
         lo, hi = every.min(axis=0), every.max(axis=0)
