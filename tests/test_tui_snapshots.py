@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from imu_tui.cli import build_parser
-from imu_tui.simulation import simulate
+from imu_tui.simulation import SensorModel, simulate
 from imu_tui.tui.app import ImuApp
 from imu_tui.tui.messages import DataBatch, SourceStatus
 from imu_tui.tui.sources import Batch, Stats
@@ -26,9 +26,17 @@ def _app(*argv: str) -> ImuApp:
     return ImuApp(args, connect=False, list_ports=list, recordings="/nonexistent")
 
 
-def feed(app: ImuApp, seconds: float = 14.0, seed: int = 0) -> None:
-    """Push a seeded bench run through the app as 50 ms batches, then fixed status."""
-    rec = simulate("bench", duration_s=seconds, rate_hz=100.0, seed=seed)
+#: the walk's foot turns faster than the default ±245 °/s gyro range
+WALK_SENSOR = "minimu9v5:accel=4g,gyro=1000dps"
+
+
+def feed(
+    app: ImuApp, seconds: float = 14.0, seed: int = 0, scenario: str = "bench", sensor=None
+) -> None:
+    """Push a seeded simulated run (bench unless told) through the app as 50 ms
+    batches, then fixed status."""
+    model = SensorModel(profile=sensor) if sensor else None
+    rec = simulate(scenario, duration_s=seconds, rate_hz=100.0, seed=seed, sensor=model)
     n = len(rec.t_s)
     for part in np.array_split(np.arange(n), n // 5):
         b = Batch(
@@ -100,3 +108,21 @@ def test_filter_tab_zupt_stillness_and_bias_100x30(snap_compare):
 
     app = _app("--model", "zupt", "--filter", "kf,afkf1")
     assert snap_compare(app, terminal_size=(100, 30), run_before=before)
+
+
+async def _walk_with_ins(pilot) -> None:
+    """The filter tab, ins chosen as the Select would, then a seeded walk."""
+    await pilot.press("3")
+    pilot.app.query_one("#model").value = "ins"
+    await pilot.pause()
+    assert pilot.app.settings.model == "ins"
+    feed(pilot.app, seconds=24.0, seed=3, scenario="walk", sensor=WALK_SENSOR)
+    await pilot.pause()
+
+
+def test_ins_walk_track_and_attitude_80x24(snap_compare):
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=_walk_with_ins)
+
+
+def test_ins_walk_tiny_terminal_40x12(snap_compare):
+    assert snap_compare(_app(), terminal_size=(40, 12), run_before=_walk_with_ins)
