@@ -21,7 +21,7 @@ from imu_tui.cli import main as cli_main
 from imu_tui.tui.app import ImuApp
 from imu_tui.tui.buffers import RingTable, decimate_path
 from imu_tui.tui.engine import Engine, series_names
-from imu_tui.tui.insview import equal_limits, ins_view, path_length
+from imu_tui.tui.insview import equal_limits, ins_view, nice_ticks, path_length
 from imu_tui.tui.sources import Batch
 from imu_tui.tui.widgets.plots import CountingPlot
 
@@ -236,3 +236,20 @@ def test_equal_limits_give_the_same_metres_per_dot_on_both_axes(x, y, cols, rows
     # and no wider than needed: one axis is the data range plus the margin
     tight = [(x1 - x0) / max(x[1] - x[0], 1e-9), (y1 - y0) / max(y[1] - y[0], 1e-9)]
     assert min(tight) == pytest.approx(1.1) or x[0] == x[1]
+
+
+@pytest.mark.parametrize(
+    "lo,hi,most", [(-10.2, 16.9, 4), (-6.9, 0.6, 2), (0.001, 0.0042, 3), (-37.0, 512.0, 8)]
+)
+def test_nice_ticks_are_round_evenly_spaced_and_inside(lo, hi, most):
+    ticks = np.array(nice_ticks(lo, hi, most))
+    assert 2 <= ticks.shape[0] <= most
+    assert ticks[0] >= lo and ticks[-1] <= hi
+    step = np.diff(ticks)
+    np.testing.assert_allclose(step, step[0])
+    mantissa = step[0] / 10 ** np.floor(np.log10(step[0]))
+    assert min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-9
+    np.testing.assert_allclose(ticks / step[0], np.round(ticks / step[0]), atol=1e-9)
+    # the finest such step: a finer 1-2-5 step gives too many ticks
+    finer = step[0] * {1: 0.5, 2: 0.5, 5: 0.4}[round(mantissa)]  # 1 -> 0.5, 2 -> 1, 5 -> 2
+    assert np.floor(hi / finer) - np.ceil(lo / finer) + 1 > most

@@ -168,3 +168,23 @@ def equal_limits(
     per_col = max(wx / columns, wy / (rows * cell_aspect))
     wx, wy = per_col * columns, per_col * rows * cell_aspect
     return (cx - wx / 2, cx + wx / 2), (cy - wy / 2, cy + wy / 2)
+
+
+def nice_ticks(lo: float, hi: float, most: int) -> list[float]:
+    """At most ``most`` (>= 2) round tick values (1, 2 or 5 × 10^k apart) in [lo, hi],
+    the finest such step that gives two or more (else the one tick there is)."""
+    most = max(2, int(most))
+    span = hi - lo
+    if not (math.isfinite(span) and span > 0):
+        return [lo]
+    fallback = None
+    for k in range(math.floor(math.log10(span / most)), math.ceil(math.log10(span)) + 1):
+        for m in (1.0, 2.0, 5.0):
+            step = m * 10.0**k
+            first, last = math.ceil(lo / step), math.floor(hi / step)
+            ticks = [round(i * step, 10) for i in range(first, last + 1)]
+            if len(ticks) <= most:
+                if len(ticks) >= 2:
+                    return ticks
+                fallback = fallback or ticks  # one tick only: a coarser step gives no more
+    return fallback or [lo, hi]

@@ -20,7 +20,7 @@ from textual_plotext import PlotextPlot
 
 from imu_tui.tui.buffers import RingTable, decimate, decimate_path
 from imu_tui.tui.engine import ADAPTIVE
-from imu_tui.tui.insview import equal_limits, positions
+from imu_tui.tui.insview import equal_limits, nice_ticks, positions
 
 #: the track plot names its series only from this many canvas rows (its legend
 #: would hide the path on a small one)
@@ -64,13 +64,15 @@ class LivePlots(Vertical):
 
     @staticmethod
     def _draw_track(plot: Any, table: RingTable, filters: tuple[str, ...]) -> None:
-        """ins: each filter's x–y path over the buffer (about four points per column),
+        """ins: each filter's x–y path over the buffer (about two points per column),
         equal metres per braille dot on both axes, its newest position marked ``●``."""
         q = plot.plt
         q.title("track x-y [m], nav frame")
-        # the canvas: the widget less the y tick labels, the title and the x axis
-        cols, rows = max(4, plot.size.width - 9), max(2, plot.size.height - 4)
-        paths = [(f, decimate_path(positions(table, f), 4 * cols)) for f in filters]
+        # the canvas: the widget less the y tick labels and the frame, the title and
+        # the x axis (the labels' width is known once the limits are: two passes)
+        width, rows = plot.size.width, max(2, plot.size.height - 4)
+        cols = max(4, width - 6)
+        paths = [(f, decimate_path(positions(table, f), 2 * cols)) for f in filters]
         paths = [(f, xy) for f, xy in paths if xy.shape[0]]
         if not paths:
             q.xlim(-1, 1)
@@ -84,9 +86,17 @@ class LivePlots(Vertical):
             q.scatter([float(xy[-1, 0])], [float(xy[-1, 1])], color=color, marker="●")
         every = np.concatenate([xy for _, xy in paths])
         lo, hi = every.min(axis=0), every.max(axis=0)
-        xlim, ylim = equal_limits((lo[0], hi[0]), (lo[1], hi[1]), cols, rows)
+        for _ in range(2):
+            xlim, ylim = equal_limits((lo[0], hi[0]), (lo[1], hi[1]), cols, rows)
+            # round metres, evenly spaced (plotext's own ticks follow the rows, unevenly)
+            yticks = nice_ticks(*ylim, max(2, rows // 2))
+            ylabels = [f"{v:g}" for v in yticks]
+            cols = max(4, width - max(len(v) for v in ylabels) - 2)
         q.xlim(*xlim)
         q.ylim(*ylim)
+        xticks = nice_ticks(*xlim, max(2, cols // 10))
+        q.xticks(xticks, [f"{v:g}" for v in xticks])
+        q.yticks(yticks, ylabels)
 
     def redraw(
         self,
