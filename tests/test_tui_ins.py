@@ -253,3 +253,11 @@ def test_nice_ticks_are_round_evenly_spaced_and_inside(lo, hi, most):
     # the finest such step: a finer 1-2-5 step gives too many ticks
     finer = step[0] * {1: 0.5, 2: 0.5, 5: 0.4}[round(mantissa)]  # 1 -> 0.5, 2 -> 1, 5 -> 2
     assert np.floor(hi / finer) - np.ceil(lo / finer) + 1 > most
+
+
+def test_the_readout_never_shows_minus_zero():
+    from imu_tui.tui.insview import InsView
+
+    view = InsView("kf", {"kf": (-0.04, 0.04, -179.96)}, None, 0.0, True, 0.5)
+    assert view.line() == "kf r +0.0° p +0.0° y -180.0°"
+    assert "kf     +0.0   +0.0 -180.0" in view.lines()

@@ -59,8 +59,8 @@ class InsView:
             return "ins: no data yet"
         if not self.aligned:
             return "ins: aligning (hold the board still)"
-        r, p, y = self.rpy_deg[self.shown]
-        return f"{self.shown} r {r:+.1f}° p {p:+.1f}° y {y:+.1f}°"
+        r, p, y = (_deg(v) for v in self.rpy_deg[self.shown])
+        return f"{self.shown} r {r}° p {p}° y {y}°"
 
     def lines(self) -> str:
         """A few short lines for the filter panel (one attitude per filter)."""
@@ -72,11 +72,16 @@ class InsView:
             return "\n".join([*out, "aligning: hold still"])
         out.append("      roll  pitch   yaw °")
         for f, (r, p, y) in self.rpy_deg.items():
-            out.append(f"{f:<6}{r:+5.1f} {p:+6.1f} {y:+6.1f}")
+            out.append(f"{f:<6}{_deg(r):>5} {_deg(p):>6} {_deg(y):>6}")
         if self.position_m is not None:
             x, y_, _ = self.position_m
             out.append(f"at {x:+.1f} {y_:+.1f} m · path {self.path_m:.1f} m")
         return "\n".join(out)
+
+
+def _deg(v: float) -> str:
+    """Degrees to one decimal with a sign, never ``-0.0``."""
+    return f"{round(v, 1) + 0.0:+.1f}"
 
 
 def _last_finite_row(m: np.ndarray) -> np.ndarray | None:
