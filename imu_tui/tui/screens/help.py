@@ -21,7 +21,7 @@ HELP = """\
 | `e` | model error: none → wrong Φ = 0.9 → Q too small ×1e-4 |
 | `a` | axis shown |
 | `t` | plot window: 10 / 30 / 120 s |
-| `n` | bottom plot: log10 λ of the adaptive filters → log10 NIS of every filter → (zupt) bias |
+| `n` | bottom plot: (ins) x-y track → log10 λ (adaptive filters) → log10 NIS → (zupt, ins) bias |
 | `z` | reset: zero the velocities |
 | `p` | pause / resume (replay: the clock; live: the plots — data keeps flowing) |
 | `?` `F1` | this help |
@@ -41,6 +41,16 @@ With the `zupt` model (Filter tab), the filter panel and the status bar show
 `● still` / `○ moving` from the stillness detector, the still fraction of the
 plotted window and each filter's bias estimate for the shown axis (m/s²); a
 `▁` band under the velocity plot marks the still periods.
+
+With the `ins` model (strapdown: the gyro turns the board into a level nav
+frame, z up, x the board's initial heading), the velocity plot shows the
+nav-frame velocity of the axis (`a`: x, y or z), measured being the unaided
+strapdown integration; the bottom plot shows each filter's x-y track in metres
+(equal scale, `●` the newest position), and the status bar the first running
+filter's roll, pitch and yaw in degrees; the filter panel adds each filter's
+attitude, the position and the path length, and `● stance` / `○ moving` of the
+stance detector (`▁` band under the velocity plot). Keep the board still for
+a moment first: the filters align on the first rest.
 """
 
 
