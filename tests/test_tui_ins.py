@@ -121,6 +121,34 @@ async def test_switching_back_to_velocity_restores_the_lambda_plot(walk, tmp_pat
         assert "track" not in _track(app) and not READOUT.search(status_text(app))
 
 
+async def test_switching_to_ins_live_on_a_port(tmp_path):
+    """The emulator's bench stream over a socket (the serial path): ins chosen while
+    it streams aligns at a stop and moves the track, with no pipeline problem."""
+    from imu_tui.simulation import Motion, Simulator
+    from imu_tui.tui.demo import EmulatorServer
+
+    motion = Motion(rest_s=1.0, stop_s=(2.5, 3.0), stroke_speed_mps=(0.3, 0.4))
+    sim = Simulator("bench", 100.0, 5, motion=motion)
+    srv = EmulatorServer(rate_hz=100.0, seed=5, simulator=sim).start()
+    try:
+        args = _args("--port", srv.url, "--stance", "still", "--filter", "kf,afkf1")
+        app = ImuApp(args, recordings=tmp_path, list_ports=list, redraw_hz=5)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_for(pilot, lambda: len(app.table) > 100, "velocity estimates")
+            app.query_one("#model").value = "ins"
+            await wait_for(pilot, lambda: app.settings.model == "ins", "the ins model")
+            assert app.engine._pipe.config.stance == "still"
+            await wait_for(pilot, lambda: app.ins is not None and app.ins.aligned, "alignment")
+            await wait_for(pilot, lambda: app.ins.path_m > 0.2, "a stroke on the track")
+            assert READOUT.search(status_text(app)) and "pipeline" not in status_text(app)
+            assert app.ins.still is not None and 0.0 < app.ins.fraction <= 1.0
+            assert set(app.ins.rpy_deg) == {"kf", "afkf1"}
+            # flat on the bench: level within a few degrees
+            assert all(abs(r) < 5 and abs(p) < 5 for r, p, _ in app.ins.rpy_deg.values())
+    finally:
+        srv.stop()
+
+
 async def test_ins_has_no_model_error(tmp_path):
     app = ImuApp(_args("--model-error", "phi=0.9"), recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(80, 24)) as pilot:
