@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from imu_tui.cli import build_parser
-from imu_tui.simulation import Simulator
+from imu_tui.simulation import Motion, Simulator
 from imu_tui.tui.app import ImuApp
 from imu_tui.tui.demo import EmulatorServer
 from imu_tui.tui.screens.wizard import WizardScreen
@@ -71,6 +71,14 @@ async def settled(pilot, value, what: str, quiet_s: float = 0.3) -> None:
 
 def status_text(app) -> str:
     return str(app.query_one(StatusBar).render())
+
+
+def stop_and_go_server(seed: int) -> EmulatorServer:
+    """A started emulator of the bench with a short rest, short strokes and 2.5-3 s
+    stops: moving and still within seconds."""
+    motion = Motion(rest_s=1.0, stop_s=(2.5, 3.0), stroke_speed_mps=(0.3, 0.4))
+    sim = Simulator("bench", 100.0, seed, motion=motion)
+    return EmulatorServer(rate_hz=100.0, seed=seed, simulator=sim).start()
 
 
 @pytest.fixture
@@ -443,13 +451,9 @@ async def test_custom_model_error_shows_in_the_filter_panel(tmp_path):
 
 
 async def test_zupt_indicator_turns_still_during_a_stop_of_the_bench_stream(tmp_path):
-    from imu_tui.simulation import Motion
     from imu_tui.tui.zuptview import MOVING_MARK, STILL_MARK
 
-    # short rest, short strokes, 2.5-3 s stops: moving and still within seconds
-    motion = Motion(rest_s=1.0, stop_s=(2.5, 3.0), stroke_speed_mps=(0.3, 0.4))
-    sim = Simulator("bench", 100.0, 3, motion=motion)
-    srv = EmulatorServer(rate_hz=100.0, seed=3, simulator=sim).start()
+    srv = stop_and_go_server(3)
     try:
         args = _args("--port", srv.url, "--model", "zupt", "--filter", "kf,afkf1")
         app = ImuApp(args, recordings=tmp_path, list_ports=list, redraw_hz=10.0)

@@ -13,7 +13,12 @@ import re
 
 import numpy as np
 import pytest
-from test_tui_app import press, status_text, wait_for  # (tests/ is on sys.path)
+from test_tui_app import (  # (tests/ is on sys.path)
+    press,
+    status_text,
+    stop_and_go_server,
+    wait_for,
+)
 from test_tui_snapshots import WALK_SENSOR
 
 from imu_tui.cli import build_parser
@@ -124,12 +129,7 @@ async def test_switching_back_to_velocity_restores_the_lambda_plot(walk, tmp_pat
 async def test_switching_to_ins_live_on_a_port(tmp_path):
     """The emulator's bench stream over a socket (the serial path): ins chosen while
     it streams aligns at a stop and moves the track, with no pipeline problem."""
-    from imu_tui.simulation import Motion, Simulator
-    from imu_tui.tui.demo import EmulatorServer
-
-    motion = Motion(rest_s=1.0, stop_s=(2.5, 3.0), stroke_speed_mps=(0.3, 0.4))
-    sim = Simulator("bench", 100.0, 5, motion=motion)
-    srv = EmulatorServer(rate_hz=100.0, seed=5, simulator=sim).start()
+    srv = stop_and_go_server(5)
     try:
         args = _args("--port", srv.url, "--stance", "still", "--filter", "kf,afkf1")
         app = ImuApp(args, recordings=tmp_path, list_ports=list, redraw_hz=5)
