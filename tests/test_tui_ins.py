@@ -103,12 +103,14 @@ async def test_ins_on_a_replayed_walk_shows_the_track_and_the_attitude(walk, tmp
 
 async def test_switching_back_to_velocity_restores_the_lambda_plot(walk, tmp_path):
     path, _ = walk
-    args = _args("--replay", str(path), "--speed", "10", "--model", "ins")
+    args = _args("--replay", str(path), "--speed", "2", "--model", "ins")
     app = ImuApp(args, recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(80, 24)) as pilot:
         assert app.lower_plot == "track" and app.settings.model == "ins"
         await wait_for(pilot, lambda: app.ins is not None and app.ins.path_m > 1.0, "a path")
         await wait_for(pilot, lambda: "track x-y" in _track(app), "the track plot")
+        await press(pilot, "p")  # the replay clock stands: the rest of the file waits
+        assert app.paused and app.samples_seen < 2400
         await press(pilot, "n")  # the other bottom plots of ins, then the track again
         assert app.lower_plot == "lambda"
         await press(pilot, "n", "n", "n")
@@ -121,6 +123,7 @@ async def test_switching_back_to_velocity_restores_the_lambda_plot(walk, tmp_pat
         assert app.query_one("#filters").axes == ("x", "y")
         assert app.ins is None and not app.query_one("#ins-info").display
         assert "p_kf_x_m" not in app.table.columns
+        await press(pilot, "p")
         await wait_for(pilot, lambda: len(app.table) > 50, "velocity estimates")
         await wait_for(pilot, lambda: "log10 λ x" in _track(app), "the λ plot back")
         assert "track" not in _track(app) and not READOUT.search(status_text(app))
