@@ -53,6 +53,7 @@ if TYPE_CHECKING:  # the estimation core is imported when a pipeline is built
 
 AXES = ("x", "y", "z")
 GRAVITY_WINDOW_S = 1.0  # s of data used to find the vertical axis
+TURN_WARN_DEG = 5.0  # a sensor-frame model warns past this rotation from the start, °
 GRAVITY_TOLERANCE = 0.2  # |mean| must be within 20 % of g to call an axis vertical
 
 
@@ -148,9 +149,13 @@ class PipelineConfig:
             stance = getattr(args, "stance", None) or "still"
             shoe = _shoe_options(args, gravity) if stance == "shoe" else None
         try:
+            p0_bias = getattr(args, "p0_bias", None)
+            if p0_bias is not None:
+                p0_bias = _positive("--p0-bias", p0_bias)
             model = ModelSpec(
-                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb
-            )
+                name=args.model, n_axes=len(axes), q=q, r=r, p0=p0, error=error, qa=qa, qb=qb,
+                p0_bias=p0_bias,
+            )  # fmt: skip
         except ValueError as exc:
             raise UsageError(f"--model {args.model}: {exc}") from None
         return cls(
@@ -190,6 +195,7 @@ class PipelineConfig:
             stance=stance,
             shoe=_shoe_options(args, gravity) if stance == "shoe" else None,
             stillness=stillness,
+            gyro_range_radps=_gyro_range(getattr(args, "sensor", None)),
         )
         return cls(
             axes=AXES,
@@ -298,6 +304,53 @@ class _Held:
         g = None if any(w is None for w in self.gyro) else np.concatenate(self.gyro)
         self.t_s, self.accel, self.v_true, self.gyro = [], [], [], []
         return t, a, vt, g
+
+
+class TurnMonitor:
+    """Whether the board turned, for the sensor-frame models (velocity, joint, zupt).
+
+    The gyro's rate less its mean over the first second (the rest the vertical axis
+    is taken from) turns the attitude from the start (``strapdown.rotation_angles``);
+    past ``TURN_WARN_DEG`` the summary warns: a turn moves gravity between the axes.
+    """
+
+    def __init__(self) -> None:
+        self._bias: np.ndarray | None = None
+        self._q = np.array([1.0, 0.0, 0.0, 0.0])  # the attitude from the start
+        self.max_deg = 0.0
+        self.at_s: float | None = None
+        self._t0: float | None = None
+
+    def start(self, gyro_first_s: np.ndarray) -> None:
+        """The rate at the start (n, 3) rad/s (NaN: no gyro)."""
+        if gyro_first_s.shape[0] and not np.isnan(gyro_first_s).all():
+            self._bias = np.nan_to_num(np.nanmean(gyro_first_s, axis=0))
+
+    def update(self, t: np.ndarray, dt: np.ndarray, gyro: np.ndarray) -> None:
+        if self._bias is None or np.isnan(gyro).all() or not t.shape[0]:
+            return
+        from imu_tui.estimation import strapdown
+        from imu_tui.jit import compiled
+
+        if self._t0 is None:
+            self._t0 = float(t[0])
+        angle = np.empty(t.shape[0])
+        loop = compiled(strapdown.rotation_angles, strapdown.PER_SAMPLE)
+        loop(np.ascontiguousarray(dt, dtype=np.float64), np.nan_to_num(gyro), self._bias,
+             self._q, angle)  # fmt: skip
+        k = int(np.argmax(angle))
+        if np.degrees(angle[k]) > self.max_deg:
+            self.max_deg = float(np.degrees(angle[k]))
+            self.at_s = float(t[k]) - self._t0
+
+    def warnings(self) -> list[str]:
+        if self.max_deg <= TURN_WARN_DEG:
+            return []
+        return [
+            f"the gyro shows the board turned by up to {self.max_deg:.0f}° from its start "
+            f"(t = {self.at_s:.1f} s): this model works in the sensor frame, where a turn "
+            "moves gravity between the axes; use --model ins"
+        ]
 
 
 class _ShoeStillness:
@@ -413,21 +466,42 @@ class VelocityIntegrator:
         a_prev = np.vstack([self._a_prev[None, :], a_mps2[:-1]])
         if self._t_prev is None:
             a_prev[0] = a_mps2[0]
+        missing = np.isnan(a_mps2)
+        if missing.any():  # a row without this axis: the velocity holds across it
+            a_prev = _fill_forward(a_prev)  # a[k−1] = the last sample that had it
+            missing = missing | np.isnan(a_prev)
         incr = 0.5 * (a_prev + a_mps2) * dt[:, None]  # ½ (a[k−1] + a[k]) Δt[k], m/s
+        if missing.any():
+            incr = np.where(missing, 0.0, incr)
         # the carried velocity goes first, so the sum runs in stream order
         v = np.cumsum(np.vstack([self._v[None, :], incr]), axis=0)[1:]
         self._t_prev = float(t_s[-1])
-        self._a_prev = a_mps2[-1].copy()
+        last = _fill_forward(np.vstack([self._a_prev[None, :], a_mps2]))[-1]
+        self._a_prev = np.where(np.isnan(last), self._a_prev, last)
         self._v = v[-1].copy()
         return dt, v
+
+
+def _fill_forward(a: np.ndarray) -> np.ndarray:
+    """(n, k) with each NaN replaced by the last non-NaN value above it in its column
+    (NaN where there is none)."""
+    ok = ~np.isnan(a)
+    if ok.all():
+        return a
+    idx = np.where(ok, np.arange(a.shape[0])[:, None], 0)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    out = a[idx, np.arange(a.shape[1])[None, :]]
+    seen = np.maximum.accumulate(ok, axis=0)
+    return np.where(seen, out, np.nan)
 
 
 class Pipeline:
     """Samples -> measured velocity -> the filter bank; streaming (see the module doc)."""
 
-    def __init__(self, config: PipelineConfig, record: bool = False) -> None:
-        """``record``: the filters also record x⁻, P⁻ and P per sample (for the
-        RTS smoother, ``estimation.smoother.SmoothedRun``)."""
+    def __init__(self, config: PipelineConfig, record: bool | str = False) -> None:
+        """``record``: the filters also record what a smoother needs per sample: the
+        linear models x⁻, P⁻ and P (``estimation.smoother.SmoothedRun``); ``ins`` an
+        ``InsBank.record`` mode (``estimation.ins_smoother.InsSmoothedRun``; True: all)."""
         from imu_tui.estimation import FilterBank
 
         self.config = config
@@ -440,9 +514,14 @@ class Pipeline:
         self.detector: Any = None  # the stillness detector (zupt only)
         self.navigator: Any = None  # the strapdown run (ins only)
         if config.nav is not None:
+            from imu_tui.estimation.ins import RECORD_ALL, RECORD_NONE
             from imu_tui.navigation import Navigator
 
             self.navigator = Navigator(config.nav, config.filters)
+            if isinstance(record, str):
+                self.navigator.bank.record = record
+            else:
+                self.navigator.bank.record = RECORD_ALL if record else RECORD_NONE
         elif config.model.name == "zupt" and config.stance == "shoe":
             self.detector = _ShoeStillness(config.shoe)
         elif config.model.name == "zupt":
@@ -453,9 +532,9 @@ class Pipeline:
 
     @property
     def warnings(self) -> list[str]:
-        """Warnings so far (gravity, stillness); the summary prints them."""
+        """Warnings so far (gravity, stillness, turns); the summary prints them."""
         extra = self.detector.warnings() if self.detector is not None else []
-        return self._warnings + extra
+        return self._warnings + extra + self._turn.warnings()
 
     # -- state -----------------------------------------------------------------
     def reset(self) -> None:
@@ -472,6 +551,7 @@ class Pipeline:
         self.vertical: tuple[int, float] | None = None  # (axis index, sign) once decided
         self._gravity = np.zeros(3)  # subtracted from every sample, m/s^2
         self._t_first: float | None = None  # the stream's first time (ins), s
+        self._turn = TurnMonitor()  # sensor-frame models: did the board turn?
 
     @property
     def vertical_axis(self) -> str | None:
@@ -553,10 +633,19 @@ class Pipeline:
         )
 
     def _calibrate(self, a: np.ndarray) -> np.ndarray:
-        if np.isnan(a).any():
-            missing = ",".join(AXES[i] for i in np.flatnonzero(np.isnan(a).any(axis=0)))
+        """The calibration applied to the complete rows (x, y, z); a row missing an
+        axis stays NaN (the matrix mixes the axes). An axis missing from the whole
+        chunk is an error."""
+        gone = np.isnan(a).all(axis=0)
+        if gone.any():
+            missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
             raise DataError(f"--calibration needs x, y and z acceleration; missing: {missing}")
-        return np.asarray(self.config.calibration.apply(a), dtype=float)
+        bad = np.isnan(a).any(axis=1)
+        if not bad.any():
+            return np.asarray(self.config.calibration.apply(a), dtype=float)
+        out = np.full(a.shape, np.nan)
+        out[~bad] = np.asarray(self.config.calibration.apply(a[~bad]), dtype=float)
+        return out
 
     def _release(self) -> EstimateChunk:
         t, a, v_true, gyro = self._held.take()
@@ -571,6 +660,8 @@ class Pipeline:
             axis, sign = self.vertical
             self._gravity[axis] = sign * self.config.gravity_mps2
         self._decided = True
+        if gyro is not None:
+            self._turn.start(gyro[window])
         return self._run(t, a, v_true, gyro)
 
     def _run(
@@ -597,10 +688,18 @@ class Pipeline:
                 raise DataError("a single sample: at least two are needed to take time steps")
             dt = dt.copy()
             dt[0] = dt[1]
+        if gyro is not None:
+            self._turn.update(t, dt, np.asarray(gyro, dtype=float))
         still = self._stillness(t, a_full, gyro)
         zupt = self.config.model.name == "zupt"
-        u = a if zupt else None  # zupt: the acceleration is the input, y = 0 while still
-        outputs = self.bank.process(dt, np.zeros_like(v) if zupt else v, u=u, has_meas=still)
+        gap = np.isnan(a)  # a sample missing an axis: that step only predicts
+        if zupt:  # the acceleration is the input (0 where missing), y = 0 while still
+            y = np.where(gap, np.nan, 0.0) if gap.any() else np.zeros_like(v)
+            u = np.where(gap, 0.0, a) if gap.any() else a
+        else:
+            y = np.where(gap, np.nan, v) if gap.any() else v
+            u = None
+        outputs = self.bank.process(dt, y, u=u, has_meas=still)
         vt = None if v_true is None else np.asarray(v_true, dtype=float)[:, self._cols]
         return EstimateChunk(
             t_s=t, dt_s=dt, a_mps2=a, v_meas=v, filters=outputs, v_true=vt, still=still
@@ -640,18 +739,15 @@ def _zupt_options(
     bad option raises ``UsageError`` naming it; an unusable Allan file a
     ``DataError`` naming the file.
     """
-    from imu_tui.calibration.noisefile import noise_from_allan
     from imu_tui.estimation.stillness import StillnessConfig
     from imu_tui.estimation.zupt import DEFAULT_QA, DEFAULT_QB
 
     qa = qb = None
     notes: list[str] = []
     source = getattr(args, "noise_from", None)
-    if source:
-        try:
-            qa, qb, extra = noise_from_allan(source, axes)
-        except ValueError as exc:
-            raise DataError.at(source, None, str(exc)) from None
+    allan = _allan_noise(args, axes)
+    if allan is not None:
+        qa, qb, extra = allan
         notes += extra
     for key in ("qa", "qb"):
         value = getattr(args, key, None)
@@ -693,6 +789,37 @@ def _zupt_options(
     return qa, qb, StillnessConfig(**values), tuple(notes)
 
 
+def _gyro_range(sensor: str | None) -> float | None:
+    """The largest rate the profile's gyro register can hold, rad/s (None: unknown)."""
+    if not sensor:
+        return None
+    from imu_tui.io.profiles import get_profile
+
+    try:
+        profile = get_profile(sensor)
+    except ValueError:
+        return None  # the CLI reports a bad --sensor itself
+    if profile.gyro_scale is None or profile.count_max is None:
+        return None
+    return float(profile.gyro_scale * profile.count_max)
+
+
+def _allan_noise(
+    args: argparse.Namespace, axes: tuple[str, ...]
+) -> tuple[float, float, list[str]] | None:
+    """(qa = N², qb = K², notes) of the noisiest of ``axes`` from ``--noise-from``, or None
+    without it; an unusable file is a DataError naming it."""
+    source = getattr(args, "noise_from", None)
+    if not source:
+        return None
+    from imu_tui.calibration.noisefile import noise_from_allan
+
+    try:
+        return noise_from_allan(source, axes)
+    except ValueError as exc:
+        raise DataError.at(source, None, str(exc)) from None
+
+
 def _shoe_options(args: argparse.Namespace, gravity_mps2: float) -> Any:
     """``ShoeConfig`` from ``--shoe-gamma`` and ``--shoe-window`` (UsageError naming them)."""
     from imu_tui.estimation.shoe import ShoeConfig
@@ -716,16 +843,11 @@ def _ins_options(
 
     values: dict[str, float] = {}
     notes: list[str] = []
-    source = getattr(args, "noise_from", None)
-    if source:
-        from imu_tui.calibration.noisefile import noise_from_allan
-
-        try:
-            qa, qb, extra = noise_from_allan(source, AXES)
-        except ValueError as exc:
-            raise DataError.at(source, None, str(exc)) from None
-        values["accel_noise"] = math.sqrt(qa)
-        values["accel_bias_walk"] = math.sqrt(qb)
+    allan = _allan_noise(args, AXES)
+    if allan is not None:
+        qa, qb, extra = allan
+        values["accel_noise"] = math.sqrt(qa)  # N
+        values["accel_bias_walk"] = math.sqrt(qb)  # K
         notes += extra
     keys = {
         "na": "accel_noise",

@@ -5,6 +5,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -126,10 +127,50 @@ def test_no_rest_to_align_on_is_an_error(tmp_path):
         (("--model", "ins", "--model-error", "phi=0.9"), "--model-error applies"),
         (("--model", "ins", "--axes", "x"), "--axes"),
         (("--model", "ins", "--qa", "1e-3"), "--qa needs --model zupt"),
-        (("--model", "ins", "--smooth"), "--smooth needs --model zupt"),
+        (("--model", "zupt", "--smooth", "linear"), "--smooth linear is for --model ins"),
     ],
 )
 def test_bad_ins_options_are_usage_errors(recordings, args, word):
     proc = cli("--batch", recordings["walk"], *args)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and word in proc.stderr, proc.stderr
+
+
+def test_sensor_frame_models_warn_when_the_board_turns(recordings):
+    turned = cli("--batch", recordings["walk"], "--model", "zupt", "--json")
+    assert turned.returncode == 0, turned.stderr
+    warn = [w for w in json.loads(turned.stdout)["warnings"] if "turned" in w]
+    assert len(warn) == 1 and "--model ins" in warn[0]
+    flat = cli("--batch", "recordings/bench.csv", "--json", cwd=Path(__file__).resolve().parents[1])
+    assert flat.returncode == 0, flat.stderr
+    assert not [w for w in json.loads(flat.stdout)["warnings"] if "turned" in w]
+
+
+def test_gyro_saturation_is_warned_with_its_time(tmp_path):
+    """Raw counts at the register's limit (--sensor minimu9v5: ±245 °/s in 16 bits)."""
+    n = 600
+    t = np.arange(n) / 100.0
+    acc = np.tile([0, 0, 16393], (n, 1))  # 1 g on z at ±2 g
+    gyr = np.zeros((n, 3), dtype=int)
+    gyr[300:340, 2] = 32767  # a turn past the range at t = 3.00 s
+    path = tmp_path / "sat.csv"
+    np.savetxt(path, np.c_[t, acc, gyr], delimiter=",", comments="", fmt="%.6g",
+               header="t_s,ax_raw,ay_raw,az_raw,gx_raw,gy_raw,gz_raw")  # fmt: skip
+    proc = cli("--batch", path, "--model", "ins", "--sensor", "minimu9v5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    warn = [w for w in json.loads(proc.stdout)["warnings"] if "full range" in w]
+    assert len(warn) == 1 and "t = 3.00 s" in warn[0], warn
+
+
+def test_noise_from_an_allan_summary_sets_the_accelerometer_densities(recordings, tmp_path):
+    root = Path(__file__).resolve().parents[1]
+    allan = cli("--allan", root / "recordings" / "static.csv", "--json")
+    assert allan.returncode == 0, allan.stderr
+    path = tmp_path / "allan.json"
+    path.write_text(allan.stdout)
+    doc = json.loads(allan.stdout)
+    n_max = max(doc["axes"][a]["white_noise_density"] for a in "xyz")
+    proc = cli("--batch", recordings["walk"], "--model", "ins", "--noise-from", path)
+    assert proc.returncode == 0, proc.stderr
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("ins noise:"))
+    assert f"N_a {n_max:.3g} m/s^2" in line, line

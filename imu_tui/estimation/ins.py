@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imu_tui.jit import compiled
+from imu_tui.units import RAD_PER_DEG, STANDARD_GRAVITY
 
 from . import recursion, strapdown
 from .modelbase import ModelKind, ModelMatrices
@@ -64,11 +65,13 @@ from .recursion import (
 from .strapdown import (
     I_TH,
     I_V,
+    PACKED,
     STATE_DIM,
     alignment,
     error_transition,
     inject,
     nominal_step,
+    pack_upper,
     process_noise,
     quat_to_euler,
     zaru_measurement,
@@ -99,7 +102,11 @@ FADE = np.zeros(STATE_DIM)
 FADE[I_V : I_V + 3] = 1.0
 FADE[I_TH : I_TH + 2] = 1.0
 
-_DEG = math.pi / 180.0
+_DEG = RAD_PER_DEG
+#: floor of the gyro bias's initial standard deviation taken from the rest, rad/s
+SIGMA0_GYRO_BIAS_MIN = 1e-5
+#: without a rest to measure it on, rad/s
+SIGMA0_GYRO_BIAS_DEFAULT = 0.05 * _DEG
 
 
 def _vec3(value: float | Sequence[float], name: str, low: float = 0.0) -> tuple[float, ...]:
@@ -140,7 +147,9 @@ class InsConfig:
         sigma0_att_rad: initial standard deviation of roll and pitch (yaw: 1e-3 of it
             is defined 0 at the start), rad.
         sigma0_accel_bias: initial standard deviation of b_a, m/s².
-        sigma0_gyro_bias: initial standard deviation of b_g after the alignment, rad/s.
+        sigma0_gyro_bias: initial standard deviation of b_g after the alignment, rad/s;
+            None (the default): the standard error of the aligning rest's mean rate,
+            std(ω)/√n per axis (at least ``SIGMA0_GYRO_BIAS_MIN``).
     """
 
     accel_noise: float | tuple[float, ...] = 0.05
@@ -152,10 +161,10 @@ class InsConfig:
     zaru_after_s: float = 1.0
     zaru_gate: float = 16.27
     align_s: float = 0.5
-    gravity_mps2: float = 9.80665
+    gravity_mps2: float = STANDARD_GRAVITY
     sigma0_att_rad: float = 1.0 * _DEG
     sigma0_accel_bias: float = 0.1
-    sigma0_gyro_bias: float = 0.05 * _DEG
+    sigma0_gyro_bias: float | None = None
     noise: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -174,21 +183,31 @@ class InsConfig:
             "sigma0_accel_bias",
             "sigma0_gyro_bias",
         ):
+            if getattr(self, name) is None:
+                continue
             value = float(getattr(self, name))
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: must be finite and > 0, got {value}")
         if not (self.zaru_after_s > 0):  # inf allowed: never
             raise ValueError(f"zaru_after_s: must be > 0 (inf: off), got {self.zaru_after_s}")
 
-    def initial_covariance(self) -> np.ndarray:
-        """P0 (15, 15) just after the alignment (diagonal)."""
+    def initial_covariance(self, sigma_gyro_bias: np.ndarray | None = None) -> np.ndarray:
+        """P0 (15, 15) just after the alignment (diagonal); ``sigma_gyro_bias`` (3,) rad/s:
+        the gyro bias's standard deviation when ``sigma0_gyro_bias`` is None."""
         d = np.empty(STATE_DIM)
         d[0:3] = 1e-6  # δp: the start defines the origin (m²)
         d[3:6] = self.zupt_sigma**2  # δv at rest
         d[6:8] = self.sigma0_att_rad**2  # roll, pitch
         d[8] = (1e-3 * self.sigma0_att_rad) ** 2  # yaw: 0 by definition at the start
         d[9:12] = self.sigma0_accel_bias**2
-        d[12:15] = self.sigma0_gyro_bias**2
+        if self.sigma0_gyro_bias is not None:
+            d[12:15] = self.sigma0_gyro_bias**2
+        elif sigma_gyro_bias is not None:
+            d[12:15] = (
+                np.maximum(np.asarray(sigma_gyro_bias, dtype=float), SIGMA0_GYRO_BIAS_MIN) ** 2
+            )
+        else:
+            d[12:15] = SIGMA0_GYRO_BIAS_DEFAULT**2
         return np.diag(d)
 
 
@@ -221,6 +240,10 @@ def ins_loop(
     lam_out: np.ndarray,
     nis_out: np.ndarray,
     gain_out: np.ndarray,
+    rec_dx: np.ndarray,
+    rec_P: np.ndarray,
+    rec_Pp: np.ndarray,
+    rec_phi: np.ndarray,
 ) -> None:
     """One strapdown filter over N samples (the module doc's steps 1–5).
 
@@ -233,8 +256,17 @@ def ins_loop(
     C0 state c0, D1, wsum (3, 3), wbuf (3, 3, W). Writes nav_out (N, 16) = nom
     after each sample, λ (N,), NIS (N,) and the velocity gains K_vv (N, 3) of the
     zero-velocity update (NaN without one).
+
+    Recording for a smoother (``ins_smoother``; an array with 0 rows is not written,
+    so the forward numbers never depend on it): rec_dx (N, 15) the error δx injected
+    at each sample (zero-velocity plus zero-rate update; 0 on predict-only samples);
+    rec_P (N, 120) the posterior P_k and rec_Pp (N, 120) the prior P⁻_k the update
+    used (λ included), each as its upper triangle row by row (``PACKED``); rec_phi
+    (N, 13) what rebuilds Φ_k: C_m (9, row-major), f_k − b_a (3) m/s², Δt_k s.
     """
     n = STATE_DIM
+    rec_dx_on = rec_dx.shape[0] > 0
+    rec_cov_on = rec_P.shape[0] > 0
     nan = np.nan
     p = nom[0:3].copy()
     v = nom[3:6].copy()
@@ -277,11 +309,22 @@ def ins_loop(
         nis = nan
         for i in range(3):
             gain_out[k, i] = nan
+        if rec_cov_on:  # Φ_k = Φ(C_m, f − b_a, Δt): b_a is the one the step used
+            for i in range(3):
+                for j in range(3):
+                    rec_phi[k, 3 * i + j] = C[i, j]
+                rec_phi[k, 9 + i] = f[k, i] - ba[i]
+            rec_phi[k, 12] = h
+        if rec_dx_on:
+            for i in range(n):
+                rec_dx[k, i] = 0.0
         if not still[k]:  # predict only: P⁻ = Φ P Φᵀ + Q_d, symmetrised
             prior_covariance(1.0, A, Qd, T)
             for i in range(n):
                 for j in range(n):
                     P[i, j] = (T[i, j] + T[j, i]) / 2.0
+            if rec_cov_on:
+                pack_upper(P, rec_Pp[k])  # P⁻_k (= P_k: no update)
         else:
             zupt_measurement(v, H, y)  # (8) z = y − H δx⁻ = 0 − v
             for a in range(3):
@@ -291,10 +334,15 @@ def ins_loop(
             mn_matrices(H, A, Qd, C0, R, beta, M, N)  # (16), (17)
             lam = fading_factor_of(policy, fading, lambda_max, warmup, c0, M, N, R)
             prior_covariance_masked(lam, fade, A, Qd, Pp)  # (7) on the faded block
+            if rec_cov_on:
+                pack_upper(Pp, rec_Pp[k])  # P⁻_k, before joseph uses Pp as scratch
             nis = gain(Pp, H, R, y, PHt, S, K, L, w3)  # (9) S, K = P⁻ Hᵀ S⁻¹
             correct_state(zero, K, y, dx)  # δx = 0 + K z
             joseph(Pp, K, H, R, T, HP, TH, P)  # Joseph form, symmetrised
             inject(p, v, q, ba, bg, dx)  # step 4, then δx = 0
+            if rec_dx_on:
+                for i in range(n):
+                    rec_dx[k, i] = dx[i]
             for i in range(3):
                 gain_out[k, i] = K[I_V + i, i]
             c0[C0_LAM] = lam
@@ -308,6 +356,11 @@ def ins_loop(
                     correct_state(zero, K, y, dx)
                     joseph(Pp, K, H, Rg, T, HP, TH, P)
                     inject(p, v, q, ba, bg, dx)
+                    if rec_dx_on:  # δx_inj,k = δx_zupt + δx_zaru (first order in δθ)
+                        for i in range(n):
+                            rec_dx[k, i] += dx[i]
+        if rec_cov_on:
+            pack_upper(P, rec_P[k])  # P_k
         lam_out[k] = lam
         nis_out[k] = nis
         for i in range(3):
@@ -354,6 +407,26 @@ def ins_kernel() -> Callable:
     return compiled(ins_loop, recursion.HELPERS + strapdown.PER_SAMPLE)
 
 
+#: ``InsBank.record`` values: nothing; the injected δx only (``--smooth linear``);
+#: everything the RTS pass needs (``--smooth rts``)
+RECORD_NONE, RECORD_INJECTIONS, RECORD_ALL = "none", "injections", "all"
+
+
+@dataclass(frozen=True)
+class InsRecorded:
+    """What one filter's forward pass recorded per sample (``ins_loop``'s rec_*), N rows
+    (NaN before the alignment). dx (N, 15): δx injected at the sample (0 without an
+    update). With ``RECORD_ALL`` also P (N, 120) and P_prior (N, 120): the posterior
+    and prior covariances packed (``strapdown.pack_upper``), phi (N, 13): C_m (9),
+    f − b_a (3) m/s², Δt s, which rebuild Φ_k (``strapdown.error_transition``);
+    with ``RECORD_INJECTIONS`` these have 0 rows."""
+
+    dx: np.ndarray
+    P: np.ndarray
+    P_prior: np.ndarray
+    phi: np.ndarray
+
+
 @dataclass(frozen=True)
 class InsOutput:
     """One filter's per-sample navigation for a chunk of N samples (NaN before alignment).
@@ -364,7 +437,8 @@ class InsOutput:
     update); gain (N, 3) the velocity gain K_vv of each axis (NaN without an update);
     bias (N, 3) accelerometer bias b_a, m/s², body frame. Then the strapdown's own:
     p (N, 3) position, m, nav frame (level, z up, x the initial heading); q (N, 4)
-    attitude b→n; rpy (N, 3) roll, pitch, yaw, rad (ZYX); gyro_bias (N, 3) b_g, rad/s.
+    attitude b→n; rpy (N, 3) roll, pitch, yaw, rad (ZYX); gyro_bias (N, 3) b_g, rad/s;
+    recorded: ``InsRecorded`` when the bank records (``InsBank.record``), else None.
     """
 
     x: np.ndarray
@@ -376,6 +450,7 @@ class InsOutput:
     q: np.ndarray
     rpy: np.ndarray
     gyro_bias: np.ndarray
+    recorded: InsRecorded | None = None
 
     @property
     def v(self) -> np.ndarray:
@@ -388,13 +463,36 @@ class InsOutput:
         return self.bias
 
 
-def _euler(q: np.ndarray) -> np.ndarray:
-    """(N, 3) roll, pitch, yaw of (N, 4) quaternions (NaN rows stay NaN)."""
-    out = np.full((q.shape[0], 3), np.nan)
+def euler_loop(q: np.ndarray, out: np.ndarray) -> None:
+    """out (N, 3) = roll, pitch, yaw (rad, ``strapdown.quat_to_euler``) of q (N, 4);
+    rows whose q is NaN are NaN."""
     e = np.empty(3)
     for k in range(q.shape[0]):
         if np.isfinite(q[k, 0]):
-            out[k] = quat_to_euler(q[k], e)
+            quat_to_euler(q[k], e)
+            for i in range(3):
+                out[k, i] = e[i]
+        else:
+            for i in range(3):
+                out[k, i] = np.nan
+
+
+def rest_loop(
+    dt: np.ndarray, still: np.ndarray, start: int, run: float, after_s: float, zaru: np.ndarray
+) -> float:
+    """The zero-rate update mask: from sample ``start`` on, the rest duration
+    run ← run + Δt on still samples (0 otherwise), s; zaru[k] = still[k] and
+    run ≥ after_s (N,). ``run``: the rest so far at ``start``; returns it at the end."""
+    for k in range(start, dt.shape[0]):
+        run = run + dt[k] if still[k] else 0.0
+        zaru[k] = still[k] and run >= after_s
+    return run
+
+
+def euler_angles(q: np.ndarray) -> np.ndarray:
+    """(N, 3) roll, pitch, yaw, rad, of (N, 4) quaternions (NaN rows stay NaN)."""
+    out = np.empty((q.shape[0], 3))
+    compiled(euler_loop, strapdown.PER_SAMPLE)(q, out)
     return out
 
 
@@ -405,7 +503,8 @@ class InsBank:
     rows. Until the first rest of ``config.align_s`` the rows are NaN
     (``aligned_at`` stays None); then every filter starts from the same
     alignment. ``v_free`` (N, 3) is the chunk's velocity from the same alignment
-    by integration alone (no updates): what the updates correct.
+    by integration alone (no updates): what the updates correct. ``record``
+    (``RECORD_*``) makes every output carry ``InsRecorded`` for a smoother.
     """
 
     def __init__(self, config: InsConfig, filters: Sequence[FilterConfig]) -> None:
@@ -417,6 +516,7 @@ class InsBank:
         self.filters = filters
         self._kernel = ins_kernel()
         self._unaided = unaided_kernel()
+        self.record = RECORD_NONE
         self.reset()
 
     @property
@@ -435,7 +535,9 @@ class InsBank:
         self._free = np.zeros(16)  # the unaided integration's nominal state
         self.v_free = np.empty((0, 3))
 
-    def _align(self, f_mean: np.ndarray, w_mean: np.ndarray) -> None:
+    def _align(self, f_mean: np.ndarray, w_mean: np.ndarray, w_se: np.ndarray) -> None:
+        """Start every filter from the rest's mean specific force and rate; w_se (3,)
+        rad/s: the standard error of the mean rate (the gyro bias's uncertainty)."""
         q0, bg0 = alignment(f_mean, w_mean)
         self.alignment_gravity = float(np.linalg.norm(f_mean))
         self._free = np.zeros(16)
@@ -447,7 +549,7 @@ class InsBank:
             nom[13:16] = bg0
             self._state[flt.label] = (
                 nom,
-                self.config.initial_covariance(),
+                self.config.initial_covariance(w_se),
                 *new_c0_state(3, flt.c0_spec.window),
             )
 
@@ -464,9 +566,7 @@ class InsBank:
         # rest durations per sample (for the zero-rate update at long rests)
         zaru = np.zeros(N, dtype=np.bool_)
         run = self._rest_s if self.aligned_at is not None else 0.0
-        for k in range(start, N):
-            run = run + dt[k] if still[k] else 0.0
-            zaru[k] = still[k] and run >= self.config.zaru_after_s
+        run = compiled(rest_loop)(dt, still, start, run, self.config.zaru_after_s, zaru)
         if self.aligned_at is not None:
             self._rest_s = run
         out: dict[str, InsOutput] = {}
@@ -476,6 +576,14 @@ class InsBank:
             lam = np.full(N, np.nan)
             nis = np.full(N, np.nan)
             gain = np.full((N, 3), np.nan)
+            rows_dx = N if self.record != RECORD_NONE else 0
+            rows_cov = N if self.record == RECORD_ALL else 0
+            rec = InsRecorded(
+                dx=np.full((rows_dx, STATE_DIM), np.nan),
+                P=np.full((rows_cov, PACKED), np.nan),
+                P_prior=np.full((rows_cov, PACKED), np.nan),
+                phi=np.full((rows_cov, 13), np.nan),
+            )
             if start < N:
                 nom, P, c0, D1, wsum, wbuf = self._state[flt.label]
                 self._kernel(
@@ -485,6 +593,7 @@ class InsBank:
                     flt.beta, flt.policy_code, flt.fading, flt.lambda_max, flt.c0_spec.code,
                     flt.c0_spec.b, flt.warmup, nom, P, c0, D1, wsum, wbuf,
                     nav[start:], lam[start:], nis[start:], gain[start:],
+                    rec.dx[start:], rec.P[start:], rec.P_prior[start:], rec.phi[start:],
                 )  # fmt: skip
             out[flt.label] = InsOutput(
                 x=nav[:, 3:6],
@@ -494,8 +603,9 @@ class InsBank:
                 bias=nav[:, 10:13],
                 p=nav[:, 0:3],
                 q=nav[:, 6:10],
-                rpy=_euler(nav[:, 6:10]),
+                rpy=euler_angles(nav[:, 6:10]),
                 gyro_bias=nav[:, 13:16],
+                recorded=rec if self.record != RECORD_NONE else None,
             )
         self.v_free = np.full((N, 3), np.nan)
         if start < N:
@@ -517,7 +627,9 @@ class InsBank:
             self._rest_f.append(f[k])
             self._rest_w.append(w[k])
             if self._rest_s >= self.config.align_s:
-                self._align(np.mean(self._rest_f, axis=0), np.mean(self._rest_w, axis=0))
+                w_rest = np.array(self._rest_w)
+                w_se = np.std(w_rest, axis=0) / math.sqrt(w_rest.shape[0])  # σ/√n
+                self._align(np.mean(self._rest_f, axis=0), w_rest.mean(axis=0), w_se)
                 self.aligned_at = self._seen + k + 1
                 self._rest_f, self._rest_w = [], []
                 return k + 1

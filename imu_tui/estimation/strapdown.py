@@ -472,6 +472,32 @@ def zaru_measurement(w: np.ndarray, b_g: np.ndarray, h_out: np.ndarray, y_out: n
         y_out[i] = -(w[i] - b_g[i])
 
 
+#: length of a packed symmetric 15×15 matrix (its upper triangle, row by row)
+PACKED = STATE_DIM * (STATE_DIM + 1) // 2
+
+
+def pack_upper(a: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The upper triangle of a (15, 15), row by row, into out (120,):
+    out = [a₀₀, a₀₁, …, a₀,₁₄, a₁₁, …, a₁₄,₁₄]."""
+    m = 0
+    for i in range(STATE_DIM):
+        for j in range(i, STATE_DIM):
+            out[m] = a[i, j]
+            m += 1
+    return out
+
+
+def unpack_upper(packed: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The symmetric (15, 15) matrix of ``pack_upper``'s (120,) into out."""
+    m = 0
+    for i in range(STATE_DIM):
+        for j in range(i, STATE_DIM):
+            out[i, j] = packed[m]
+            out[j, i] = packed[m]
+            m += 1
+    return out
+
+
 #: the functions a compiled filter loop may call per sample (its ``helpers``)
 PER_SAMPLE = (
     quat_mul,
@@ -494,6 +520,8 @@ PER_SAMPLE = (
     inject,
     zupt_measurement,
     zaru_measurement,
+    pack_upper,
+    unpack_upper,
 )
 
 __all__ = [
@@ -503,7 +531,20 @@ __all__ = [
     "I_TH",
     "I_V",
     "NOISE_DIM",
+    "PACKED",
     "PER_SAMPLE",
     "STATE_DIM",
     "alignment",
 ] + [fn.__name__ for fn in PER_SAMPLE]
+
+
+def rotation_angles(
+    dt: np.ndarray, w: np.ndarray, b_g: np.ndarray, q: np.ndarray, angle_out: np.ndarray
+) -> None:
+    """Attitude alone over N samples: q ← q ⊗ exp((ω − b_g) Δt) (q (4,) updated in
+    place), and the angle of the rotation from the start after each sample,
+    2 acos(|q_w|) (N,), rad. dt (N,) s, w (N, 3) and b_g (3,) rad/s."""
+    for k in range(dt.shape[0]):
+        attitude_step(q, w[k], b_g, dt[k], q)
+        c = abs(q[0])
+        angle_out[k] = 2.0 * math.acos(c if c < 1.0 else 1.0)
