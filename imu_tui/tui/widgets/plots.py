@@ -89,7 +89,7 @@ class LivePlots(Vertical):
         for _ in range(2):
             xlim, ylim = equal_limits((lo[0], hi[0]), (lo[1], hi[1]), cols, rows)
             # round metres, evenly spaced (plotext's own ticks follow the rows, unevenly)
-            yticks = nice_ticks(*ylim, max(2, rows // 2))
+            yticks = nice_ticks(*ylim, max(2, (rows + 1) // 2))
             ylabels = [f"{v:g}" for v in yticks]
             cols = max(4, width - max(len(v) for v in ylabels) - 2)
         q.xlim(*xlim)
