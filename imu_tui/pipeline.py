@@ -307,6 +307,22 @@ class _Held:
         return t, a, vt, g
 
 
+def _scatter(out: Any, ok: np.ndarray, n: int) -> Any:
+    """An ``InsOutput`` of the rows ``ok`` spread to n rows, NaN elsewhere (None: all NaN)."""
+    from dataclasses import fields
+
+    from imu_tui.estimation.ins import InsOutput
+
+    values = {}
+    for f in fields(InsOutput):
+        width = 4 if f.name == "q" else 3
+        full = np.full((n, width), np.nan)
+        if out is not None:
+            full[ok] = getattr(out, f.name)
+        values[f.name] = full
+    return InsOutput(**values)
+
+
 class TurnMonitor:
     """Whether the board turned, for the sensor-frame models (velocity, joint, zupt).
 
@@ -536,6 +552,9 @@ class Pipeline:
     def warnings(self) -> list[str]:
         """Warnings so far (gravity, stillness, turns); the summary prints them."""
         extra = self.detector.warnings() if self.detector is not None else []
+        if self._gap_rows:
+            extra = [*extra, f"{self._gap_rows} samples without all of f and ω: left out of "
+                     "the navigation (the next step spans their interval)"]  # fmt: skip
         return self._warnings + extra + self._turn.warnings()
 
     # -- state -----------------------------------------------------------------
@@ -553,6 +572,8 @@ class Pipeline:
         self.vertical: tuple[int, float] | None = None  # (axis index, sign) once decided
         self._gravity = np.zeros(3)  # subtracted from every sample, m/s^2
         self._t_first: float | None = None  # the stream's first time (ins), s
+        self._nav_held: tuple | None = None  # ins: a first chunk of one sample
+        self._gap_rows = 0  # ins: rows without f or ω, left out of the navigation
         self._turn = TurnMonitor()  # sensor-frame models: did the board turn?
 
     @property
@@ -607,31 +628,55 @@ class Pipeline:
     def _navigate(
         self, t: np.ndarray, a: np.ndarray, v_true: np.ndarray | None, gyro: np.ndarray | None
     ) -> EstimateChunk:
-        """``ins``: the strapdown run over the calibrated specific force and the gyro."""
-        n = t.shape[0]
-        if n == 0:
-            return self._empty()
-        if self._t_first is None:
-            self._t_first = float(t[0])
-        if np.isnan(a).any():
-            missing = ",".join(AXES[i] for i in np.flatnonzero(np.isnan(a).any(axis=0)))
-            raise DataError(f"--model ins needs x, y and z acceleration; missing: {missing}")
-        if gyro is None:
+        """``ins``: the strapdown run over the calibrated specific force and the gyro.
+
+        A row missing an axis of f or ω is left out of the navigation (the next step
+        spans its interval) and has NaN estimates. A first chunk of one sample is held
+        until the next (the first step needs two times).
+        """
+        w = None if gyro is None else np.asarray(gyro, dtype=float)
+        if w is None or (w.size and np.isnan(w).all()):
             raise DataError(
                 "--model ins needs the gyro: the file has no gyro columns "
                 "(gx_radps, gy_radps, gz_radps, or gx_raw... with --sensor)"
             )
-        w = np.asarray(gyro, dtype=float)
-        dt, still, outputs = self.navigator.process(t, a, w)
         vt = None if v_true is None else np.asarray(v_true, dtype=float)
+        if self._nav_held is not None:  # the held first sample goes first
+            ht, ha, hw, hv = self._nav_held
+            self._nav_held = None
+            t, a, w = np.concatenate([ht, t]), np.vstack([ha, a]), np.vstack([hw, w])
+            vt = None if vt is None or hv is None else np.vstack([hv, vt])
+        n = t.shape[0]
+        if n == 0:
+            return self._empty()
+        if self._t_first is None:
+            if n < 2:
+                self._nav_held = (t, a, w, vt)
+                return self._empty()
+            self._t_first = float(t[0])
+        for name, values in (("acceleration", a), ("gyro rate", w)):
+            gone = np.isnan(values).all(axis=0)
+            if gone.any():
+                missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
+                raise DataError(f"--model ins needs x, y and z {name}; missing: {missing}")
+        ok = ~(np.isnan(a).any(axis=1) | np.isnan(w).any(axis=1))
+        if ok.all():
+            dt, still, outputs = self.navigator.process(t, a, w)
+            v_free = self.navigator.bank.v_free
+        else:  # navigate the complete rows; the others get NaN
+            self._gap_rows += int(np.count_nonzero(~ok))
+            dt = np.full(n, np.nan)
+            still = np.zeros(n, dtype=bool)
+            v_free = np.full((n, 3), np.nan)
+            outputs = {}
+            if ok.any():
+                dt[ok], still[ok], part = self.navigator.process(t[ok], a[ok], w[ok])
+                v_free[ok] = self.navigator.bank.v_free
+                outputs = {f: _scatter(out, ok, n) for f, out in part.items()}
+            else:
+                outputs = {f: _scatter(None, ok, n) for f in self.config.labels}
         return EstimateChunk(
-            t_s=t,
-            dt_s=dt,
-            a_mps2=a,
-            v_meas=self.navigator.bank.v_free,
-            filters=outputs,
-            v_true=vt,
-            still=still,
+            t_s=t, dt_s=dt, a_mps2=a, v_meas=v_free, filters=outputs, v_true=vt, still=still
         )
 
     def _calibrate(self, a: np.ndarray) -> np.ndarray:

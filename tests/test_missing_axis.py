@@ -72,3 +72,27 @@ def test_a_missing_axis_is_one_predict_only_step(bench, argv, tmp_path):
         np.testing.assert_array_equal(x[:1500], x_clean[:1500])  # nothing before changes
         assert np.max(np.abs(x[-500:] - x_clean[-500:])) < 0.05  # one 10 ms sample lost
     assert pipe.bank.skipped == 2
+
+
+def test_ins_leaves_out_a_row_without_f_or_w_and_holds_a_one_sample_first_chunk():
+    walk = open_table(str(ROOT / "recordings" / "walk.csv")).read_all()
+    t, a, g = walk.t_s, walk.accel_mps2.copy(), walk.gyro_radps.copy()
+    cfg = config("--model", "ins", "--filter", "kf")
+    _, clean = run(cfg, t, a, g)
+    a[900, 1] = np.nan  # a cut line
+    g[1400, :] = np.nan  # an accelerometer-only line
+    pipe = Pipeline(cfg)
+    ests = [pipe.process(SimpleNamespace(t_s=t[:1], accel_mps2=a[:1], gyro_radps=g[:1]))]
+    assert len(ests[0]) == 0  # held, not lost
+    for s in range(1, len(t), 500):
+        c = SimpleNamespace(t_s=t[s : s + 500], accel_mps2=a[s : s + 500],
+                            gyro_radps=g[s : s + 500])  # fmt: skip
+        ests.append(pipe.process(c))
+    ests.append(pipe.flush())
+    p = np.vstack([e.filters["kf"].p for e in ests if len(e)])
+    p_clean = np.vstack([e.filters["kf"].p for e in clean])
+    assert p.shape == p_clean.shape
+    assert np.isnan(p[[900, 1400]]).all() and np.isfinite(p[1401:]).all()
+    np.testing.assert_array_equal(p[:900], p_clean[:900])
+    assert np.linalg.norm(p[-1] - p_clean[-1]) < 0.05  # two samples of 10 ms left out
+    assert any("left out of the navigation" in w for w in pipe.warnings)
