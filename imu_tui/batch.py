@@ -229,6 +229,18 @@ def run(args: argparse.Namespace) -> int:
     return run_many(args, files)
 
 
+def table_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The reader options of the command line (``--rate``, ``--sensor``,
+    ``--columns``, ``--units``, ``--time-unit``) as ``open_table`` keywords."""
+    return {
+        "rate_hz": getattr(args, "rate", None),
+        "sensor": getattr(args, "sensor", None),
+        "columns": getattr(args, "columns", None),
+        "units": getattr(args, "units", None),
+        "time_unit": getattr(args, "time_unit", None),
+    }
+
+
 def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotData | None]:
     """Filter the one recording ``args.batch``: (the summary, its note lines, the plot
     data or None). Writes ``--out``; errors are raised (DataError, UsageError)."""
@@ -238,7 +250,7 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
 
         check_target(args.out, _inputs(args))
     smoother = _smoother(args, config)  # --smooth (zupt): hold, smooth, then consume
-    from imu_tui.io.table import open_table, table_options
+    from imu_tui.io.table import open_table
 
     path = args.batch
     reader = open_table(path, **table_options(args))

@@ -116,7 +116,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
     "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity"}),
     "list_ports": frozenset(),
 }
-# the table readers' options (imu_tui.io.table.table_options), which --batch reads
+# the table readers' options (imu_tui.batch.table_options), which --batch reads
 READER_OPTIONS = frozenset({"columns", "units", "time_unit"})
 MODE_OPTIONS["batch"] |= READER_OPTIONS
 _ALWAYS = frozenset({"quiet", "debug"})
@@ -139,12 +139,12 @@ _MODE_DESTS = frozenset(
 MODES: dict[str, str] = {
     "tui": "imu_tui.tui.app:run",
     "batch": "imu_tui.batch:run",
-    "record": "imu_tui.io.record:run",
-    "calibrate": "imu_tui.calibration.command:run_calibrate",
-    "allan": "imu_tui.calibration.command:run_allan",
-    "emulate": "imu_tui.io.emulator:run",
-    "simulate": "imu_tui.simulation:run",
-    "list_ports": "imu_tui.io.serial_source:run_list_ports",
+    "record": "imu_tui.commands.record:run",
+    "calibrate": "imu_tui.commands.calibration:run_calibrate",
+    "allan": "imu_tui.commands.calibration:run_allan",
+    "emulate": "imu_tui.commands.emulate:run",
+    "simulate": "imu_tui.commands.simulate:run",
+    "list_ports": "imu_tui.commands.list_ports:run",
 }
 
 DEFAULT_FILTERS = "kf,afkf1,afkf2"

@@ -91,15 +91,11 @@ each sensor noise, so each is drawn in stream order whatever the chunk sizes.
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 from dataclasses import asdict, dataclass, fields, replace
-from pathlib import Path
 
 import numpy as np
 
-from imu_tui.errors import DataError, UsageError
 from imu_tui.estimation import strapdown as sd
 from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile, get_profile
 from imu_tui.units import RAD_PER_DEG
@@ -1008,59 +1004,6 @@ def sidecar_meta(sim: Simulator, duration_s: float | None = None) -> dict:
     return meta
 
 
-CHUNK_ROWS = 65536
-
-
-def run(args: argparse.Namespace) -> int:
-    """``imu-tui --simulate SCENARIO --out FILE [--duration S] [--rate HZ] [--seed N]
-    [--sensor P]``: write a recording with truth columns (+ FILE.meta.json)."""
-    from imu_tui.io.outfile import check_target  # keeps `import simulation` light
-    from imu_tui.io.recording import TRUTH_COLUMNS, RecordingWriter, sidecar_path
-
-    scenario = args.simulate
-    if scenario not in SCENARIOS:
-        raise UsageError(
-            f"--simulate: unknown scenario {scenario!r}; choose from " + ", ".join(SCENARIOS)
-        )
-    duration = 60.0 if args.duration is None else float(args.duration)
-    rate = 100.0 if args.rate is None else float(args.rate)
-    try:
-        sensor = SensorModel(profile=args.sensor or "minimu9v5")
-    except ValueError as exc:
-        raise UsageError(f"--sensor: {exc}") from None
-    gravity = float(getattr(args, "gravity", STANDARD_GRAVITY))
-    sim = Simulator(scenario, rate, args.seed, sensor=sensor, gravity=gravity)
-    total = int(round(duration * rate))
-    if total < 1:
-        raise UsageError(f"--duration {duration:g} s at --rate {rate:g} Hz gives no samples")
-    out = Path(args.out)
-    for path in (out, sidecar_path(out)):  # a refused --out fails before any work
-        check_target(path)
-    meta = sidecar_meta(sim, duration)
-    try:
-        nav = scenario in NAV_SCENARIOS  # the turning scenarios add rate, position, attitude
-        columns = TRUTH_COLUMNS + (NAV_TRUTH_COLUMNS if nav else ())
-        with RecordingWriter(out, meta, truth=columns, flush_interval_s=None, atomic=True) as w:
-            done = 0
-            while done < total:
-                c = sim.next(min(CHUNK_ROWS, total - done))
-                truth = np.hstack([c.accel_true_mps2, c.vel_true_mps])
-                if nav:
-                    truth = np.hstack([truth, c.nav_truth()])
-                w.write(c.t_s, c.seq, c.accel_raw, c.gyro_raw, c.accel_mps2, c.gyro_radps, truth)
-                done += len(c)
-    except OSError as exc:  # disk full: name the user's file, not the temporary
-        raise DataError.at(str(out), None, f"cannot write: {exc.strerror}") from None
-    if not getattr(args, "quiet", False):
-        print(
-            f"imu-tui: wrote {out} ({total} samples, {duration:g} s at {rate:g} Hz, "
-            f"scenario {scenario}, seed {args.seed}, sensor {sim.profile.name}) "
-            f"and {out}.meta.json",
-            file=sys.stderr,
-        )
-    return 0
-
-
 __all__ = [
     "NAV_SCENARIOS",
     "NAV_TRUTH_COLUMNS",
@@ -1070,6 +1013,5 @@ __all__ = [
     "SensorModel",
     "SimChunk",
     "Simulator",
-    "run",
     "simulate",
 ]

@@ -5,7 +5,13 @@ import subprocess
 import sys
 import textwrap
 
-HEADLESS = ["imu_tui.estimation", "imu_tui.calibration", "imu_tui.io", "imu_tui.cli"]
+HEADLESS = [
+    "imu_tui.estimation",
+    "imu_tui.calibration",
+    "imu_tui.io",
+    "imu_tui.commands",
+    "imu_tui.cli",
+]
 OPTIONAL_MODULES = ["imu_tui.pipeline", "imu_tui.batch", "imu_tui.simulation"]
 
 
@@ -58,3 +64,37 @@ def test_estimation_imports_nothing_above_it():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert int(proc.stdout.strip()) >= 8
+
+
+LIBRARIES = ["imu_tui.estimation", "imu_tui.calibration", "imu_tui.io"]
+ABOVE = (
+    "imu_tui.cli", "imu_tui.commands", "imu_tui.batch", "imu_tui.multibatch",
+    "imu_tui.pipeline", "imu_tui.navigation", "imu_tui.report", "imu_tui.termplot",
+    "imu_tui.simulation", "imu_tui.tui",
+)  # fmt: skip
+
+
+def test_library_packages_import_no_face_cli_or_plotting():
+    """estimation, calibration and io load no CLI, mode face, pipeline, report, plotting,
+    simulator or TUI module (nor textual/plotext): the arrows point down only."""
+    code = textwrap.dedent(
+        f"""
+        import importlib, pkgutil, sys
+        names = []
+        for pkg_name in {LIBRARIES!r}:
+            pkg = importlib.import_module(pkg_name)
+            names.append(pkg_name)
+            for info in pkgutil.walk_packages(pkg.__path__, pkg_name + "."):
+                importlib.import_module(info.name)
+                names.append(info.name)
+        above = {ABOVE!r}
+        loaded = sorted(m for m in sys.modules
+                        if m.startswith(above) or m.split(".")[0] in ("textual", "plotext",
+                                                                       "textual_plotext"))
+        print(len(names))
+        assert not loaded, loaded
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert int(proc.stdout.strip()) >= 30

@@ -11,9 +11,9 @@ import time
 import numpy as np
 import pytest
 
+from imu_tui.commands.emulate import simulated_emulator
 from imu_tui.io.emulator import (
     BackgroundEmulator,
-    Emulator,
     LineFormatter,
     corrupt,
     serve_client,
@@ -224,7 +224,7 @@ def test_pty_drop_after_gives_the_unplug_error():
 
 
 def test_background_emulator_in_process_is_exact():
-    emu = Emulator("lsm6", 300.0, "static", seed=4)
+    emu = simulated_emulator("lsm6", 300.0, "static", seed=4)
     bg = BackgroundEmulator(emu)
     url = bg.start()
     src = SerialSource(url)
@@ -242,7 +242,7 @@ def test_background_emulator_in_process_is_exact():
 
 
 def test_serve_client_streams_the_exact_lines_on_a_connected_socket():
-    emu = Emulator("lsm6", 500.0, "bench", seed=8)
+    emu = simulated_emulator("lsm6", 500.0, "bench", seed=8)
     ours, theirs = socket.socketpair()
     got = bytearray()
     reader_done = threading.Event()
@@ -268,14 +268,14 @@ def test_serve_client_streams_the_exact_lines_on_a_connected_socket():
 
 
 def test_serve_client_reports_a_peer_that_hung_up():
-    emu = Emulator("lsm6", 200.0, "static", seed=1)
+    emu = simulated_emulator("lsm6", 200.0, "static", seed=1)
     ours, theirs = socket.socketpair()
     theirs.close()
     assert serve_client(emu, ours, until=time.monotonic() + 20, boot_s=0.0) == "peer"
 
 
 def test_background_emulator_unplug_and_replug_on_the_same_port_continues_the_stream():
-    emu = Emulator("lsm6", 300.0, "static", seed=4)
+    emu = simulated_emulator("lsm6", 300.0, "static", seed=4)
     bg = BackgroundEmulator(emu)
     url = bg.start()
     port = bg.port

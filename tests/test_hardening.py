@@ -15,7 +15,7 @@ import pytest
 from test_safety import one_error_line, snapshot  # (tests/ is on sys.path)
 
 from imu_tui.calibration.allan import allan_deviation
-from imu_tui.calibration.command import MAX_ACCEL_MPS2, MAX_SAMPLES
+from imu_tui.commands.calibration import MAX_ACCEL_MPS2, MAX_SAMPLES
 from imu_tui.errors import DataError
 
 CMD = [sys.executable, "-m", "imu_tui"]
@@ -105,17 +105,27 @@ def test_allan_on_a_constant_axis_names_the_axis(tmp_path):
 
 
 @pytest.mark.parametrize("mode", ["allan", "calibrate"])
-def test_a_cell_of_1e308_is_refused_naming_file_and_line(tmp_path, mode):
+@pytest.mark.parametrize("value", [5000.0, 1e308])
+def test_a_cell_no_accelerometer_reads_is_refused_naming_file_and_line(tmp_path, mode, value):
+    """1e308 is refused by the reader (no sensor reads it); 5000 m/s² (500 g) by the
+    static capture's own limit (±100 g)."""
+
     def huge(t, a):
-        a[100, 0] = 1e308
+        a[100, 0] = value
 
     rec = write_static(tmp_path / "huge.csv", edit=huge)
     before = snapshot(tmp_path)
     line = one_error_line(run(f"--{mode}", rec, "--out", tmp_path / "o.json", cwd=tmp_path))
-    assert line == (
-        f"imu-tui: {rec}:102: ax = 1e+308 m/s^2 is beyond ±{MAX_ACCEL_MPS2:g} m/s^2 (±100 g): "
-        "not an accelerometer reading"
-    )
+    if value > 1e4:
+        assert line == (
+            f"imu-tui: {rec}:102: ax_mps2 is 1e+308: beyond ±10000 m/s^2, not a measurement "
+            "(check the column's unit, --units)"
+        )
+    else:
+        assert line == (
+            f"imu-tui: {rec}:102: ax = 5000 m/s^2 is beyond ±{MAX_ACCEL_MPS2:g} m/s^2 (±100 g): "
+            "not an accelerometer reading"
+        )
     assert snapshot(tmp_path) == before
 
 
@@ -136,7 +146,7 @@ def test_a_capture_too_long_to_hold_is_refused_before_it_is_read(tmp_path, mode)
     assert MAX_SAMPLES >= 1_000_000
     rec = write_static(tmp_path / "long.csv")
     script = (
-        "import sys; import imu_tui.calibration.command as c; c.MAX_SAMPLES = 2000; "
+        "import sys; import imu_tui.commands.calibration as c; c.MAX_SAMPLES = 2000; "
         "from imu_tui.cli import main; sys.exit(main(sys.argv[1:]))"
     )
     before = snapshot(tmp_path)
@@ -153,7 +163,7 @@ def test_a_capture_too_long_to_hold_is_refused_before_it_is_read(tmp_path, mode)
 
 
 def test_allan_plot_leaves_out_zero_deviations_and_refuses_none():
-    from imu_tui.calibration.command import Capture, allan_summary
+    from imu_tui.commands.calibration import Capture, allan_summary
     from imu_tui.termplot import allan_plot
 
     rng = np.random.default_rng(3)

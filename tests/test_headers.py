@@ -360,8 +360,8 @@ def test_a_preamble_rate_line_gives_the_rate_of_a_table_without_time(tmp_path):
 
 
 def test_command_line_takes_columns_units_and_time_unit(tmp_path):
+    from imu_tui.batch import table_options
     from imu_tui.cli import build_parser
-    from imu_tui.io.table import table_options
 
     args = build_parser().parse_args(
         ["--batch", "f.csv", "--columns", "t=1,ax=2", "--units", "accel=g", "--time-unit", "ms"]

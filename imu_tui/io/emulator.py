@@ -28,20 +28,15 @@ exits). The summary on stderr at the end gives lines sent, corrupted, dropped.
 
 from __future__ import annotations
 
-import argparse
 import os
 import select
-import signal
 import socket
-import sys
 import threading
 import time
-import tty
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-
-from imu_tui.errors import UsageError
 
 MAX_RATE_HZ = 1666.0
 DEFAULT_RATE_HZ = 100.0
@@ -159,7 +154,7 @@ class EmulatorStats:
     clients: int = 0
 
 
-class _Link:
+class Link:
     """A non-blocking byte sink (pty master or TCP socket) with a bounded buffer."""
 
     def __init__(self, fd: int, sock: socket.socket | None = None) -> None:
@@ -215,16 +210,16 @@ class Emulator:
 
     def __init__(
         self,
+        source: Any,
         fmt: str = "lsm6",
         rate_hz: float = DEFAULT_RATE_HZ,
-        scenario: str = "bench",
         seed: int = 0,
-        sensor: str | None = None,
         garbage: float = 0.0,
-        gravity: float = 9.80665,
     ) -> None:
-        from imu_tui.simulation import SensorModel, Simulator
-
+        """``source``: any sample source with ``next(n)`` returning n samples with
+        ``accel_raw`` and ``gyro_raw`` (n, 3) counts (``imu_tui.simulation.Simulator``,
+        or recorded counts); ``fmt`` the sketch's line format, ``rate_hz`` the pace,
+        ``seed`` the line formatter's and ``garbage`` the corruption's randomness."""
         if not 0 < rate_hz <= MAX_RATE_HZ:
             raise ValueError(f"rate_hz must be in (0, {MAX_RATE_HZ:g}] Hz, got {rate_hz}")
         if not 0 <= garbage <= 1:
@@ -232,10 +227,7 @@ class Emulator:
         self.fmt = fmt
         self.rate_hz = rate_hz
         self.garbage = garbage
-        profile = sensor or FORMAT_PROFILE[fmt]
-        self.sim = Simulator(
-            scenario, rate_hz, seed, sensor=SensorModel(profile=profile), gravity=gravity
-        )
+        self.sim = source
         self.formatter = LineFormatter(fmt, rate_hz, seed)
         self._rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(8)[7])
         self.stats = EmulatorStats()
@@ -245,7 +237,7 @@ class Emulator:
         """Lines the sketch prints at power-up (only the AHRS sketch prints one)."""
         return [AHRS_BANNER] if self.fmt == "ahrs" else []
 
-    def serve(self, link: _Link, until: float | None, boot_s: float = 0.0) -> str:
+    def serve(self, link: Link, until: float | None, boot_s: float = 0.0) -> str:
         """Stream to one link until ``until`` (monotonic s), a stop, or the peer leaves;
         the first line comes ``boot_s`` s after the call.
 
@@ -278,37 +270,6 @@ class Emulator:
                 return "peer"
             next_t = t0 + done / self.rate_hz
             time.sleep(max(MIN_SLEEP_S, min(TICK_S, next_t - time.monotonic())))
-
-
-def _parse_listen(spec: str) -> tuple[str, int]:
-    host, sep, port = spec.rpartition(":")
-    if not sep or not port.isdigit() or int(port) > 65535:
-        raise UsageError(f"--listen must be HOST:PORT (port 0-65535), got {spec!r}")
-    return host or "127.0.0.1", int(port)
-
-
-def _say(args: argparse.Namespace, text: str) -> None:
-    if not args.quiet:
-        print(f"imu-tui emulate: {text}", file=sys.stderr, flush=True)
-
-
-def _serve_pty(emu: Emulator, args: argparse.Namespace, deadline: float | None) -> None:
-    master, slave = os.openpty()
-    tty.setraw(slave)  # no echo, no CR/LF translation: bytes as a USB CDC device sends them
-    path = os.ttyname(slave)
-    print(path, flush=True)
-    _say(args, f"{emu.fmt} at {emu.rate_hz:g} Hz on {path} (connect with --port {path})")
-    link = _Link(master)
-    emu.stats.clients = 1
-    until = deadline
-    if args.drop_after is not None:
-        drop_at = time.monotonic() + args.drop_after
-        until = drop_at if until is None else min(until, drop_at)
-    try:
-        emu.serve(link, until)
-    finally:
-        os.close(master)  # the client sees what an unplugged board gives: EIO
-        os.close(slave)
 
 
 def listen_socket(host: str = "127.0.0.1", port: int = 0) -> tuple[socket.socket, str]:
@@ -349,7 +310,7 @@ def serve_client(
             client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         except OSError:  # reset already: serve finds out at the first write
             pass
-    link = _Link(client.fileno(), client)
+    link = Link(client.fileno(), client)
     try:
         return emu.serve(link, until, boot_s=boot_s)
     except OSError:
@@ -451,66 +412,6 @@ class BackgroundEmulator:
             self._server = None
 
 
-def _serve_tcp(emu: Emulator, args: argparse.Namespace, deadline: float | None) -> None:
-    host, port = _parse_listen(args.listen)
-    try:
-        server, url = listen_socket(host, port)
-    except OSError as exc:
-        raise OSError(f"--listen {args.listen}: {exc}") from None
-    print(url, flush=True)
-    _say(args, f"{emu.fmt} at {emu.rate_hz:g} Hz on {url} (connect with --port {url})")
-    serve_tcp(emu, server, deadline, args.drop_after, say=lambda text: _say(args, text))
-
-
-def run(args: argparse.Namespace) -> int:
-    """``imu-tui --emulate (--listen HOST:PORT | --pty) [--format F] [--rate HZ]
-    [--scenario S] [--seed N] [--sensor P] [--garbage RATE] [--drop-after S] [--duration S]``."""
-    rate = DEFAULT_RATE_HZ if args.rate is None else float(args.rate)
-    if not 0 < rate <= MAX_RATE_HZ:
-        raise UsageError(f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz for --emulate, got {rate:g}")
-    if not 0 <= args.garbage <= 1:
-        raise UsageError(f"--garbage must be a fraction in [0, 1], got {args.garbage:g}")
-    if args.drop_after is not None and not args.drop_after > 0:
-        raise UsageError(f"--drop-after must be > 0 s, got {args.drop_after:g}")
-    from imu_tui.simulation import SCENARIOS
-
-    if args.scenario not in SCENARIOS:
-        raise UsageError(f"--scenario must be one of {', '.join(SCENARIOS)}, got {args.scenario!r}")
-    try:
-        emu = Emulator(
-            args.format,
-            rate,
-            args.scenario,
-            args.seed,
-            sensor=args.sensor,
-            garbage=args.garbage,
-            gravity=args.gravity,
-        )
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-    def _stop(signum, frame):  # noqa: ARG001
-        emu.stopping = True
-
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _stop)
-    deadline = None if args.duration is None else time.monotonic() + args.duration
-    try:
-        if args.pty:
-            _serve_pty(emu, args, deadline)
-        else:
-            _serve_tcp(emu, args, deadline)
-    except KeyboardInterrupt:
-        pass
-    st = emu.stats
-    _say(
-        args,
-        f"sent {st.sent} lines to {st.clients} client(s); {st.corrupted} corrupted "
-        f"(--garbage), {st.dropped} dropped (reader too slow or absent)",
-    )
-    return 0
-
-
 __all__ = [
     "MAX_RATE_HZ",
     "BackgroundEmulator",
@@ -518,7 +419,6 @@ __all__ = [
     "LineFormatter",
     "corrupt",
     "listen_socket",
-    "run",
     "serve_client",
     "serve_tcp",
 ]

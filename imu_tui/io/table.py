@@ -18,9 +18,7 @@ rows in SI units (memory bounded however long the file), and bad input raises
 
 from __future__ import annotations
 
-import argparse
 import os
-from typing import Any
 
 from imu_tui.io.chunk import TableChunk, check_reader_args
 from imu_tui.io.csvreader import TableReader
@@ -28,7 +26,7 @@ from imu_tui.io.profiles import SensorProfile
 from imu_tui.io.rawlog import RawLogReader
 from imu_tui.io.sniff import has_device_lines, is_raw_log
 
-__all__ = ["TableChunk", "TableReader", "RawLogReader", "open_table", "table_options"]
+__all__ = ["TableChunk", "TableReader", "RawLogReader", "open_table"]
 
 
 def open_table(
@@ -84,15 +82,3 @@ def open_table(
         units=units,
         time_unit=time_unit,
     )
-
-
-def table_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The reader options of the command line (``--rate``, ``--sensor``,
-    ``--columns``, ``--units``, ``--time-unit``) as ``open_table`` keywords."""
-    return {
-        "rate_hz": getattr(args, "rate", None),
-        "sensor": getattr(args, "sensor", None),
-        "columns": getattr(args, "columns", None),
-        "units": getattr(args, "units", None),
-        "time_unit": getattr(args, "time_unit", None),
-    }

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from imu_tui.io.emulator import BackgroundEmulator, Emulator
+from imu_tui.commands.emulate import simulated_emulator
+from imu_tui.io.emulator import BackgroundEmulator
 
 
 class EmulatorServer:
@@ -40,7 +41,7 @@ class EmulatorServer:
         simulator: Any = None,
         port: int = 0,
     ):
-        self.emulator = Emulator(fmt, rate_hz, scenario, seed, garbage=garbage)
+        self.emulator = simulated_emulator(fmt, rate_hz, scenario, seed, garbage=garbage)
         if simulator is not None:
             self.emulator.sim = simulator
         self._bg = BackgroundEmulator(self.emulator, "127.0.0.1", port)
