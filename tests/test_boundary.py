@@ -5,6 +5,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 HEADLESS = [
     "imu_tui.estimation",
     "imu_tui.calibration",
@@ -40,32 +42,6 @@ def test_headless_core_does_not_load_textual():
     assert int(proc.stdout.strip()) >= 5
 
 
-def test_estimation_imports_nothing_above_it():
-    """The estimation core (models and filters) loads no CLI, pipeline, I/O, calibration,
-    TUI or plotting module: it is the bottom layer."""
-    code = textwrap.dedent(
-        """
-        import importlib, pkgutil, sys
-        pkg = importlib.import_module("imu_tui.estimation")
-        names = ["imu_tui.estimation"]
-        for info in pkgutil.walk_packages(pkg.__path__, "imu_tui.estimation."):
-            importlib.import_module(info.name)
-            names.append(info.name)
-        above = ("imu_tui.cli", "imu_tui.batch", "imu_tui.pipeline", "imu_tui.report",
-                 "imu_tui.termplot", "imu_tui.tui", "imu_tui.io", "imu_tui.calibration",
-                 "imu_tui.simulation", "imu_tui.errors")
-        loaded = sorted(m for m in sys.modules
-                        if m.startswith(above) or m.split(".")[0] in ("textual", "plotext",
-                                                                       "textual_plotext"))
-        print(len(names))
-        assert not loaded, loaded
-        """
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert int(proc.stdout.strip()) >= 8
-
-
 LIBRARIES = ["imu_tui.estimation", "imu_tui.calibration", "imu_tui.io"]
 ABOVE = (
     "imu_tui.cli", "imu_tui.commands", "imu_tui.batch", "imu_tui.multibatch",
@@ -74,20 +50,29 @@ ABOVE = (
 )  # fmt: skip
 
 
-def test_library_packages_import_no_face_cli_or_plotting():
-    """estimation, calibration and io load no CLI, mode face, pipeline, report, plotting,
+@pytest.mark.parametrize(
+    "packages, above",
+    [
+        # the filters are the bottom layer: not even I/O or calibration
+        (["imu_tui.estimation"], (*ABOVE, "imu_tui.io", "imu_tui.calibration", "imu_tui.errors")),
+        (LIBRARIES, ABOVE),
+    ],
+    ids=["estimation", "libraries"],
+)
+def test_library_packages_import_nothing_above_them(packages, above):
+    """The library packages load no CLI, mode face, pipeline, report, plotting,
     simulator or TUI module (nor textual/plotext): the arrows point down only."""
     code = textwrap.dedent(
         f"""
         import importlib, pkgutil, sys
         names = []
-        for pkg_name in {LIBRARIES!r}:
+        for pkg_name in {packages!r}:
             pkg = importlib.import_module(pkg_name)
             names.append(pkg_name)
             for info in pkgutil.walk_packages(pkg.__path__, pkg_name + "."):
                 importlib.import_module(info.name)
                 names.append(info.name)
-        above = {ABOVE!r}
+        above = {above!r}
         loaded = sorted(m for m in sys.modules
                         if m.startswith(above) or m.split(".")[0] in ("textual", "plotext",
                                                                        "textual_plotext"))
@@ -97,4 +82,4 @@ def test_library_packages_import_no_face_cli_or_plotting():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert int(proc.stdout.strip()) >= 30
+    assert int(proc.stdout.strip()) >= 8 * len(packages)
