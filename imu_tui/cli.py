@@ -20,6 +20,7 @@ from typing import NoReturn
 from imu_tui import __version__
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io import outfile
+from imu_tui.units import STANDARD_GRAVITY
 
 # options only --model zupt uses: (dest, flag); one that differs from its default was given
 ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
@@ -329,8 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument(
         "--gravity",
         type=float,
-        default=9.80665,
-        help="gravity magnitude, m/s^2 (default 9.80665, standard)",
+        default=STANDARD_GRAVITY,
+        help=f"gravity magnitude, m/s^2 (default {STANDARD_GRAVITY:g}, standard)",
     )
 
     zupt = p.add_argument_group(

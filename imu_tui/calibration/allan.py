@@ -44,7 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-STANDARD_GRAVITY = 9.80665  # m/s^2 per g
+from imu_tui.units import STANDARD_GRAVITY
+
 FLICKER_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.664
 SLOPE_TOLERANCE = 0.15
 MIN_EDF_FOR_FIT = 3.0

@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError
+from imu_tui.units import STANDARD_GRAVITY
 
 FORMAT_VERSION = 1
 UNITS = "m/s^2"
 KINDS = ("bias-only", "six-position", "full")
-STANDARD_GRAVITY = 9.80665  # m/s^2
 #: no accelerometer reads past ±100 g: a bias, a reading or a model error beyond it is a
 #: wrong file or option, not a sensor (and overflows the results); nor is a scale
 #: factor beyond 100

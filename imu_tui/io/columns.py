@@ -43,13 +43,13 @@ reader (``ColumnMap.unknown``), which guesses it from the data or refuses.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 from dataclasses import dataclass, field
 from typing import Any
 
 from imu_tui.io.profiles import STANDARD_GRAVITY
+from imu_tui.units import RAD_PER_DEG, RAD_PER_MDEG
 
 TIME_COLUMNS: tuple[tuple[str, float], ...] = (
     ("t_s", 1.0),
@@ -66,7 +66,7 @@ ACCEL_UNITS: tuple[tuple[str, float | None], ...] = (
 )
 GYRO_UNITS: tuple[tuple[str, float | None], ...] = (
     ("radps", 1.0),
-    ("dps", math.pi / 180.0),
+    ("dps", RAD_PER_DEG),
     ("raw", None),
 )
 AXES = ("x", "y", "z")
@@ -225,8 +225,8 @@ UNIT_SCALES: dict[str, dict[str, float | None]] = {
     "accel": {"m/s^2": 1.0, "g": STANDARD_GRAVITY, "mg": STANDARD_GRAVITY / 1000.0, "counts": None},
     "gyro": {
         "rad/s": 1.0,
-        "deg/s": math.pi / 180.0,
-        "mdeg/s": math.pi / 180.0 / 1000.0,
+        "deg/s": RAD_PER_DEG,
+        "mdeg/s": RAD_PER_MDEG,
         "counts": None,
     },
 }

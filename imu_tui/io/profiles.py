@@ -38,10 +38,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from imu_tui.errors import UsageError
+from imu_tui.units import RAD_PER_DEG, RAD_PER_MDEG, STANDARD_GRAVITY
 
-STANDARD_GRAVITY = 9.80665  # m/s^2, the datasheets' "g"
 _MG = STANDARD_GRAVITY / 1000.0  # m/s^2 per mg
-_MDPS = math.pi / 180.0 / 1000.0  # rad/s per mdps
+_MDPS = RAD_PER_MDEG  # rad/s per mdps
 
 # range -> scale, from the contract's table (interfaces.md, "Sensor profiles")
 _LSM303_ACCEL_MG = {2: 1.0, 4: 2.0, 8: 4.0, 16: 12.0}  # mg per count after >> 4
@@ -231,7 +231,7 @@ def get_profile(spec: str) -> SensorProfile:
         prof = SensorProfile(
             name="minimu9-ahrs",
             accel_scale=STANDARD_GRAVITY / 256.0,
-            gyro_scale=0.07 * math.pi / 180.0,
+            gyro_scale=0.07 * RAD_PER_DEG,
             accel_range_mps2=16 * STANDARD_GRAVITY,
         )
     elif base == "analog":
@@ -283,7 +283,7 @@ def _digital(spec: str, base: str, opts: dict[str, str]) -> SensorProfile:
     g, a = _pick(spec, opts, "accel", "g", accel_table, 2)
     d, w = _pick(spec, opts, "gyro", "dps", gyro_table, gyro_default)
     accel_scale = STANDARD_GRAVITY / a if accel_unit == "lsb" else a * _MG
-    gyro_scale = math.pi / 180.0 / w if gyro_unit == "lsb" else w * _MDPS
+    gyro_scale = RAD_PER_DEG / w if gyro_unit == "lsb" else w * _MDPS
     return SensorProfile(
         name=f"{base}:accel={g}g,gyro={d}dps",
         accel_scale=accel_scale,
@@ -314,7 +314,7 @@ def _adc(spec: str, opts: dict[str, str]) -> SensorProfile:
     name = f"adc:bits={bits},zero={zero:g},per_g={per_g:g}"
     if gyro:
         name += f",per_dps={per_dps:g},gyro_zero={gyro_zero:g}"
-    dps = math.pi / 180.0
+    dps = RAD_PER_DEG
     return SensorProfile(
         name=name,
         accel_scale=STANDARD_GRAVITY / per_g,
