@@ -308,7 +308,7 @@ async def test_tiny_terminal_keeps_the_app_up(server, tmp_path):
         assert app.is_running
 
 
-async def test_replay_with_pause_and_a_malformed_file(tmp_path):
+async def test_replay_with_pause_and_a_malformed_file(tmp_path, monkeypatch):
     pytest.importorskip("imu_tui.io.table", reason="table reader not built yet")
     from imu_tui.io.recording import RecordingWriter
     from imu_tui.simulation import simulate
@@ -323,6 +323,20 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path):
     lines[bad_line - 1] = lines[bad_line - 1].replace(",", ",oops,", 1)
     bad.write_text("\n".join(lines) + "\n")
 
+    class FakeClock:  # real time plus a jump the test makes
+        offset = 0.0
+
+        def __call__(self) -> float:
+            return time.monotonic() + self.offset
+
+    clock = FakeClock()
+    import imu_tui.tui.app as app_module
+    from imu_tui.tui.sources import ReplaySource
+
+    def replay_with_fake_clock(args, url=None):
+        return ReplaySource(args.replay, speed=args.speed, clock=clock)
+
+    monkeypatch.setattr(app_module, "make_source", replay_with_fake_clock)
     app = ImuApp(_args("--replay", str(path), "--speed", "4"), recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_for(pilot, lambda: app.samples_seen > 100, "replayed samples")
@@ -330,13 +344,14 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path):
         await settled(pilot, lambda: app.samples_seen, "the paused replay")
         n = app.samples_seen
         assert n < 600  # stopped before the end of the file
-        await asyncio.sleep(0.4)
-        await pilot.pause(0.1)
-        assert app.samples_seen == n  # paused: the clock stands
+        clock.offset += 100.0  # 100 s pass while paused: the replay clock must stand
+        await settled(pilot, lambda: app.samples_seen, "the paused replay, 100 s later")
+        assert app.samples_seen == n
         await press(pilot, "p")
         await wait_for(pilot, lambda: app.samples_seen == 600, "the whole file")
         await wait_for(pilot, lambda: "finished" in status_text(app), "the end")
 
+    monkeypatch.undo()
     app = ImuApp(_args("--replay", str(bad), "--speed", "20"), recordings=tmp_path, list_ports=list)
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_for(pilot, lambda: f"bad.csv:{bad_line}" in status_text(app), "file:line")

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import threading
 import time
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -60,15 +61,22 @@ class ReplaySource:
         speed: replay speed factor (> 0; 2 = twice real time).
         rate_hz: sample rate for files without a time column.
         sensor: sensor profile for files with raw counts only.
+        clock: the wall clock, s (``time.monotonic``; tests pass a fake one).
     """
 
     can_pause = True
 
     def __init__(
-        self, path: str, speed: float = 1.0, rate_hz: float | None = None, sensor: str | None = None
+        self,
+        path: str,
+        speed: float = 1.0,
+        rate_hz: float | None = None,
+        sensor: str | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
+        self._now = clock
         self.path, self.speed, self.rate_hz, self.sensor = path, float(speed), rate_hz, sensor
         self.label = f"replay {path} ×{speed:g}"
         self._stats = Stats()
@@ -101,13 +109,13 @@ class ReplaySource:
         self.meta = dict(getattr(reader, "meta", {}) or {})
         self._reader = reader
         self._chunks = iter(reader)
-        self._wall0 = time.monotonic()
+        self._wall0 = self._now()
         self._stats.state = "streaming"
 
     def set_paused(self, paused: bool) -> None:
         """Pause or resume the replay clock."""
         with self._lock:
-            now = time.monotonic()
+            now = self._now()
             if paused and self._paused_at is None:
                 self._paused_at = now
             elif not paused and self._paused_at is not None:
@@ -116,7 +124,7 @@ class ReplaySource:
 
     def _clock(self) -> float:
         """File seconds since the first row that should have been released by now."""
-        now = self._paused_at if self._paused_at is not None else time.monotonic()
+        now = self._paused_at if self._paused_at is not None else self._now()
         return (now - self._wall0) * self.speed
 
     def _fill(self) -> bool:
