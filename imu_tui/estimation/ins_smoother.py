@@ -56,7 +56,8 @@ import numpy as np
 from imu_tui.jit import compiled
 
 from .ins import RECORD_ALL, RECORD_INJECTIONS, InsOutput, euler_angles
-from .smoother import HeldRun
+from .recursion import sparse_times
+from .smoother import HeldRun, check_limit
 from .strapdown import (
     I_V,
     PACKED,
@@ -169,14 +170,7 @@ def ins_rts_loop(
                 Cm[i, j] = phi[k + 1, 3 * i + j]
             ab[i] = phi[k + 1, 9 + i]
         error_transition(Cm, ab, zero3, phi[k + 1, 12], Phi)  # Φ_{k+1}
-        for i in range(n):  # X ← Φ P_k, by rows (Φ is sparse)
-            for j in range(n):
-                X[i, j] = 0.0
-            for q in range(n):
-                a = Phi[i, q]
-                if a != 0.0:
-                    for j in range(n):
-                        X[i, j] += a * Pk[q, j]
+        sparse_times(Phi, Pk, X)  # X ← Φ P_k
         _cholesky(Mk, L)  # P⁻_{k+1} = L Lᵀ
         _cholesky_solve_rows(L, X, X)  # X = C_kᵀ = P⁻⁻¹ Φ P_k
         for i in range(n):
@@ -263,6 +257,7 @@ def linear_drift_loop(
 
 
 _HELPERS = (
+    sparse_times,
     _cholesky,
     _cholesky_solve_rows,
     error_transition,
@@ -323,12 +318,8 @@ class InsSmoother:
         """Record one chunk: dt (n,) s and still (n,) bool as the filter used them, and
         its ``InsOutput`` from a bank recording ``record_mode(method)``."""
         n = int(np.shape(dt)[0])
-        if self.max_samples is not None and self.samples + n > self.max_samples:
-            raise ValueError(
-                f"--smooth {self.method} keeps the whole forward pass in memory "
-                f"({bytes_per_sample(self.method)} bytes per sample per filter) "
-                f"and stops at {self.max_samples} samples; run without --smooth or split the file"
-            )
+        check_limit(f"--smooth {self.method}", self.samples + n, self.max_samples,
+                    bytes_per_sample(self.method))  # fmt: skip
         rec = out.recorded
         if rec is None or (self.mode == RECORD_ALL and rec.P.shape[0] != n):
             raise ValueError(

@@ -73,48 +73,42 @@ def predict_state(Phi: np.ndarray, x: np.ndarray, B: np.ndarray, u: np.ndarray, 
         xp[i] = s
 
 
+def sparse_times(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """out = A B (r, c) for A (r, q), B (q, c), by rows: out_i = Σ_q A_iq B_q, the
+    terms with A_iq = 0 skipped and the rest added in ascending q (as a plain
+    triple loop would); the innermost loop runs along a row (it vectorises).
+    ``out`` must not be B."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            out[i, j] = 0.0
+        for q in range(A.shape[1]):
+            a = A[i, q]
+            if a != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += a * B[q, j]
+
+
+def transpose_square(A: np.ndarray) -> None:
+    """A ← Aᵀ in place (n, n)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            t = A[i, j]
+            A[i, j] = A[j, i]
+            A[j, i] = t
+
+
 def phi_p_phit(Phi: np.ndarray, P: np.ndarray, T: np.ndarray, A: np.ndarray) -> None:
     """A = Φ P Φᵀ (n, n), with T as scratch (n, n).
 
     Here and below, terms with a zero entry of Φ or H are skipped (they add
     nothing): the strapdown Φ and the selection matrices H are mostly zeros.
-    Every entry is summed over q in ascending order, as a plain triple loop
-    would; the loops run with the contiguous index innermost (so they vectorise):
-    T = Φ P by rows, then Aᵀ = Φ Tᵀ by rows ((Φ Tᵀ)ⱼᵢ = Σ_q Φⱼq Tᵢq = (T Φᵀ)ᵢⱼ)."""
-    n = P.shape[0]
-    cols = np.empty((n, n), dtype=np.int64)  # the non-zero columns of each row of Φ
-    count = np.zeros(n, dtype=np.int64)
-    for i in range(n):
-        for q in range(n):
-            if Phi[i, q] != 0.0:
-                cols[i, count[i]] = q
-                count[i] += 1
-    for i in range(n):  # T = Φ P, row by row
-        for j in range(n):
-            T[i, j] = 0.0
-        for c in range(count[i]):
-            q = cols[i, c]
-            a = Phi[i, q]
-            for j in range(n):
-                T[i, j] += a * P[q, j]
-    for i in range(n):  # T ← Tᵀ (in place)
-        for j in range(i + 1, n):
-            t = T[i, j]
-            T[i, j] = T[j, i]
-            T[j, i] = t
-    for j in range(n):  # A ← Φ Tᵀ = (T Φᵀ)ᵀ, row by row
-        for i in range(n):
-            A[j, i] = 0.0
-        for c in range(count[j]):
-            q = cols[j, c]
-            a = Phi[j, q]
-            for i in range(n):
-                A[j, i] += a * T[q, i]
-    for i in range(n):  # A ← Aᵀ = T Φᵀ
-        for j in range(i + 1, n):
-            t = A[i, j]
-            A[i, j] = A[j, i]
-            A[j, i] = t
+    Both products run by rows (``sparse_times``): T = Φ P, then Aᵀ = Φ Tᵀ
+    ((Φ Tᵀ)ⱼᵢ = Σ_q Φⱼq Tᵢq = (T Φᵀ)ᵢⱼ, summed in ascending q)."""
+    sparse_times(Phi, P, T)  # T = Φ P
+    transpose_square(T)  # T ← (Φ P)ᵀ
+    sparse_times(Phi, T, A)  # A = Φ (Φ P)ᵀ = (Φ P Φᵀ)ᵀ
+    transpose_square(A)  # A = Φ P Φᵀ
 
 
 def innovation(y: np.ndarray, H: np.ndarray, xp: np.ndarray, z: np.ndarray) -> float:
@@ -483,14 +477,7 @@ def joseph(
     for i in range(n):
         for a in range(m):
             Kt[a, i] = K[i, a]
-    for a in range(m):  # H P⁻
-        for j in range(n):
-            HP[a, j] = 0.0
-        for q in range(n):
-            h = H[a, q]
-            if h != 0.0:
-                for j in range(n):
-                    HP[a, j] += h * Pp[q, j]
+    sparse_times(H, Pp, HP)  # H P⁻
     for i in range(n):  # T = (I − K H) P⁻ = P⁻ − K (H P⁻)
         for j in range(n):
             T[i, j] = Pp[i, j]
@@ -531,6 +518,8 @@ def joseph(
 #: every function above, for ``imu_tui.jit.compiled(loop, HELPERS)``
 HELPERS = (
     predict_state,
+    sparse_times,
+    transpose_square,
     phi_p_phit,
     innovation,
     c0_fold,

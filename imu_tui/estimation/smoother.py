@@ -47,6 +47,17 @@ def _packed(P: np.ndarray) -> np.ndarray:
     return np.stack([P[:, :, 0, 0], P[:, :, 0, 1], P[:, :, 1, 1]], axis=2)
 
 
+def check_limit(what: str, samples: int, max_samples: int | None, per_sample: int) -> None:
+    """``ValueError`` (one line, naming the limit) when a smoother would hold more than
+    ``max_samples`` samples; ``per_sample``: its bytes per sample and filter."""
+    if max_samples is not None and samples > max_samples:
+        raise ValueError(
+            f"{what} keeps the whole forward pass in memory ({per_sample} bytes per sample "
+            f"per filter) and stops at {max_samples} samples; run without --smooth or split "
+            "the file"
+        )
+
+
 def rts_loop(
     dt: np.ndarray,
     phi: float,
@@ -134,12 +145,8 @@ class ZuptSmoother:
         m/s², and the recorded x⁻, P⁻, P).
         """
         n = int(np.shape(dt)[0])
-        if self.max_samples is not None and self.samples + n > self.max_samples:
-            raise ValueError(
-                f"--smooth keeps the whole forward pass in memory "
-                f"({self.bytes_per_sample(self.spec.n_axes)} bytes per sample per filter) "
-                f"and stops at {self.max_samples} samples; run without --smooth or split the file"
-            )
+        check_limit("--smooth", self.samples + n, self.max_samples,
+                    self.bytes_per_sample(self.spec.n_axes))  # fmt: skip
         rec = out.recorded
         if rec is None:
             raise ValueError("smoother: the filter bank did not record its covariances")
