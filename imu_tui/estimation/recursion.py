@@ -466,13 +466,20 @@ def joseph(
 ) -> None:
     """P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ, then symmetrised, into P (n, n).
 
-    Computed as T = P⁻ − K (H P⁻), then T − (T Hᵀ) Kᵀ + K R Kᵀ: O(n² m).
+    Computed as T = P⁻ − K (H P⁻), then T − (T Hᵀ) Kᵀ + K R Kᵀ: O(n² m), for a
+    measurement much smaller than the state (m = 1, the strapdown's m = 3 of 15).
+    When m ≥ 2 and 2m ≥ n, ``_joseph_dense`` forms I − K H first instead: with a large
+    fading factor P⁻ is far larger than P, and the subtractions above would lose the
+    small eigenvalues to rounding (a property test found P slightly indefinite).
     Pp (n, n) is overwritten (scratch); T (n, n), HP (m, n), TH (n, m) scratch.
     Each entry's terms are added in the order of the plain loops
     s = T − Σ_a (T Hᵀ)_ia K_ja, r = Σ_(a,c) K_ia R_ac K_jc (R_ac = 0 skipped except
     (0, 0)), P⁻ ← s + r; the loops over j run innermost (they vectorise).
     """
     n, m = K.shape
+    if m >= 2 and 2 * m >= n:  # H about as wide as the state: I − K H first (below)
+        _joseph_dense(Pp, K, H, R, T, P)
+        return
     Kt = np.empty((m, n))  # Kᵀ: the rows the inner loops run along
     for i in range(n):
         for a in range(m):
@@ -515,6 +522,42 @@ def joseph(
             P[i, j] = (Pp[i, j] + Pp[j, i]) / 2.0
 
 
+def _joseph_dense(
+    Pp: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray, T: np.ndarray, P: np.ndarray
+) -> None:
+    """The textbook Joseph form: A = I − K H (n, n), P = A P⁻ Aᵀ + K R Kᵀ, symmetrised.
+
+    O(n³); its entries of A are small when the measurement pins the state, so the
+    products keep P positive semi-definite to rounding. Pp (n, n) is overwritten, T
+    scratch."""
+    n, m = K.shape
+    A = np.empty((n, n))
+    for i in range(n):  # A = I − K H
+        for j in range(n):
+            s = 1.0 if i == j else 0.0
+            for a in range(m):
+                s -= K[i, a] * H[a, j]
+            A[i, j] = s
+    for i in range(n):  # T = A P⁻
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                s += A[i, q] * Pp[q, j]
+            T[i, j] = s
+    for i in range(n):  # P = T Aᵀ + K R Kᵀ
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                s += T[i, q] * A[j, q]
+            for a in range(m):
+                for c in range(m):
+                    s += K[i, a] * R[a, c] * K[j, c]
+            Pp[i, j] = s
+    for i in range(n):  # symmetrise
+        for j in range(n):
+            P[i, j] = (Pp[i, j] + Pp[j, i]) / 2.0
+
+
 #: every function above, for ``imu_tui.jit.compiled(loop, HELPERS)``
 HELPERS = (
     predict_state,
@@ -535,4 +578,5 @@ HELPERS = (
     gain,
     correct_state,
     joseph,
+    _joseph_dense,
 )
