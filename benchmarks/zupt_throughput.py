@@ -7,7 +7,7 @@ Prints samples per second, one axis, jittered 100 Hz timestamps, stops every few
 - FilterPy's ``KalmanFilter`` on the same model (``predict(u)`` every sample,
   ``update(0)`` on still samples, F, B, Q set per Δt from prebuilt matrices) over
   ``--subset`` samples, scaled;
-- our RTS smoother (``ZuptSmoother``: covariance rebuild + backward pass) beside
+- our RTS smoother (``ZuptSmoother``: the backward pass over the recorded covariances) beside
   FilterPy's ``rts_smoother`` on the same forward pass (``--subset`` samples);
 - the stillness detector (3-axis accelerometer + gyro) over ``--samples`` samples;
 
@@ -105,12 +105,13 @@ def main() -> None:
 
     from filterpy.kalman import rts_smoother
 
-    out = FilterBank(SPEC, [FilterConfig("kf")]).process(dt[:s], y[:s], u=u[:s], has_meas=still[:s])
-    fo = out["kf"]
+    bank = FilterBank(SPEC, [FilterConfig("kf")])
+    bank.record = True  # the smoother takes the x⁻, P⁻, P the filter used
+    fo = bank.process(dt[:s], y[:s], u=u[:s], has_meas=still[:s])["kf"]
 
     def ours() -> None:
         sm = ZuptSmoother(SPEC)
-        sm.add(dt[:s], u[:s], still[:s], fo.x, fo.bias, fo.lam)
+        sm.add(dt[:s], fo)
         sm.smooth()
 
     ours()  # compile
