@@ -852,17 +852,20 @@ def _gyro_range(sensor: str | None) -> float | None:
 
 
 def _allan_noise(
-    args: argparse.Namespace, axes: tuple[str, ...]
+    args: argparse.Namespace, axes: tuple[str, ...], key: str = "axes"
 ) -> tuple[float, float, list[str]] | None:
-    """(qa = N², qb = K², notes) of the noisiest of ``axes`` from ``--noise-from``, or None
-    without it; an unusable file is a DataError naming it."""
+    """(N², K², notes) of the noisiest of ``axes`` from ``--noise-from`` (``key``:
+    ``"axes"``, the accelerometer, or ``"gyro_axes"``), or None without it (or without
+    a gyro block); an unusable file is a DataError naming it."""
     source = getattr(args, "noise_from", None)
     if not source:
         return None
     from imu_tui.calibration.noisefile import noise_from_allan
 
     try:
-        return noise_from_allan(source, axes)
+        return noise_from_allan(source, axes, key)
+    except LookupError:
+        return None
     except ValueError as exc:
         raise DataError.at(source, None, str(exc)) from None
 
@@ -884,8 +887,9 @@ def _ins_options(
     args: argparse.Namespace, gravity_mps2: float, r: float
 ) -> tuple[Any, tuple[str, ...]]:
     """(InsConfig, notes) from ``--ins-noise``, ``--noise-from``, ``--r``, ``--zaru-after``,
-    ``--align``. ``--noise-from ALLAN.json`` sets the accelerometer's N and K (the
-    noisiest axis); ``--ins-noise`` keys given directly win over it."""
+    ``--align``. ``--noise-from ALLAN.json`` sets the accelerometer's N and K, and the
+    gyro's where the summary has them (``gyro_axes``; the noisiest axis each);
+    ``--ins-noise`` keys given directly win over it."""
     from imu_tui.estimation.ins import InsConfig
 
     values: dict[str, float] = {}
@@ -896,6 +900,12 @@ def _ins_options(
         values["accel_noise"] = math.sqrt(qa)  # N
         values["accel_bias_walk"] = math.sqrt(qb)  # K
         notes += extra
+        gyro = _allan_noise(args, AXES, key="gyro_axes")
+        if gyro is not None:
+            ng2, kg2, extra = gyro
+            values["gyro_noise"] = math.sqrt(ng2)  # the angle random walk, rad/s/√Hz
+            values["gyro_bias_walk"] = math.sqrt(kg2)
+            notes += extra
     keys = {
         "na": "accel_noise",
         "ng": "gyro_noise",

@@ -12,8 +12,14 @@ from pathlib import Path
 from typing import Any
 
 
-def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, float, list[str]]:
+def noise_from_allan(
+    path: str | Path, axes: tuple[str, ...], key: str = "axes"
+) -> tuple[float, float, list[str]]:
     """(qa, qb, notes) from an ``imu-tui --allan FILE --json`` summary.
+
+    ``key``: ``"axes"`` (the accelerometer, the default) or ``"gyro_axes"`` (the gyro:
+    N in rad/s/√Hz, K in rad/s²/√Hz); the gyro block is optional, so a summary
+    without it raises ``LookupError``.
 
     qa = N² (N: white-noise density, m/s²/√Hz), qb = K² (K: rate random walk,
     m/s³/√Hz), each the largest over ``axes`` (one filter setting for all axes,
@@ -30,13 +36,15 @@ def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, fl
     doc: Any = read_json(path, "Allan summary")
     if not isinstance(doc, dict) or not isinstance(doc.get("axes"), dict):
         raise ValueError('not an Allan summary: no "axes" object')
+    if key != "axes" and not isinstance(doc.get(key), dict):
+        raise LookupError(f'no "{key}" in the Allan summary')
     qa_all: list[float] = []
     qb_all: list[float] = []
     notes: list[str] = []
     for a in axes:
-        ax = doc["axes"].get(a)
+        ax = doc[key].get(a)
         if not isinstance(ax, dict):
-            raise ValueError(f'no axis "{a}" in the Allan summary')
+            raise ValueError(f'no axis "{a}" in the Allan summary\'s "{key}"')
         n = _number(ax, "white_noise_density", a)
         if n is None:
             raise ValueError(f'axis "{a}": white_noise_density is missing')
@@ -51,7 +59,8 @@ def noise_from_allan(path: str | Path, axes: tuple[str, ...]) -> tuple[float, fl
             raise ValueError(f'axis "{a}": neither random_walk nor bias_instability is usable')
         qb_all.append(3.0 * b * b / tau)  # K² ≤ 3 B²/τ_B (σ_K(τ) = K √(τ/3))
         notes.append(
-            f"{path.name}: axis {a} has no rate random walk; qb from bias instability "
+            f"{path.name}: {'gyro ' if key != 'axes' else ''}axis {a} has no rate random walk; "
+            "K² from the bias instability "
             f"3 B²/τ = 3·{b:.3g}²/{tau:.3g} s (an upper bound)"
         )
     return max(qa_all), max(qb_all), notes

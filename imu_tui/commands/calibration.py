@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,7 +54,8 @@ GAP_WARN_S = 1.0  # a time step longer than this (and 100 intervals) is named in
 
 @dataclass
 class Capture:
-    """One file read whole: time (n,) s, acceleration (n, 3) m/s^2, file lines (n,)."""
+    """One file read whole: time (n,) s, acceleration (n, 3) m/s^2, file lines (n,),
+    and the gyro rate (n, 3) rad/s (NaN without a gyro)."""
 
     path: str
     t_s: np.ndarray
@@ -61,6 +63,7 @@ class Capture:
     lines: np.ndarray
     unit: str
     rate_hz: float
+    gyro_radps: np.ndarray | None = None
 
     @property
     def duration_s(self) -> float:
@@ -84,7 +87,7 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
         reader = open_table(path, rate_hz=rate_hz, sensor=sensor)
     except ValueError as exc:  # a bad --sensor spec
         raise UsageError(f"--sensor: {exc}") from None
-    ts, accs, lines = [], [], []
+    ts, accs, gyros, lines = [], [], [], []
     n = 0
     for chunk in reader:
         n += len(chunk.t_s)
@@ -98,6 +101,8 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
         _check_cells(path, chunk.accel_mps2, chunk.lines)
         ts.append(np.array(chunk.t_s))  # copies: a view would keep the whole chunk alive
         accs.append(np.array(chunk.accel_mps2))
+        g = getattr(chunk, "gyro_radps", None)
+        gyros.append(np.full((len(chunk.t_s), 3), np.nan) if g is None else np.array(g))
         lines.append(np.array(chunk.lines))
     for w in reader.warnings:
         _warn(w)
@@ -114,7 +119,8 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
         )
     rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
     _warn_gap(path, t, np.concatenate(lines) if lines else np.zeros(0, dtype=np.int64))
-    return Capture(path, t, a, np.concatenate(lines), str(reader.columns.get("accel")), rate)
+    gyro = np.concatenate(gyros)
+    return Capture(path, t, a, np.concatenate(lines), str(reader.columns.get("accel")), rate, gyro)
 
 
 def _check_cells(path: str, accel: np.ndarray, lines: np.ndarray) -> None:
@@ -376,8 +382,9 @@ def _allan_capture(args: argparse.Namespace) -> Capture:
     return cap
 
 
-def allan_summary(cap: Capture, res: AllanResult) -> dict:
-    """The contract's ``--allan --json`` document."""
+def allan_summary(cap: Capture, res: AllanResult, gyro_res: AllanResult | None = None) -> dict:
+    """The contract's ``--allan --json`` document; with ``gyro_res`` also ``gyro_axes``
+    (``gyro_axes``) and ``gyro_units``."""
     dt = 1.0 / res.rate_hz
     axes = {}
     for i, name in enumerate(AXES):
@@ -405,7 +412,7 @@ def allan_summary(cap: Capture, res: AllanResult) -> dict:
             "datasheet": p.datasheet(),
             "filter": p.filter_settings(dt),
         }
-    return {
+    doc = {
         "file": cap.path,
         "samples": int(res.n_samples),
         "duration_s": cap.duration_s,
@@ -414,6 +421,50 @@ def allan_summary(cap: Capture, res: AllanResult) -> dict:
         "units": UNITS,
         "confidence": "68.3 % chi-squared interval, white-noise edf (NIST SP 1065 Table 5)",
     }
+    if gyro_res is not None:
+        doc["gyro_axes"] = gyro_axes(gyro_res)
+        doc["gyro_units"] = GYRO_UNITS
+    return doc
+
+
+#: units of ``gyro_axes``: the same terms for a rate sensor
+GYRO_UNITS = {
+    "tau_s": "s",
+    "adev": "rad/s",
+    "white_noise_density": "rad/s/sqrt(Hz)",
+    "bias_instability": "rad/s",
+    "random_walk": "rad/s^2/sqrt(Hz)",
+}
+
+
+def gyro_axes(res: AllanResult) -> dict:
+    """Per gyro axis: the deviations and N (angle random walk), B, K, with the datasheet
+    figures in °/√h and °/h. An axis whose deviation is 0 everywhere is left out."""
+    out = {}
+    deg = 180.0 / math.pi
+    for i, name in enumerate(AXES):
+        try:
+            p = identify_noise(res, i)
+        except ValueError:  # a constant channel (a board without a gyro prints 0)
+            continue
+        out[name] = {
+            "tau_s": res.tau_s.tolist(),
+            "adev": res.adev[:, i].tolist(),
+            "adev_lo": res.adev_lo[:, i].tolist(),
+            "adev_hi": res.adev_hi[:, i].tolist(),
+            "white_noise_density": p.white_noise_density,
+            "bias_instability": p.bias_instability,
+            "random_walk": p.random_walk,
+            "tau_bias_instability_s": p.tau_bias_s,
+            "datasheet": {
+                "angle_random_walk_deg_per_sqrt_h": p.white_noise_density * deg * 60.0,
+                "bias_instability_deg_per_h": p.bias_instability * deg * 3600.0,
+                "rate_random_walk_deg_per_h_1_5": (
+                    None if p.random_walk is None else p.random_walk * deg * 3600.0**1.5
+                ),
+            },
+        }
+    return out
 
 
 def _fmt(v: float | None, spec: str = ".4g") -> str:
@@ -473,7 +524,11 @@ def run_allan(args: argparse.Namespace) -> int:
     _check_out(args.out, inputs)
     cap = _allan_capture(args)
     res = allan_deviation(cap.accel_mps2, cap.rate_hz)
-    doc = allan_summary(cap, res)
+    gyro = cap.gyro_radps
+    gyro_res = None
+    if gyro is not None and np.isfinite(gyro).all():
+        gyro_res = allan_deviation(gyro, cap.rate_hz)
+    doc = allan_summary(cap, res, gyro_res)
     if args.out:
         from imu_tui.io.outfile import write_atomic
 
