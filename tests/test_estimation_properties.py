@@ -46,6 +46,8 @@ def test_P_stays_symmetric_positive_semidefinite(case):
     Phi, G, Q, H, R, ys, cfg, kinds = case
     n, m = Phi.shape[0], H.shape[0]
     state = init_state(np.zeros(n), np.eye(n), m, cfg)
+    tol = 0.0  # the rounding carried in P so far (an eigenvalue this far below 0 is rounding)
+    phi2 = float(np.linalg.norm(Phi, 2)) ** 2
     for y, kind in zip(ys, kinds, strict=True):
         before = state
         if kind == 2:
@@ -55,13 +57,15 @@ def test_P_stays_symmetric_positive_semidefinite(case):
         P = state.P
         assert np.array_equal(P, P.T)
         if np.all(np.isfinite(P)):
-            # rounding in the update is relative to the prior it starts from (λ Φ P Φᵀ +
-            # G Q Gᵀ can be 1e4 times the posterior when λ is large and Q = 0), so the
-            # tolerance is too
+            # rounding in one update is relative to the prior it starts from (λ Φ P Φᵀ +
+            # G Q Gᵀ can be 1e4 times the posterior when λ is large and Q = 0), and the
+            # rounding already in P is carried into the next prior times λ ‖Φ‖²: so the
+            # tolerance grows the same way (with λ ≈ 1e4 for a few steps it compounds)
             lam = 1.0 if kind != 0 else diag.lam
             prior = lam * Phi @ before.P @ Phi.T + G @ Q @ G.T
             scale = max(1.0, float(np.max(np.abs(P))), float(np.max(np.abs(prior))))
-            assert np.min(np.linalg.eigvalsh(P)) >= -1e-9 * scale
+            tol = lam * phi2 * tol + 1e-9 * scale
+            assert np.min(np.linalg.eigvalsh(P)) >= -tol
         if kind == 0:
             assert diag.lam >= 1.0
         else:

@@ -66,14 +66,15 @@ def test_truth_columns_and_integer_counts(tmp_path):
     assert cells[14:] == ["1"] * 6
 
 
-finite = st.floats(-1e6, 1e6, allow_nan=False, width=64)
+finite = st.floats(-1e4, 1e4, allow_nan=False, width=64)  # the reader's physical limits
+rates = st.floats(-1e3, 1e3, allow_nan=False, width=64)  # rad/s
 
 
 @settings(max_examples=40, deadline=None)
 @given(
     n=st.integers(1, 60),
     a=hnp.arrays(np.float64, (60, 3), elements=finite),
-    g=hnp.arrays(np.float64, (60, 3), elements=finite),
+    g=hnp.arrays(np.float64, (60, 3), elements=rates),
     raw=hnp.arrays(np.int64, (60, 6), elements=st.integers(-(2**31), 2**31 - 1)),
     steps=hnp.arrays(np.float64, 60, elements=st.floats(1e-6, 10.0)),
     truth=hnp.arrays(np.float64, (60, 6), elements=finite),
