@@ -22,7 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from imu_tui.calibration.allan import AllanResult, allan_deviation, identify_noise
+from imu_tui.calibration.allan import (
+    AllanResult,
+    NoiseParameters,
+    allan_deviation,
+    identify_noise,
+)
 from imu_tui.calibration.fit import (
     FULL_MIN_ORIENTATIONS,
     distinct_orientations,
@@ -398,13 +403,7 @@ def allan_summary(cap: Capture, res: AllanResult, gyro_res: AllanResult | None =
                 "unconnected sensor axis, or a column of constants",
             ) from None
         axes[name] = {
-            "tau_s": res.tau_s.tolist(),
-            "adev": res.adev[:, i].tolist(),
-            "adev_lo": res.adev_lo[:, i].tolist(),
-            "adev_hi": res.adev_hi[:, i].tolist(),
-            "white_noise_density": p.white_noise_density,
-            "bias_instability": p.bias_instability,
-            "random_walk": p.random_walk,
+            **_curve(res, i, p),
             "tau_white_s": list(p.tau_white_s),
             "tau_bias_instability_s": p.tau_bias_s,
             "tau_random_walk_s": None if p.tau_random_walk_s is None else list(p.tau_random_walk_s),
@@ -425,6 +424,19 @@ def allan_summary(cap: Capture, res: AllanResult, gyro_res: AllanResult | None =
         doc["gyro_axes"] = gyro_axes(gyro_res)
         doc["gyro_units"] = GYRO_UNITS
     return doc
+
+
+def _curve(res: AllanResult, i: int, p: NoiseParameters) -> dict:
+    """Axis i's deviations (τ, σ and its bounds) and identified N, B, K, as JSON."""
+    return {
+        "tau_s": res.tau_s.tolist(),
+        "adev": res.adev[:, i].tolist(),
+        "adev_lo": res.adev_lo[:, i].tolist(),
+        "adev_hi": res.adev_hi[:, i].tolist(),
+        "white_noise_density": p.white_noise_density,
+        "bias_instability": p.bias_instability,
+        "random_walk": p.random_walk,
+    }
 
 
 #: units of ``gyro_axes``: the same terms for a rate sensor
@@ -448,13 +460,7 @@ def gyro_axes(res: AllanResult) -> dict:
         except ValueError:  # a constant channel (a board without a gyro prints 0)
             continue
         out[name] = {
-            "tau_s": res.tau_s.tolist(),
-            "adev": res.adev[:, i].tolist(),
-            "adev_lo": res.adev_lo[:, i].tolist(),
-            "adev_hi": res.adev_hi[:, i].tolist(),
-            "white_noise_density": p.white_noise_density,
-            "bias_instability": p.bias_instability,
-            "random_walk": p.random_walk,
+            **_curve(res, i, p),
             "tau_bias_instability_s": p.tau_bias_s,
             "datasheet": {
                 "angle_random_walk_deg_per_sqrt_h": p.white_noise_density * deg * 60.0,
