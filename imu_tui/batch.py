@@ -41,7 +41,7 @@ def estimate_columns(
     ``p_<f>_<a>_m``, ``bias_<f>_<a>_mps2``, ``gbias_<f>_<a>_radps``, one λ and NIS per
     filter as joint, then ``roll_<f>_rad``, ``pitch_<f>_rad``, ``yaw_<f>_rad`` and ``still``.
     """
-    cols = [("t_s", "%.12g")]
+    cols = [("t_s", "%.15g")]  # 15 digits: epoch seconds keep microseconds
     one_lambda = model in ("joint", "ins")  # one λ and NIS per filter, not per axis
     for a in axes:
         cols.append((f"v_meas_{a}_mps", "%.10g"))

@@ -45,3 +45,22 @@ def test_a_huge_gap_is_reported_and_turns_nothing(tmp_path):
     warnings = json.loads(proc.stdout)["warnings"]
     assert any("gap" in w and "1e+12 s" in w for w in warnings), warnings
     assert not any("turned" in w for w in warnings)
+
+
+def test_epoch_times_keep_their_microseconds_in_the_estimates(tmp_path):
+    """t_s of 1.7e9 s (a host clock) at 1 kHz: the reader starts such a clock at 0, and
+    every estimate row keeps its own time to the microsecond (none repeats)."""
+    import numpy as np
+
+    n = 3000
+    t = 1.7e9 + np.arange(n) / 1000.0
+    a = np.tile([0.0, 0.0, 9.80665], (n, 1))
+    path = tmp_path / "epoch.csv"
+    np.savetxt(path, np.c_[t, a], delimiter=",", header="t_s,ax_mps2,ay_mps2,az_mps2",
+               comments="", fmt=["%.6f", "%.9g", "%.9g", "%.9g"])  # fmt: skip
+    out = tmp_path / "est.csv"
+    proc = cli("--batch", path, "--out", out, "-q")
+    assert proc.returncode == 0, proc.stderr
+    back = np.genfromtxt(out, delimiter=",", names=True)["t_s"]
+    assert len(np.unique(back)) == n
+    np.testing.assert_allclose(back, t - t[0], rtol=0, atol=2e-6)
