@@ -102,19 +102,21 @@ def test_source_ingest_flood_with_a_fake_clock_stays_behind_it():
     assert src.stats.dropped == 0
 
 
-def _flood(server: LineServer, n: int, done: threading.Event) -> None:
+def _flood(server: LineServer, n: int, done: threading.Event, sent: list[int]) -> None:
     """Send n short plain lines (ax,ay,az in m/s^2) as fast as the socket takes them:
-    a 64 KiB read then holds about 8000 lines, more than the clock advances for."""
+    a 64 KiB read then holds about 8000 lines, more than the clock advances for.
+    ``sent[0]`` counts the lines handed to the socket."""
     assert server.accepted.wait(120), "the recorder never connected"
     block = 5000
     for i in range(0, n, block):
         server.send(b"0,0,9.8\n" * min(block, n - i))
+        sent[0] = i + min(block, n - i)
     done.set()
 
 
 def test_record_paused_by_sigstop_under_a_flood_keeps_honest_time(tmp_path):
     """A socket floods `--record` as fast as it reads while the recorder is stopped
-    (SIGSTOP) for 3 s: every line is recorded, t_s strictly increases and never passes
+    (SIGSTOP) while 10 000 more lines arrive: every line is recorded, t_s strictly increases and never passes
     the time the recorder ran, and --batch reads the file."""
     n = 200_000
     server = LineServer()
@@ -126,12 +128,19 @@ def test_record_paused_by_sigstop_under_a_flood_keeps_honest_time(tmp_path):
         text=True,
     )
     done = threading.Event()
+    sent = [0]
     try:
-        sender = threading.Thread(target=_flood, args=(server, n, done), daemon=True)
+        sender = threading.Thread(target=_flood, args=(server, n, done, sent), daemon=True)
         sender.start()
         rows_in(out, 2000, timeout=120)
         rec.send_signal(signal.SIGSTOP)
-        time.sleep(3.0)  # the sender fills the socket buffers meanwhile
+        # the flood goes on into the socket buffers while the recorder is stopped: wait
+        # until 10 000 more lines are in them (a deadline, no fixed pause)
+        at_stop = sent[0]
+        deadline = time.monotonic() + 60
+        while sent[0] < min(at_stop + 10_000, n) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert sent[0] >= min(at_stop + 10_000, n), "the flood stalled while stopped"
         rec.send_signal(signal.SIGCONT)
         assert done.wait(60), "the flood did not finish"
         rows_in(out, n, timeout=60)
