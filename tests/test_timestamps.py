@@ -116,8 +116,8 @@ def _flood(server: LineServer, n: int, done: threading.Event, sent: list[int]) -
 
 def test_record_paused_by_sigstop_under_a_flood_keeps_honest_time(tmp_path):
     """A socket floods `--record` as fast as it reads while the recorder is stopped
-    (SIGSTOP) while 10 000 more lines arrive: every line is recorded, t_s strictly increases and never passes
-    the time the recorder ran, and --batch reads the file."""
+    (SIGSTOP) for 10 000 more lines: every line is recorded, t_s strictly increases and
+    never passes the time the recorder ran, and --batch reads the file."""
     n = 200_000
     server = LineServer()
     out = tmp_path / "flood.csv"
