@@ -177,8 +177,6 @@ class Engine:
         with self._lock:
             self.settings = settings
             self._pipe = pipe
-            self._first: Any = None  # a one-sample first batch, waiting for more
-            self._pipe_fresh = True  # no sample reached the pipeline yet
             self.axes = tuple(pipe.config.axes)  # ins: the nav frame's x, y, z
             self.generation += 1
 
@@ -186,26 +184,15 @@ class Engine:
         """Zero the velocities (the filter panel's reset)."""
         with self._lock:
             self._pipe.reset()
-            self._first = None
-            self._pipe_fresh = True
             self.generation += 1
 
     def process(self, batch: Any) -> tuple[Estimates, int]:
         """Run one batch through the pipeline; returns (estimates, generation).
 
-        The stream's first batch waits for a second sample when it holds only one
-        (the pipeline needs two to take its first time step, and ``ins`` holds
-        nothing back itself: a replay releases its first row alone).
+        A one-sample first batch (a replay releases its first row alone) is held by
+        the pipeline until the next, for every model.
         """
         with self._lock:
-            if self._first is not None:
-                from imu_tui.tui.session import merge_batches
-
-                batch, self._first = merge_batches([self._first, batch]), None
-            elif self._pipe_fresh and int(np.asarray(batch.t_s).shape[0]) < 2:
-                self._first = batch
-                return Estimates(t_s=np.empty(0), filters=self.settings.filters), self.generation
-            self._pipe_fresh = False
             est = self._pipe.process(batch)
             return self._flatten(est), self.generation
 
