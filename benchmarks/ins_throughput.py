@@ -33,16 +33,7 @@ from imu_tui.estimation.ins_smoother import InsSmoother
 from imu_tui.estimation.shoe import shoe
 from imu_tui.simulation import SensorModel, simulate
 
-ZERO = (0.0, 0.0, 0.0)
-CALIBRATED = SensorModel(
-    bias_mps2=(0.01, -0.01, 0.005),
-    gyro_bias_radps=(0.01, 0.005, -0.01),
-    scale_error=ZERO,
-    misalignment_rad=ZERO,
-    gyro_scale_error=ZERO,
-    gyro_misalignment_rad=ZERO,
-    profile="minimu9v5:accel=4g,gyro=1000dps",
-)
+CALIBRATED = SensorModel.calibrated()
 
 
 def best_of(fn: Callable[[], object], repeat: int) -> float:

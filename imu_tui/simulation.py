@@ -218,6 +218,22 @@ class SensorModel:
             profile=profile,
         )
 
+    @classmethod
+    def calibrated(cls, profile: str = "minimu9v5:accel=4g,gyro=1000dps") -> SensorModel:
+        """A board after calibration: small residual biases (≈ 1 mg, 0.6 °/s), no scale
+        or misalignment errors, the default noise; wide ranges, since foot rates reach
+        ≈ 500 °/s."""
+        zero = (0.0, 0.0, 0.0)
+        return cls(
+            bias_mps2=(0.01, -0.01, 0.005),
+            gyro_bias_radps=(0.01, 0.005, -0.01),
+            scale_error=zero,
+            misalignment_rad=zero,
+            gyro_scale_error=zero,
+            gyro_misalignment_rad=zero,
+            profile=profile,
+        )
+
     def with_(self, **changes: object) -> SensorModel:
         """A copy with some fields changed, e.g. ``SensorModel().with_(bias_mps2=0.05)``."""
         return replace(self, **changes)

@@ -12,17 +12,8 @@ from imu_tui.estimation.ins import InsBank, InsConfig, ins_kernel, ins_loop
 from imu_tui.estimation.shoe import shoe
 from imu_tui.simulation import SensorModel, simulate
 
-ZERO = (0.0, 0.0, 0.0)
 #: a calibrated board: small residual biases, no scale or misalignment errors, wide ranges
-CALIBRATED = SensorModel(
-    bias_mps2=(0.01, -0.01, 0.005),
-    gyro_bias_radps=(0.01, 0.005, -0.01),
-    scale_error=ZERO,
-    misalignment_rad=ZERO,
-    gyro_scale_error=ZERO,
-    gyro_misalignment_rad=ZERO,
-    profile="minimu9v5:accel=4g,gyro=1000dps",
-)
+CALIBRATED = SensorModel.calibrated()
 
 
 def run(scenario, seconds=60.0, rate=100.0, sensor=CALIBRATED, filters="kf", config=None, seed=1):
