@@ -18,6 +18,11 @@ clock, through pauses (SIGSTOP), floods and bursts. ``seq`` counts every line
 received (data, messages and errors), so a gap in the samples' ``seq`` shows
 a line that was not a sample.
 
+Connect: pyserial's ``open()`` flushes the input; ``SerialSource`` opens
+without that flush (``_open_keeping_input``), so the first line a device sends
+after the connect (a banner, the first data line) is kept, at the first open
+and at every reconnect.
+
 Loss: any ``OSError`` (pyserial's ``SerialException`` is one; a plain
 ``OSError`` can come from ``in_waiting`` on unplug) sets ``stats.state`` to
 ``"lost"``; the thread retries with backoff (0.1 s doubling to 2 s) and goes
@@ -144,6 +149,27 @@ def describe_open_error(url: str, exc: BaseException) -> str:
     if "connection refused" in low or code == errno.ECONNREFUSED:
         return f"{url}: connection refused (is the server or `imu-tui --emulate` running?)"
     return f"{url}: cannot open: {text}"
+
+
+def _open_keeping_input(ser: serial.SerialBase) -> None:
+    """``ser.open()`` without the input flush pyserial does at the end of it.
+
+    pyserial's ``open`` empties the input (``reset_input_buffer`` for socket://,
+    ``tcflush`` for a tty): a board that prints the moment it is connected (a TCP
+    bridge, a board that boots on the port's open) loses its banner and first
+    data lines to it. Whatever arrives after the connect is the device's and is
+    kept; the first line may still be cut when the connect fell mid-line (the
+    parser counts it as an error, the next line is whole).
+    """
+    keep = lambda *args: None  # noqa: E731
+    names = ("reset_input_buffer", "_reset_input_buffer")
+    for name in names:
+        setattr(ser, name, keep)  # this instance only, during open
+    try:
+        ser.open()
+    finally:
+        for name in names:
+            ser.__dict__.pop(name, None)
 
 
 class SerialSource:
@@ -280,7 +306,7 @@ class SerialSource:
         ser = serial.serial_for_url(self.url, baudrate=self.baud, timeout=0, do_not_open=True)
         if isinstance(ser, serial.Serial):  # a local device: keep other programs out
             ser.exclusive = True
-        ser.open()
+        _open_keeping_input(ser)
         try:
             fd: int | None = ser.fileno()
         except (AttributeError, OSError, NotImplementedError):
