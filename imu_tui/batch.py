@@ -250,10 +250,12 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
 
         check_target(args.out, _inputs(args))
     smoother = _smoother(args, config)  # --smooth (zupt): hold, smooth, then consume
+    from imu_tui.io.spool import open_input
     from imu_tui.io.table import open_table
 
-    path = args.batch
-    reader = open_table(path, **table_options(args))
+    source = open_input(args.batch)  # a pipe, FIFO or stdin (-): spooled, bounded wait
+    path = source.name
+    reader = open_table(source.path, name=source.name, **table_options(args))
     chunks = iter(reader)
     # the first chunk before the filters are built: a bad file fails without
     # paying for the compiled kernels' start-up

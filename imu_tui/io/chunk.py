@@ -74,7 +74,8 @@ class ChunkReader:
     """A file read in chunks: the state both readers share (subclasses iterate).
 
     Attributes:
-        path: the file.
+        path: the file read (for a pipe, its spool: ``imu_tui.io.spool``); messages
+            name ``name`` when given, else ``path``.
         meta: the sidecar dict (``FILE.meta.json``), or {}.
         rate_hz: the given rate, Hz (used only without a time column).
         chunk_rows: about this many rows per chunk.
@@ -83,9 +84,15 @@ class ChunkReader:
         bytes_total: size of the file on disk; ``bytes_read``: position in it.
     """
 
-    def __init__(self, path: str | os.PathLike, rate_hz: float | None, chunk_rows: int):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        rate_hz: float | None,
+        chunk_rows: int,
+        name: str | None = None,
+    ):
         self.path = Path(path)
-        self._where = str(path)
+        self._where = name or str(path)  # messages name this (a pipe's spool: "<stdin>")
         check_reader_args(rate_hz, chunk_rows)
         self.rate_hz = rate_hz
         self.chunk_rows = int(chunk_rows)

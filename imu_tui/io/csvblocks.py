@@ -17,6 +17,7 @@ import numpy as np
 from imu_tui.errors import DataError
 from imu_tui.io.columns import Column
 from imu_tui.io.guess import iso_seconds
+from imu_tui.io.textstream import split_cells
 
 
 class BlockParser:
@@ -129,7 +130,7 @@ class BlockParser:
 
     def parse_line(self, text: str, line_no: int) -> np.ndarray:
         """The used cells of one line (no newline) as (used,) floats; DataError if bad."""
-        cells = text.split(self.delimiter)
+        cells = split_cells(text, self.delimiter)  # quoted cells by the csv module's rules
         if len(cells) != self.ncells:
             raise DataError.at(
                 self.where,

@@ -64,7 +64,7 @@ from imu_tui.io.guess import iso_seconds
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
 from imu_tui.io.sniff import looks_like_raw_log, looks_numeric, metadata_rate
-from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
+from imu_tui.io.textstream import LINE_MAX, LineStream, is_binary, split_cells, split_header
 from imu_tui.io.timeline import TimeRules
 
 PEEK_ROWS = 200  # rows read at opening to settle units the header does not state
@@ -101,18 +101,19 @@ class TableReader(ChunkReader):
         columns: str | dict[str, str] | None = None,
         units: str | dict[str, str] | None = None,
         time_unit: str | None = None,
+        name: str | None = None,
     ):
-        super().__init__(path, rate_hz, chunk_rows)
+        super().__init__(path, rate_hz, chunk_rows, name)
         self.time_rules = TimeRules(self._where, self.warnings)
         self.extras = bool(extras)
         self._overrides, self._units = column_options(columns, units, time_unit)
         self._header_lines = 1
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         try:
             self._read_header(stream)
         finally:
             stream.close()
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         try:
             self._skip_header(stream)
             self._first_len, self._peek = self._peek_rows(stream)
@@ -122,13 +123,20 @@ class TableReader(ChunkReader):
 
     # -- opening ------------------------------------------------------------
     def _read_header(self, stream: LineStream) -> None:
-        line = stream.readline(HEADER_MAX)
+        line = stream.readline(LINE_MAX)
         while line and not line.strip():  # leading blank lines are not a header
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
         if not line:
             raise DataError.at(self._where, None, "empty file (no header row)")
-        if is_binary(line) or (len(line) >= HEADER_MAX and not line.endswith(b"\n")):
+        if is_binary(line):
             raise DataError.at(self._where, 1, "binary data, not a CSV text file")
+        if len(line) >= LINE_MAX and not line.endswith(b"\n"):
+            raise DataError.at(
+                self._where,
+                1,
+                f"the first line is longer than {LINE_MAX >> 20} MiB without a line end: "
+                "not a CSV header",
+            )
         text = line.decode("utf-8").lstrip("\ufeff").strip()
         self.delimiter, self.header = split_header(text)
         text = self._skip_preamble(stream, text)
@@ -159,7 +167,7 @@ class TableReader(ChunkReader):
             return text
         seen: list[str] = [text]
         for _ in range(PREAMBLE_LINES * 4):
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
             if not line or len(seen) > PREAMBLE_LINES or is_binary(line):
                 break
             cand = line.decode("utf-8").strip()
@@ -198,7 +206,7 @@ class TableReader(ChunkReader):
         number of lines read."""
         line_no = skipped = 0
         while skipped < self._header_lines:
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
             if not line:
                 break
             line_no += 1
@@ -210,13 +218,13 @@ class TableReader(ChunkReader):
         rows: list[list[str]] = []
         first = 0
         for _ in range(PEEK_ROWS + 1000):
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
             if not line or len(rows) >= PEEK_ROWS:
                 break
             if line.strip():
                 first = first or len(line)
                 text = line.decode("utf-8", errors="replace").strip()
-                rows.append([c.strip().strip('"') for c in text.split(self.delimiter)])
+                rows.append([c.strip().strip('"') for c in split_cells(text, self.delimiter)])
         if not rows:
             raise DataError.at(self._where, 1, "header only: no data rows")
         return first, rows
@@ -371,7 +379,7 @@ class TableReader(ChunkReader):
     def __iter__(self) -> Iterator[TableChunk]:
         """Chunks from the start of the file (each iteration reads the file anew)."""
         self.rows = 0
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         try:
             yield from self.time_rules.run(self._chunks(stream))
         finally:

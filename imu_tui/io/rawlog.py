@@ -95,8 +95,9 @@ class RawLogReader(ChunkReader):
         chunk_rows: int = 65536,
         units: str | dict[str, str] | None = None,
         time_unit: str | None = None,
+        name: str | None = None,
     ):
-        super().__init__(path, rate_hz, chunk_rows)
+        super().__init__(path, rate_hz, chunk_rows, name)
         self.time_rules = TimeRules(self._where, self.warnings)
         self.malformed = 0
         self.messages = 0
@@ -118,7 +119,7 @@ class RawLogReader(ChunkReader):
         does not set the stream to the wrong format.
         """
         framer = LineFramer()
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         found: list[tuple[str, int, ParsedLine, int]] = []  # (fmt, count, line, length)
         lines = messages = 0
         skips = Skips()
@@ -264,7 +265,7 @@ class RawLogReader(ChunkReader):
         """The chunks as the lines give them (the time rules come after)."""
         framer, parser = LineFramer(), LineParser(self.fmt)
         parser.n_values = self.n_values
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         block_bytes = self.chunk_rows * max(self._first_len, 8)
         line_no = 0
         try:
