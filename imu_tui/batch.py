@@ -311,6 +311,9 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
     warnings = _warnings(args, reader, pipe, metrics, config)
     detector = getattr(pipe, "detector", None) or getattr(pipe, "navigator", None)
     summary = _finite(build_summary(path, metrics, config.model, warnings, detector))
+    honest = (getattr(reader.time_rules, "stats", None) or {}).get("rate_hz")
+    if honest is not None:  # gaps: their time is no sample interval (see io.timeline)
+        summary["rate_hz"] = honest
     notes = _notes(pipe, config)
     mapping = getattr(reader, "mapping_note", "")
     if mapping:

@@ -149,6 +149,7 @@ class Recorder:
             batch.gyro_raw,
             batch.accel_mps2,
             batch.gyro_radps,
+            breaks=batch.breaks,  # rows after a reconnect: the sidecar marks the gap
         )
         self.samples += len(batch)
 

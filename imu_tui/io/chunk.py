@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile
-from imu_tui.io.sidecar import load_sidecar
+from imu_tui.io.sidecar import gap_note, load_sidecar
 
 PLAUSIBLE_G = (0.5, 2.0)  # median |a| of the first rows outside this (g): warn of the profile
 
@@ -99,6 +99,9 @@ class ChunkReader:
         self.warnings: list[str] = []
         self.rows = 0
         self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
+        note = gap_note(self.meta, self._where)  # gaps the recorder marked (reconnects)
+        if note:
+            self.warnings.append(note)
         self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
         self.bytes_read = 0
         self.sensor: SensorProfile | None = None

@@ -21,8 +21,19 @@ warning). ``atomic=True`` instead writes to a hidden temporary
 
 The sidecar ``FILE.meta.json`` holds ``format_version``, ``tool_version``,
 ``sensor``, ``port``, ``baud``, ``start_utc`` (ISO 8601 UTC), ``calibration``
-(a dict or null), anything else passed in ``meta``, and after ``close()``
-``samples`` (rows written).
+(a dict or null), anything else passed in ``meta``, after ``close()``
+``samples`` (rows written), and the gaps.
+
+Gaps: where the rows stop for a while (a reconnect, lines lost), the sidecar's
+``gaps`` lists ``{"row", "line", "t_s", "duration_s", "reason"}``: the data row
+(0-based) and file line after the gap, its ``t_s`` and the Δt before it (s);
+``reason`` is ``"reconnect"`` when the caller passed the row in ``breaks``
+(``SampleBatch.breaks``: the link was lost and re-opened), else ``"time"``
+(Δt above ``GAP_FACTOR`` × the typical Δt and at least ``GAP_MIN_S``). At most
+``MAX_GAPS`` are listed; ``gaps_total`` counts all and ``gaps_s`` sums their
+Δt (the three keys appear with the first gap: none means none). The sidecar
+is rewritten when a gap is found (so a killed recording keeps the gaps found
+so far) and at close.
 """
 
 from __future__ import annotations
@@ -70,6 +81,10 @@ TRUTH_COLUMNS: tuple[str, ...] = (
 )
 
 _BLOCK_ROWS = 8192  # rows formatted per '%' call (bounds the temporary Python tuple)
+GAP_FACTOR = 5.0  # a Δt above this many typical Δt is a gap ...
+GAP_MIN_S = 0.05  # ... when it is also at least this long, s
+MAX_GAPS = 1000  # gaps listed in the sidecar (gaps_total counts them all)
+TYPICAL_ROWS = 4096  # the typical Δt is the median over the first this many intervals
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
@@ -183,6 +198,9 @@ class RecordingWriter:
         self.meta["format_version"] = FORMAT_VERSION
         self.meta["columns"] = list(self.columns)
         self.samples = 0
+        self._t_last: float | None = None
+        self._dts: list[np.ndarray] = []  # the first intervals, for the typical Δt
+        self._n_dts = 0
         self._closed = False
         self._out: OutputFile | None = None
         if atomic:
@@ -241,10 +259,12 @@ class RecordingWriter:
         accel_mps2: np.ndarray,
         gyro_radps: np.ndarray,
         truth: np.ndarray | None = None,
+        breaks: list[int] | None = None,
     ) -> None:
         """Append n rows. Shapes: t_s (n,) s, seq (n,) int, accel_raw / gyro_raw (n, 3)
         counts, accel_mps2 (n, 3) m/s^2, gyro_radps (n, 3) rad/s, truth (n, T) in the
-        order of ``truth_columns`` when the writer has truth columns."""
+        order of ``truth_columns`` when the writer has truth columns; ``breaks``:
+        indices of rows that follow a reconnect (marked as gaps, see the module)."""
         if self._closed:
             raise ValueError("write() on a closed RecordingWriter")
         t = np.asarray(t_s, dtype=float)
@@ -278,7 +298,48 @@ class RecordingWriter:
                 self._f.write(text)
                 if self._dirty_since is None:
                     self._dirty_since = time.monotonic()
+        self._mark_gaps(t, breaks or [])
         self.samples += n
+
+    def _mark_gaps(self, t: np.ndarray, breaks: list[int]) -> None:
+        """Note the gaps before rows of ``t`` (this block, after ``samples`` earlier rows).
+
+        d[i] is the Δt before row i of the block (row 0: after the last row written,
+        or none for the very first row)."""
+        before = np.array([]) if self._t_last is None else np.array([self._t_last])
+        d = np.diff(np.concatenate([before, t]))
+        first = 1 - before.size  # the block row d[0] ends at
+        self._t_last = float(t[-1])
+        if self._n_dts < TYPICAL_ROWS:
+            pos = d[d > 0][: TYPICAL_ROWS - self._n_dts]
+            self._dts.append(pos)
+            self._n_dts += pos.size
+        typical = float(np.median(np.concatenate(self._dts))) if self._n_dts else None
+        limit = max(GAP_FACTOR * typical, GAP_MIN_S) if typical else np.inf
+        found = {int(i) + first: "time" for i in np.flatnonzero(d > limit)}
+        found.update({int(b): "reconnect" for b in breaks if first <= b < t.size})
+        if not found:
+            return
+        gaps = self.meta.setdefault("gaps", [])
+        self.meta.setdefault("gaps_total", 0)
+        self.meta.setdefault("gaps_s", 0.0)
+        for row in sorted(found):
+            dt = float(d[row - first])
+            self.meta["gaps_total"] += 1
+            self.meta["gaps_s"] += dt
+            if len(gaps) < MAX_GAPS:
+                k = self.samples + row
+                gaps.append(
+                    {
+                        "row": k,
+                        "line": k + 2,  # the header is line 1
+                        "t_s": round(float(t[row]), 6),  # as the CSV's %.6f
+                        "duration_s": round(dt, 6),
+                        "reason": found[row],
+                    }
+                )
+        if not self.atomic:
+            _write_json_atomic(sidecar_path(self.path), self.meta)
 
     # -- end ----------------------------------------------------------------
     def _end(self) -> bool:

@@ -27,6 +27,8 @@ Loss: any ``OSError`` (pyserial's ``SerialException`` is one; a plain
 ``OSError`` can come from ``in_waiting`` on unplug) sets ``stats.state`` to
 ``"lost"``; the thread retries with backoff (0.1 s doubling to 2 s) and goes
 on streaming when the device returns. Samples already received stay queued.
+``SampleBatch.breaks`` names the rows that are the first sample after a
+reconnect (a recorder marks the gap there: ``RecordingWriter.write(breaks=...)``).
 """
 
 from __future__ import annotations
@@ -109,6 +111,8 @@ class SampleBatch:
         raw_lines: the last few lines received in this interval, as text.
         errors: the last few parse errors in this interval, in words.
         sensor: profile name used for the SI columns (None when unknown yet).
+        breaks: indices of the rows that are the first sample after a reconnect
+            (the link was lost between the row before and this one), maybe none.
     """
 
     t_s: np.ndarray
@@ -121,6 +125,7 @@ class SampleBatch:
     raw_lines: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     sensor: str | None = None
+    breaks: list[int] = field(default_factory=list)
 
     @classmethod
     def empty(cls) -> SampleBatch:
@@ -221,6 +226,8 @@ class SerialSource:
         self._clock = ReceiveClock(MIN_STEP_S)
         self._held: collections.deque[tuple] = collections.deque()  # samples not yet stamped
         self._seq = 0
+        self._link = 0  # connections made since start(): a sample carries its link's number
+        self._link_read = 1  # the link of the last sample read_batch handed out
         self._last_byte = 0.0
         self._last_data = 0.0
         self._rate_mark = (0.0, 0)
@@ -294,12 +301,19 @@ class SerialSource:
                 self._ready.wait(timeout)
             n = len(self._queue) if max_samples is None else min(max_samples, len(self._queue))
             rows = [self._queue.popleft() for _ in range(n)]
+            breaks = []
+            for i, row in enumerate(rows):  # a new link number: a reconnect before this row
+                if row[4] != self._link_read:
+                    breaks.append(i)
+                    self._link_read = row[4]
             messages, errors, raw = list(self._messages), list(self._errors), list(self._raw)
             self._messages.clear()
             self._errors.clear()
             self._raw.clear()
             profile = self.profile
-        return self._make_batch(rows, messages, errors, raw, profile)
+        batch = self._make_batch(rows, messages, errors, raw, profile)
+        batch.breaks = breaks
+        return batch
 
     # ---- reader thread ----------------------------------------------------------
     def _open(self) -> None:
@@ -319,6 +333,7 @@ class SerialSource:
             if self._opened_once:
                 self._stats.reconnects += 1
             self._opened_once = True
+            self._link += 1
             self._stats.state = "streaming"
             self._stats.retry_in_s = None
             self._last_byte = time.monotonic()
@@ -410,7 +425,7 @@ class SerialSource:
                 if len(held) >= self.max_queue:
                     dropped += 1
                     continue
-                held.append((seq0 + i, p.accel or nan3, p.gyro or nan3))
+                held.append((seq0 + i, p.accel or nan3, p.gyro or nan3, self._link))
             elif p.kind == "message":
                 messages.append(p.text)
             else:

@@ -31,3 +31,30 @@ def load_sidecar(path: Path, warnings: list[str]) -> dict[str, Any]:
         warnings.append(f"sidecar ignored: {exc}")
         return {}
     return data if isinstance(data, dict) else {}
+
+
+def gap_note(meta: dict[str, Any], where: str) -> str | None:
+    """A warning for the gaps a recording's sidecar marks (``RecordingWriter``:
+    ``gaps``, ``gaps_total``, ``gaps_s``), or None; entries that are not what the
+    writer writes are ignored (a sidecar is only a hint)."""
+    gaps = meta.get("gaps")
+    if not isinstance(gaps, list) or not gaps:
+        return None
+    good = [
+        g
+        for g in gaps
+        if isinstance(g, dict)
+        and isinstance(g.get("duration_s"), int | float)
+        and isinstance(g.get("line"), int)
+    ]
+    if not good:
+        return None
+    total = meta.get("gaps_total")
+    count = total if isinstance(total, int) and total >= len(good) else len(good)
+    reconnects = sum(g.get("reason") == "reconnect" for g in good)
+    longest = max(good, key=lambda g: g["duration_s"])
+    return (
+        f"{where}:{longest['line']}: the recording marks {count} gap(s) "
+        f"({reconnects} after a reconnect), longest {float(longest['duration_s']):.6g} s "
+        "before this line"
+    )

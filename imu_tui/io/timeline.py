@@ -89,8 +89,9 @@ class TimeRules:
 
     Attributes:
         stats: ``repeats`` (rows moved), ``gaps``, ``longest_gap_s``,
-            ``longest_gap_line``, ``median_dt_s``, ``bursty_rate_hz`` (None
-            unless bursty) after the pass.
+            ``longest_gap_line``, ``gaps_s`` (their Δt summed), ``span_s`` (last −
+            first time), ``rate_hz`` (``rate_without_gaps``, None without gaps),
+            ``median_dt_s``, ``bursty_rate_hz`` (None unless bursty) after the pass.
     """
 
     def __init__(self, where: str, warnings: list[str]):
@@ -105,12 +106,16 @@ class TimeRules:
             "gaps": 0,
             "longest_gap_s": 0.0,
             "longest_gap_line": None,
+            "gaps_s": 0.0,
+            "span_s": 0.0,
+            "rate_hz": None,
             "median_dt_s": None,
             "bursty_rate_hz": None,
         }
         self.stats = st
         held: TableChunk | None = None
         rows = 0  # rows yielded so far
+        t_first = 0.0
         t_last: float | None = None
         burst: tuple[float, float] | None = None  # (t0, dt) once bursty
         window, error = self._window(chunks)
@@ -144,6 +149,7 @@ class TimeRules:
                     held = slice_chunk(c, settled, len(c))
                     c = slice_chunk(c, 0, settled)
             if len(c):
+                t_first = float(c.t_s[0]) if t_last is None else t_first
                 t_last = self._gaps(c, t_last)
                 rows += len(c)
                 yield c
@@ -153,11 +159,14 @@ class TimeRules:
             t, moved, _ = spread_repeats(np.concatenate([lead, held.t_s]), dt)
             st["repeats"] += moved  # type: ignore[operator]
             held.t_s = t[lead.size :]
-            self._gaps(held, t_last)
+            t_first = float(held.t_s[0]) if t_last is None else t_first
+            t_last = self._gaps(held, t_last)
             rows += len(held)
             yield held
         if error is not None:
             raise error
+        if t_last is not None:
+            st["span_s"] = t_last - t_first
         self._report(rows)
 
     @staticmethod
@@ -212,6 +221,7 @@ class TimeRules:
             big = np.flatnonzero(d > GAP_FACTOR * med)
             if big.size:
                 st["gaps"] += int(big.size)  # type: ignore[operator]
+                st["gaps_s"] += float(d[big].sum())  # type: ignore[operator]
                 j = int(big[np.argmax(d[big])])
                 if d[j] > st["longest_gap_s"]:  # type: ignore[operator]
                     st["longest_gap_s"] = float(d[j])
@@ -232,8 +242,28 @@ class TimeRules:
                 f"{self.where}:{st['longest_gap_line']}: {st['gaps']} gap(s) in time "
                 f"(Δt > {GAP_FACTOR:g} × the median {med * 1e3:.3g} ms: lost lines or "
                 f"reconnects), longest {float(st['longest_gap_s']):.6g} s ending here; "  # type: ignore[arg-type]
-                "the filters predict across them"
+                "the filters predict across each in one step"
             )
+            honest = rate_without_gaps(rows, st)
+            span = float(st["span_s"])  # type: ignore[arg-type]
+            if honest is not None and span > 0:
+                st["rate_hz"] = honest
+                self.warnings.append(
+                    f"{self.where}: rate {honest:.6g} Hz without the gaps' "
+                    f"{float(st['gaps_s']):.6g} s ({(rows - 1) / span:.4g} Hz over the whole "  # type: ignore[arg-type]
+                    "span, gaps included)"
+                )
+
+
+def rate_without_gaps(rows: int, stats: dict) -> float | None:
+    """The sample rate, Hz, of rows whose span includes gaps: each gap is one Δt
+    that is no sample interval, so rate = (N − 1 − gaps) / (span − Σ gap Δt);
+    None when nothing is left to measure."""
+    intervals = rows - 1 - int(stats.get("gaps") or 0)
+    time_s = float(stats.get("span_s") or 0.0) - float(stats.get("gaps_s") or 0.0)
+    if intervals < 1 or not time_s > 0:
+        return None
+    return intervals / time_s
 
 
 JUMP_FACTOR = 100.0  # a device stamp this many typical Δt away from the last is held
