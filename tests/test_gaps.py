@@ -196,3 +196,41 @@ def test_record_marks_the_reconnect_of_a_dropped_link(tmp_path):
     got = batch(out)
     assert any("after a reconnect" in w for w in got["warnings"])
     assert abs(got["rate_hz"] - 200.0) < 10.0
+
+
+def test_replay_holds_a_marked_gap_for_one_second_not_eleven(tmp_path):
+    from imu_tui.tui.sources import REPLAY_GAP_HOLD_S, ReplaySource
+
+    path = tmp_path / "gap.csv"
+    write_gapped(path)
+    wall = [0.0]
+    src = ReplaySource(str(path), clock=lambda: wall[0])
+    src.start()
+    got_t, messages, released_at = [], [], {}
+    while wall[0] < 30.0 and len(got_t) < 2200:
+        b = src.read_batch(0.0)
+        if len(b):
+            released_at.setdefault(len(got_t) + len(b) > 1100, wall[0])
+            got_t += list(b.t_s)
+            messages += b.messages
+        wall[0] += 0.05
+    src.stop()
+    t = np.asarray(got_t)
+    assert t.size == 2200
+    assert abs((t[1100] - t[1099]) - GAP_S) < 1e-6  # the rows keep the file's Δt
+    # the row after the gap comes REPLAY_GAP_HOLD_S after the row before, not 11 s
+    assert abs(released_at[True] - (1099 / RATE + REPLAY_GAP_HOLD_S)) <= 0.051
+    assert messages == [
+        f"gap of 11 s in the recording (reconnect) before t={t[1100]:.3f} s: replayed as 1 s"
+    ]
+    # without the sidecar's mark the replay waits the gap out
+    sidecar_path(path).unlink()
+    wall[0] = 0.0
+    src = ReplaySource(str(path), clock=lambda: wall[0])
+    src.start()
+    n = 0
+    while wall[0] < 1099 / RATE + 5.0:
+        n += len(src.read_batch(0.0))
+        wall[0] += 0.05
+    src.stop()
+    assert n == 1100

@@ -45,6 +45,7 @@ class Source(Protocol):
 
 
 REPLAY_CHUNK_ROWS = 256  # a bad line loses at most the rows of its chunk before it
+REPLAY_GAP_HOLD_S = 1.0  # a gap the recording marks is replayed as this many file seconds
 
 
 class ReplaySource:
@@ -55,6 +56,13 @@ class ReplaySource:
     before the bad line (``open_table`` delivers them before it raises), then sets
     ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
     the end of the file sets ``state = "finished"``.
+
+    Gaps the recording's sidecar marks (``gaps``: a reconnect, lost lines; see
+    ``imu_tui.io.recording``) are not waited out: the replay clock holds for
+    ``REPLAY_GAP_HOLD_S`` file seconds, then jumps to the row after the gap, and
+    the batch with that row carries the message ``gap of 11 s in the recording
+    (reconnect) before t=… s: replayed as 1 s``. The rows' ``t_s`` are the file's,
+    so the filters see the real Δt.
 
     Args:
         path: recording CSV (anything ``open_table`` reads).
@@ -90,6 +98,11 @@ class ReplaySource:
         self._exhausted = False
         self.meta: dict = {}
         self.warnings: list[str] = []
+        self._gap_rows: dict[int, str] = {}  # row -> reason, from the sidecar's gaps
+        self._jumps: list[tuple[float, float, str]] = []  # (file t to jump at, by, message)
+        self._jumped = 0.0  # file seconds of gaps skipped so far
+        self._gap_messages: list[str] = []
+        self._t_prev: float | None = None  # file time of the last row filled
 
     @property
     def stats(self) -> Stats:
@@ -107,6 +120,10 @@ class ReplaySource:
             self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=REPLAY_CHUNK_ROWS
         )
         self.meta = dict(getattr(reader, "meta", {}) or {})
+        gaps = self.meta.get("gaps")
+        for g in gaps if isinstance(gaps, list) else []:
+            if isinstance(g, dict) and isinstance(g.get("row"), int) and g["row"] > 0:
+                self._gap_rows[g["row"]] = str(g.get("reason", "gap"))
         self._reader = reader
         self._chunks = iter(reader)
         self._wall0 = self._now()
@@ -123,9 +140,36 @@ class ReplaySource:
                 self._paused_at = None
 
     def _clock(self) -> float:
-        """File seconds since the first row that should have been released by now."""
+        """File seconds since the first row that should have been released by now
+        (the marked gaps beyond ``REPLAY_GAP_HOLD_S`` skipped)."""
         now = self._paused_at if self._paused_at is not None else self._now()
-        return (now - self._wall0) * self.speed
+        clock = (now - self._wall0) * self.speed + self._jumped
+        while self._jumps and clock >= self._jumps[0][0]:
+            _, by, message = self._jumps.pop(0)
+            self._jumped += by
+            clock += by
+            self._gap_messages.append(message)
+        return clock
+
+    def _note_gaps(self, t: np.ndarray) -> None:
+        """The marked gaps among the rows ``self._seq ...`` of times ``t`` (file s
+        since the first row): when the clock passes the row before + the hold, jump."""
+        for row in sorted(r for r in self._gap_rows if self._seq <= r < self._seq + t.size):
+            i = row - self._seq
+            before = float(t[i - 1]) if i > 0 else self._t_prev
+            if before is None:
+                continue
+            gap = float(t[i]) - before
+            if gap > REPLAY_GAP_HOLD_S:
+                self._jumps.append(
+                    (
+                        before + REPLAY_GAP_HOLD_S,
+                        gap - REPLAY_GAP_HOLD_S,
+                        f"gap of {gap:.3g} s in the recording ({self._gap_rows[row]}) before "
+                        f"t={float(t[i]):.3f} s: replayed as {REPLAY_GAP_HOLD_S:g} s",
+                    )
+                )
+        self._t_prev = float(t[-1])
 
     def _fill(self) -> bool:
         """Read one more chunk into the pending queue; False at the end or on an error."""
@@ -147,6 +191,7 @@ class ReplaySource:
         t = np.asarray(chunk.t_s, dtype=np.float64)
         if self._t0 is None:
             self._t0 = float(t[0])
+        self._note_gaps(t - self._t0)
         nan3 = np.full((n, 3), np.nan)
         raw = getattr(chunk, "accel_raw", None)
         graw = getattr(chunk, "gyro_raw", None)
@@ -174,6 +219,9 @@ class ReplaySource:
                     pass
                 out = self._take(clock)
                 if len(out):
+                    if self._gap_messages:
+                        out.messages = out.messages + self._gap_messages
+                        self._gap_messages = []
                     self._stats.samples += len(out)
                     self._stats.lines += len(out)
                     return out
