@@ -152,6 +152,14 @@ async def test_switching_filters_and_model_error_rebuilds_the_pipeline(tmp_path)
             await press(pilot, "enter")
             await wait_for(pilot, lambda: "--q" in status_text(app), "the refusal")
             assert app.settings == before
+            # the problem stays while its cause does, then goes with it
+            await press(pilot, "escape", "z")
+            assert "--q" in status_text(app) and "velocities reset" in app.problems.lines()[-1]
+            q_input.value = "1"
+            q_input.focus()
+            await press(pilot, "enter")
+            await wait_for(pilot, lambda: "--q" not in status_text(app), "the refusal cleared")
+            await wait_for(pilot, lambda: len(app.table) > 0, "estimates after the first reset")
             t_before = float(app.table.t[-1])
             await press(pilot, "escape", "z")  # reset: velocities restart from zero
             assert "velocities reset" in status_text(app)
@@ -200,13 +208,32 @@ async def test_unreachable_port_and_garbage_keep_the_app_up(tmp_path):
         _args("--port", f"socket://127.0.0.1:{dead}"), recordings=tmp_path, list_ports=list
     )
     async with app.run_test(size=(80, 24)) as pilot:
+        # refused at start: retried with backoff, visibly, and cancellable
         await wait_for(pilot, lambda: "refused" in status_text(app), "the open error")
-        assert not app.connected
-        # the same app connects to a board at the wrong baud rate (garbage bytes)
+        await wait_for(pilot, lambda: "retrying in" in status_text(app), "the retry")
+        assert app.connected and app.samples_seen == 0
+        await press(pilot, "c")  # cancel
+        assert not app.connected and "retrying" not in status_text(app)
+        await press(pilot, "c")  # again, and the board comes up on that port meanwhile
+        await wait_for(pilot, lambda: "retrying in" in status_text(app), "the retry again")
+        late = EmulatorServer(rate_hz=100.0, port=dead).start()
+        try:
+            await wait_for(pilot, lambda: app.samples_seen > 20, "samples once it listens")
+            # the stale open error has gone with its cause
+            await wait_for(pilot, lambda: "refused" not in status_text(app), "the error gone")
+            assert "streaming" in status_text(app) and "⚠" not in status_text(app)
+            assert any("refused" in line for line in app.problems.lines())  # in the log
+        finally:
+            late.stop()
+        # the same app connects to a board at the wrong baud rate (garbage bytes),
+        # Enter in the URL field connecting
         bad = EmulatorServer(garbage=1.0).start()
         try:
-            app.query_one("#url").value = bad.url
-            await press(pilot, "c")
+            url = app.query_one("#url")
+            url.value = bad.url
+            url.focus()
+            await press(pilot, "enter")
+            assert app.focused is None
             await wait_for(
                 pilot,
                 lambda: app.stats is not None and app.stats.parse_errors > 0,

@@ -69,7 +69,7 @@ def test_tui_in_tmux_against_the_emulator(tmp_path):
         assert url.startswith("socket://127.0.0.1:"), url
         cmd = f"cd {tmp_path} && {sys.executable} -m imu_tui --port {url} --filter kf,afkf1"
         subprocess.run(
-            [TMUX, "-L", sock, "new-session", "-d", "-s", session, "-x", "100", "-y", "30", cmd],
+            [TMUX, "-L", sock, "new-session", "-d", "-s", session, "-x", "80", "-y", "24", cmd],
             check=True,
             timeout=10,
             env=env,
@@ -86,6 +86,14 @@ def test_tui_in_tmux_against_the_emulator(tmp_path):
         time.sleep(0.5)
         _keys(sock, session, "r")
         screen = _wait_screen(sock, session, "saved recordings/imu-")
+        # unplug: the problem row shows it at 80x24, below a status that a
+        # recording made long
+        emu.terminate()
+        emu.wait(10)
+        screen = _wait_screen(sock, session, "⚠ link lost")
+        rows = screen.rstrip("\n").split("\n")
+        assert "link lost" in rows[-2] and "saved imu-" in rows[-3], screen
+        assert "? help" in rows[-1]
         _keys(sock, session, "?")
         _wait_screen(sock, session, "imu-tui keys")
         _keys(sock, session, "Escape")

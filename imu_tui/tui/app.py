@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -33,8 +34,10 @@ from imu_tui.tui.capture import StaticCapture
 from imu_tui.tui.engine import FILTERS, MODEL_ERRORS, Engine, FilterSettings, series_names
 from imu_tui.tui.insview import ins_view
 from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
+from imu_tui.tui.problems import ERROR, HINT, WARNING, Problems
 from imu_tui.tui.recorder import Recorder
 from imu_tui.tui.screens.help import HelpScreen
+from imu_tui.tui.screens.log import LogScreen
 from imu_tui.tui.screens.wizard import WizardScreen
 from imu_tui.tui.session import Feeder
 from imu_tui.tui.sources import make_source
@@ -46,6 +49,7 @@ from imu_tui.tui.widgets.status import StatusBar, link_text
 from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
+PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
 
 def _while_mounted(method: Any) -> Any:
@@ -95,6 +99,8 @@ class ImuApp(App[int]):
         Binding("z", "reset", "reset"),
         Binding("p", "pause", "pause"),
         Binding("q", "quit", "quit"),
+        Binding("l", "log", "log", show=False),
+        Binding("ctrl+c", "quit", "quit", show=False, priority=True),
         Binding("t", "window", "window", show=False),
         Binding("n", "lower_plot", "λ/NIS", show=False),
         Binding("escape", "unfocus", "leave field", show=False),
@@ -137,7 +143,8 @@ class ImuApp(App[int]):
         self._wizard: WizardScreen | None = None
         self._main: Any = self
         self._last_state = ""
-        self._problem_kind = ""
+        self.problems = Problems()
+        self._parse_errors, self._parse_at = 0, 0.0  # parse errors seen, when they last grew
         self.wizard_capture_s = 2.0  # s per pose in the six-position wizard
         self.zupt: Any = None  # the last ZuptView shown (zupt model), else None
         self.ins: Any = None  # the last InsView shown (ins model), else None
@@ -190,6 +197,8 @@ class ImuApp(App[int]):
         self.table.clear()
         self.engine.configure(self.settings)
         self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
+        self._last_state = ""
+        self._clear("link", "device", "source", "input", "pipeline")
         self.feeder.start()
         self._main.query_one(ConnectionPanel).set_connected(True)
         self._status(link=f"connecting {getattr(source, 'label', '')}".strip())
@@ -199,6 +208,12 @@ class ImuApp(App[int]):
             self.feeder.stop(timeout=1.0)
             self.feeder = None
         self._set_connected(False)
+        if self.capture is not None:  # no more samples will come for it
+            self.capture = None
+            self.problems.set("capture", "bias capture cancelled: the link closed")
+        self.problems.clear("link", "device", "capture-wait")
+        if self.is_running:
+            self._show_messages()
 
     def _set_connected(self, connected: bool) -> None:
         try:
@@ -219,6 +234,8 @@ class ImuApp(App[int]):
         if est is not None and msg.generation == self.engine.generation and len(est.t_s):
             self.table.append(est.t_s, est.series)
             self._dirty = True
+            if self.problems.has("pipeline"):  # this batch went through
+                self._clear("pipeline")
         if self.capture is not None:
             self._feed_capture(msg.batch)
         if self._wizard is not None:
@@ -233,21 +250,26 @@ class ImuApp(App[int]):
         panel = self._main.query_one(ConnectionPanel)
         panel.show_state(f"{label}\n{text}".strip())
         panel.show_raw(msg.raw_lines)
+        err = getattr(msg.stats, "last_error", None)
         if state == "lost":
-            err = getattr(msg.stats, "last_error", None) or "no data"
-            self._problem(f"link lost: {err}", kind="link")
-        elif self._problem_kind == "link" and state == "streaming":
-            self._problem("", kind="")
+            err = err or "no data"
+            self._problem(err if "link lost" in err else f"link lost: {err}", cause="link")
+        elif state == "connecting" and err:  # refused or missing at start: retrying
+            self._problem(err, cause="link")
+        elif state == "streaming" and self.problems.has("link"):
+            self.problems.clear("link")
             n = getattr(msg.stats, "reconnects", 0)
-            self._status(extra=f"link back (reconnects: {n})")
+            self._note(f"link back (reconnects: {n})" if n else "connected")
         warning = getattr(msg.stats, "warning", None)
-        if warning and state != "lost":
-            self._problem(warning, kind="warning")
-        elif not warning and self._problem_kind == "warning":
-            self._problem("", kind="")
+        self._problem(warning if warning and state == "streaming" else "", "device", WARNING)
+        errors, now = getattr(msg.stats, "parse_errors", 0), time.monotonic()
+        if errors != self._parse_errors:
+            self._parse_errors, self._parse_at = errors, now
+        elif self.problems.has("parse") and now - self._parse_at > PARSE_QUIET_S:
+            self._clear("parse")  # no unreadable line for a while
         self._last_state = state
         for m in msg.messages[-1:]:
-            self._status(extra=f"device: {m}")
+            self._note(f"device: {m}")
         rec = msg.recording
         rec_text = f"● REC {Path(rec[0]).name} {rec[1]} rows" if rec else self._saved_text()
         self._status(link=text, recording=rec_text)
@@ -256,7 +278,9 @@ class ImuApp(App[int]):
 
     @_while_mounted
     def on_source_problem(self, msg: SourceProblem) -> None:
-        self._problem(msg.text)
+        if msg.cause == "link" and self._last_state == "streaming":
+            return  # an old open error that arrives after the link came up
+        self._problem(msg.text, msg.cause, WARNING if msg.cause == "parse" else ERROR)
         if msg.fatal:
             self._set_connected(False)
 
@@ -307,15 +331,33 @@ class ImuApp(App[int]):
     def _status(self, **parts: str) -> None:
         self._main.query_one(StatusBar).set(**parts)
 
-    def _problem(self, text: str, kind: str = "error") -> None:
-        """Show (or with "" clear) the problem line; ``kind`` says who may clear it."""
-        self._problem_kind = kind if text else ""
-        self._status(problem=text)
+    def _problem(self, text: str, cause: str = "input", level: int = ERROR) -> None:
+        """Make ``text`` the current problem of ``cause`` ("" clears it): the message
+        row shows the most important current one (``problems.Problems``)."""
+        self.problems.set(cause, text, level)
+        self._show_messages()
+
+    def _note(self, text: str, cause: str = "note") -> None:
+        """A passing note for the message row (shown while no problem is current)."""
+        self.problems.note(text, cause)
+        self._show_messages()
+
+    def _clear(self, *causes: str) -> None:
+        """Their causes went away: forget those problems."""
+        self.problems.clear(*causes)
+        self._show_messages()
+
+    def _show_messages(self) -> None:
+        text, level = self.problems.row()
+        try:
+            self._status(message=text, level=level)
+        except NoMatches:  # shutting down
+            pass
 
     def _saved_text(self) -> str:
         if self.recorder.path is None:
             return ""
-        return f"saved {self.recorder.path} ({self.recorder.rows} rows)"
+        return f"saved {self.recorder.path.name} ({self.recorder.rows} rows)"
 
     # -- settings ------------------------------------------------------------------
     def apply_settings(self, new: FilterSettings) -> bool:
@@ -325,9 +367,10 @@ class ImuApp(App[int]):
         panel = self._main.query_one(FilterPanel)
         if new.model == "ins" and new.error != "none":
             new = replace(new, error="none")
-            self._status(extra="model error: none with ins")
+            self._note("model error: none with ins")
         if new == old:
             panel.show(old, self.engine.axes)  # undo what the panel shows, if it differs
+            self._clear("input")  # the fields hold valid values again
             return True
         if replace(new, axis=old.axis) != old:
             try:
@@ -336,6 +379,7 @@ class ImuApp(App[int]):
                 self._problem(str(exc))
                 panel.show(old, self.engine.axes)
                 return False
+        self._clear("input", "pipeline")
         if new.axis not in self.engine.axes:  # z of the nav frame, back on x,y
             new = replace(new, axis=self.engine.axes[0])
         self.settings = new
@@ -397,7 +441,8 @@ class ImuApp(App[int]):
         """Start or stop writing a recording."""
         if self.recorder.active:
             path, rows = self.recorder.stop()
-            self._status(recording=f"saved {path} ({rows} rows)")
+            self._status(recording=f"saved {path.name} ({rows} rows)")
+            self._note(f"saved {path} ({rows} rows)", cause="record")
             return
         if self.args.replay:
             self._problem("recording is for live sources; this is a replay")
@@ -416,8 +461,10 @@ class ImuApp(App[int]):
         try:
             path = self.recorder.start(meta)
         except USER_ERRORS as exc:
-            self._problem(f"cannot record: {exc}")
+            self._problem(f"cannot record: {exc}", cause="record")
             return
+        self._clear("record")
+        self._note(f"recording to {path}", cause="record")
         self._status(recording=f"● REC {path.name} 0 rows")
 
     def action_capture(self) -> None:
@@ -426,14 +473,19 @@ class ImuApp(App[int]):
         try:
             self.capture = StaticCapture(seconds)
         except ValueError as exc:
-            self._problem(str(exc))
+            self._problem(str(exc), cause="capture")
             return
+        self._clear("capture")
         self._main.query_one(CalibrationPanel).set_progress(0.0)
-        self._status(extra=f"capturing {seconds:g} s for the bias…")
+        if not self.connected:
+            self._problem("the capture waits for samples: connect (c)", "capture-wait", HINT)
+        self._note(f"capturing {seconds:g} s for the bias… (board still)", cause="capture")
 
     def _feed_capture(self, batch: Any) -> None:
         cap = self.capture
         assert cap is not None
+        if self.problems.has("capture-wait"):
+            self._clear("capture-wait")
         cap.feed(batch.t_s, batch.accel_mps2)
         panel = self._main.query_one(CalibrationPanel)
         panel.set_progress(cap.progress)
@@ -445,8 +497,9 @@ class ImuApp(App[int]):
 
             cal = fit_bias(cap.samples, gravity=self.args.gravity)
         except USER_ERRORS as exc:
-            self._problem(str(exc))
+            self._problem(f"bias capture refused: {exc}", cause="capture")
             return
+        self._clear("capture")
         self._use_calibration(cal, f"bias from {cap.samples.shape[0]} samples")
 
     def _use_calibration(self, cal: Any, how: str) -> None:
@@ -455,7 +508,7 @@ class ImuApp(App[int]):
         self._main.query_one(CalibrationPanel).show(cal)
         with self.prevent(Checkbox.Changed):
             self._main.query_one("#cal-apply", Checkbox).value = True
-        self._status(extra=f"calibration: {how}")
+        self._note(f"calibration: {how}")
 
     def action_wizard(self) -> None:
         """Open the six-position wizard."""
@@ -515,20 +568,25 @@ class ImuApp(App[int]):
         self.engine.reset()
         self.table.clear()
         self._redraw()
-        self._status(extra="velocities reset")
+        self._note("velocities reset")
 
     def action_pause(self) -> None:
         """Pause/resume: the replay clock, or (live) the plots; data keeps flowing."""
         self.paused = not self.paused
         if self.source is not None and getattr(self.source, "can_pause", False):
             self.source.set_paused(self.paused)
-        self._status(extra="paused" if self.paused else "")
+        self._note("paused (p: resume)" if self.paused else "resumed")
         if not self.paused:
             self._redraw()
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
             self.push_screen(HelpScreen())
+
+    def action_log(self) -> None:
+        """The message history (full text) and the current problems."""
+        if not isinstance(self.screen, LogScreen):
+            self.push_screen(LogScreen(self.problems.lines(), self.problems.current()))
 
     def action_unfocus(self) -> None:
         self.set_focus(None)
@@ -550,6 +608,14 @@ class ImuApp(App[int]):
     def _b_connect(self) -> None:
         self.action_connect()
 
+    @on(Input.Submitted, "#url")
+    def _url_entered(self) -> None:
+        """Enter in the URL field connects there (from any other link first)."""
+        if self.connected:
+            self._stop()
+        self.action_connect()
+        self.set_focus(None)  # the single-letter keys work again
+
     @on(Button.Pressed, "#refresh-ports")
     def _refresh_ports(self) -> None:
         try:
@@ -560,7 +626,7 @@ class ImuApp(App[int]):
 
                 ports = list_ports()
         except (ImportError, OSError) as exc:
-            self._problem(f"cannot list ports: {exc}")
+            self._problem(f"cannot list ports: {exc}", cause="ports", level=WARNING)
             return
         self._main.query_one(ConnectionPanel).set_ports(list(ports))
 
@@ -588,7 +654,8 @@ class ImuApp(App[int]):
         except USER_ERRORS as exc:
             self._problem(f"cannot save {path}: {exc}")
             return
-        self._status(extra=f"saved {path}")
+        self._clear("input")
+        self._note(f"saved {path}")
 
     @on(Button.Pressed, "#cal-load")
     def _b_load(self) -> None:
@@ -650,5 +717,8 @@ def run(args: argparse.Namespace) -> int:
     if not math.isfinite(args.speed):
         raise UsageError(f"--speed must be finite, got {args.speed}")
     app = ImuApp(args, recordings=args.out or "recordings")
-    code = app.run()
+    try:
+        code = app.run()
+    finally:  # a SIGINT outside the app's key handling still closes the recording
+        app._release_resources()
     return int(code or 0)

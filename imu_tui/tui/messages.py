@@ -61,9 +61,17 @@ class SourceStatus(Message):
 
 
 class SourceProblem(Message):
-    """A one-line error for the status area; ``fatal`` means the source stopped."""
+    """A one-line error for the message row; ``fatal`` means the source stopped.
 
-    def __init__(self, text: str, fatal: bool = False) -> None:
+    ``cause`` says what clears it (``imu_tui.tui.problems``): ``"link"`` (an open
+    error or a loss: the link streaming again), ``"source"`` (the source stopped:
+    the next connect), ``"parse"`` (unreadable lines: none for a while),
+    ``"pipeline"`` (the next good batch or settings change),
+    ``"record"`` (the next recording).
+    """
+
+    def __init__(self, text: str, fatal: bool = False, cause: str = "source") -> None:
         super().__init__()
         self.text = text
         self.fatal = fatal
+        self.cause = cause

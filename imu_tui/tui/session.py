@@ -122,15 +122,16 @@ class Feeder:
         try:
             est, gen = self.engine.process(batch)
         except (ValueError, FloatingPointError, DataError) as exc:
-            self.post(SourceProblem(f"pipeline: {_one_line(exc)}"))
+            self.post(SourceProblem(f"pipeline: {_one_line(exc)}", cause="pipeline"))
             est, gen = None, self.engine.generation
         except Exception as exc:  # a bug below must not stop the data (recording, counts)
-            self.post(SourceProblem(f"pipeline failed: {type(exc).__name__}: {_one_line(exc)}"))
+            msg = f"pipeline failed: {type(exc).__name__}: {_one_line(exc)}"
+            self.post(SourceProblem(msg, cause="pipeline"))
             est, gen = None, self.engine.generation
         if self.recorder is not None:
             err = self.recorder.write(batch)
             if err:
-                self.post(SourceProblem(err))
+                self.post(SourceProblem(err, cause="record"))
         self.samples_posted += int(batch.t_s.shape[0])
         self.batches_posted += 1
         self.post(DataBatch(batch, est, gen))
@@ -140,7 +141,11 @@ class Feeder:
         err = getattr(stats, "last_error", None)
         if err and err != self._last_error:
             self._last_error = err
-            self.post(SourceProblem(_one_line(err), fatal=getattr(stats, "state", "") == "error"))
+            state = getattr(stats, "state", "")
+            fatal = state == "error"
+            # a parse error while streaming, an open error or a loss otherwise
+            cause = "source" if fatal else "parse" if state == "streaming" else "link"
+            self.post(SourceProblem(_one_line(err), fatal=fatal, cause=cause))
         rec = self.recorder.status() if self.recorder is not None else None
         self.post(SourceStatus(stats, self._messages, list(self._raw), rec))
         self._messages = []

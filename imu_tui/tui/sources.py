@@ -19,6 +19,7 @@ A batch has the fields of a SampleBatch: ``t_s`` (n,) s, ``seq`` (n,),
 from __future__ import annotations
 
 import argparse
+import functools
 import threading
 import time
 from collections.abc import Callable
@@ -242,13 +243,30 @@ def make_source(args: argparse.Namespace, url: str | None = None) -> Source | No
     return serial_source(url, baud=args.baud, sensor=args.sensor)
 
 
-def serial_source(url: str, baud: int = 115200, sensor: str | None = None) -> Source:
-    """A SerialSource on any pyserial URL."""
+def serial_source(
+    url: str, baud: int = 115200, sensor: str | None = None, retry: bool = True
+) -> Source:
+    """A SerialSource on any pyserial URL.
+
+    With ``retry`` (the TUI's ports), a port that is refused or missing at
+    ``start()`` is retried with the backoff of a lost link (state
+    ``"connecting"``, ``retry_in_s`` and ``last_error`` say so) until it opens or
+    the source stops; a URL pyserial does not know raises DataError at once.
+    """
+    import serial
+
     from imu_tui.io.serial_source import SerialSource
 
+    if retry:
+        try:  # the scheme, before any retry (opens nothing)
+            serial.serial_for_url(url, do_not_open=True)
+        except ValueError as exc:
+            raise DataError(f"{url}: {exc}") from None
     src = SerialSource(url, baud=baud, sensor=sensor)
     src.label = url  # type: ignore[attr-defined]
     src.can_pause = False  # type: ignore[attr-defined]
+    if retry:
+        src.start = functools.partial(src.start, retry=True)  # type: ignore[method-assign]
     return src
 
 
@@ -278,7 +296,7 @@ class DemoSource:
         self._server, self._src_url = start_emulator(
             scenario=self.scenario, rate_hz=self.rate_hz, seed=self.seed
         )
-        self._src = serial_source(self._src_url)
+        self._src = serial_source(self._src_url, retry=False)
         self._src.start()
 
     def read_batch(self, timeout: float = 0.05) -> Any:

@@ -1,4 +1,10 @@
-"""Status bar: link state, rates, recording, and the last problem, in two lines."""
+"""Status bar: link state, rates, recording (line 1) and the message row (line 2).
+
+Line 2 is the one message area: the most important current problem
+(:class:`imu_tui.tui.problems.Problems`), else the latest note. Neither line
+wraps: each is cut with ``…`` at the terminal width, so the message row is always
+on screen (the full text and the history are in the log screen, ``l``).
+"""
 
 from __future__ import annotations
 
@@ -7,15 +13,19 @@ from typing import Any
 from rich.text import Text
 from textual.widgets import Static
 
+from imu_tui.tui.problems import WARNING
+
 
 def link_text(stats: Any, label: str = "") -> str:
     """One line of a SourceStats-like value."""
     if stats is None:
         return "disconnected"
     state = getattr(stats, "state", "?")
+    retry = getattr(stats, "retry_in_s", None)
     if state == "lost":
-        retry = getattr(stats, "retry_in_s", None)
-        state = f"lost — retrying in {retry:.0f} s" if retry is not None else "lost"
+        state = f"lost — retrying in {retry:.1f} s" if retry is not None else "lost"
+    elif state == "connecting" and retry is not None:  # refused or missing at start
+        state = f"connecting — retrying in {retry:.1f} s (c: cancel)"
     parts = [state]
     rate = getattr(stats, "line_rate_hz", 0.0) or 0.0
     parts.append(f"{rate:.0f} lines/s")
@@ -33,7 +43,7 @@ def link_text(stats: Any, label: str = "") -> str:
 
 
 class StatusBar(Static):
-    """Two lines: what is going on, and what went wrong (kept until replaced)."""
+    """Two lines that never wrap: what is going on, and the message row."""
 
     def __init__(self, **kw: Any):
         super().__init__("", **kw)
@@ -41,21 +51,25 @@ class StatusBar(Static):
         self.recording = ""
         self.zupt = ""  # the zupt model's stillness and bias (ZuptView.line)
         self.ins = ""  # the ins model's attitude (InsView.line): first, it is short
-        self.problem = ""
-        self.extra = ""
+        self.replay = ""  # replay position / total, speed, the file's rate
+        self.message = ""  # the message row (Problems.row)
+        self.level = 0  # its level (0 a note)
 
-    def set(self, **parts: str) -> None:
-        """Update some of: ins, link, zupt, recording, problem, extra; redraws once."""
+    def set(self, **parts: Any) -> None:
+        """Update some of: ins, link, zupt, replay, recording, message, level; redraws once."""
         changed = False
         for k, v in parts.items():
             if getattr(self, k) != v:
                 setattr(self, k, v)
                 changed = True
         if changed:
-            parts1 = (self.ins, self.link, self.zupt, self.recording, self.extra)
+            parts1 = (self.ins, self.link, self.replay, self.zupt, self.recording)
             line1 = " │ ".join(p for p in parts1 if p)
-            line2 = f"⚠ {self.problem}" if self.problem else ""
+            text = Text(no_wrap=True, overflow="ellipsis", end="")
+            text.append(line1)
+            text.append("\n")
+            text.append(self.message, style="bold" if self.level >= WARNING else "")
             # fixed height (app.tcss): a repaint, no layout pass
-            text = Text(line1 + ("\n" + line2 if line2 else ""), no_wrap=True, overflow="ellipsis")
             self.update(text, layout=False)
-            self.set_class(bool(self.problem), "-problem")
+            self.set_class(self.level >= WARNING, "-problem")
+            self.set_class(0 < self.level < WARNING, "-hint")
