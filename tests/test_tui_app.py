@@ -542,7 +542,7 @@ def test_still_band_marks_exactly_the_time_bins_that_hold_a_still_sample():
     p = Recorder()
     LivePlots._shade_still(p, t, still, -0.5, 100)
     width = (t[-1] - t[0]) / 100
-    assert p.kw["label"] == "still" and np.all(p.y == -0.5)
+    assert p.kw["marker"] == "▁" and np.all(p.y == -0.5)
     # every mark's bin holds a still sample, and every still sample's bin is marked
     for c in p.x:
         near = np.abs(t - c) <= width / 2 + 1e-12

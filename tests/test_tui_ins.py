@@ -50,8 +50,10 @@ def walk(tmp_path):
 
 
 def _track(app) -> str:
-    """The bottom plot as plotext draws it (its title, canvas and ticks)."""
-    return app.query_one("#plot-lambda", CountingPlot).plt.build()
+    """The bottom plot: its legend row (title and names), then the canvas and ticks
+    as plotext draws them."""
+    legend = str(app.query_one("#legend-lambda").render())
+    return legend + "\n" + app.query_one("#plot-lambda", CountingPlot).plt.build()
 
 
 async def test_ins_on_a_replayed_walk_shows_the_track_and_the_attitude(walk, tmp_path):
@@ -68,8 +70,8 @@ async def test_ins_on_a_replayed_walk_shows_the_track_and_the_attitude(walk, tmp
         assert app.query_one("#filters").axes == ("x", "y", "z")
         await press(pilot, "a", "a")
         assert app.settings.axis == "z"
-        title = app.query_one("#plot-velocity", CountingPlot).plt.build().splitlines()[0]
-        assert "nav velocity z [m/s]" in title
+        await wait_for(pilot, lambda: app.redraws > 0, "a redraw")
+        assert "nav velocity z [m/s]" in str(app.query_one("#legend-velocity").render())
         app.action_connect()
         await wait_for(pilot, lambda: app.ins is not None and app.ins.aligned, "the alignment")
         await wait_for(pilot, lambda: app.ins.path_m > 1.0, "a first metre of path")

@@ -99,6 +99,7 @@ class ImuApp(App[int]):
         Binding("z", "reset", "reset"),
         Binding("p", "pause", "pause"),
         Binding("q", "quit", "quit"),
+        Binding("ctrl+p", "command_palette", "palette"),
         Binding("l", "log", "log", show=False),
         Binding("ctrl+c", "quit", "quit", show=False, priority=True),
         Binding("t", "window", "window", show=False),
@@ -174,7 +175,9 @@ class ImuApp(App[int]):
                         )
             yield LivePlots(id="plots")
         yield StatusBar(id="status")
-        yield Footer(compact=True)
+        # the palette key as a plain footer key: docked right, it let one character
+        # of the clipped keys show beside it
+        yield Footer(compact=True, show_command_palette=False)
 
     def on_mount(self) -> None:
         self._main = self.screen  # the panels live here, under any modal screen

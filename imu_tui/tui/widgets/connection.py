@@ -9,6 +9,8 @@ from textual.app import ComposeResult
 from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import Button, Checkbox, Input, Label, Select, Static
 
+from imu_tui.tui.widgets.tick import Tick
+
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
 SENSORS = ("auto", "minimu9v2", "minimu9v5", "minimu9-ahrs", "analog", "si")
 
@@ -61,7 +63,7 @@ class ConnectionPanel(VerticalScroll):
             )
         yield Button("Connect (c)", id="connect", compact=True, variant="primary")
         yield Static("disconnected", id="link-state")
-        yield Checkbox("raw lines", id="show-raw", compact=True)
+        yield Tick("raw lines", id="show-raw", compact=True)
         yield Static("", id="raw-lines")
 
     def set_ports(self, ports: list[Any]) -> None:

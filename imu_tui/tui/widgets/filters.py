@@ -15,6 +15,7 @@ from textual.widgets import Button, Checkbox, Input, Label, Select, Static
 from imu_tui.cli import format_variances, variances
 from imu_tui.tui.engine import FILTERS, MODEL_ERROR_LABELS, MODELS, FilterSettings
 from imu_tui.tui.insview import InsView
+from imu_tui.tui.widgets.tick import Tick
 from imu_tui.tui.zuptview import ZuptView
 
 WINDOWS_S = (10, 30, 120)
@@ -40,7 +41,7 @@ class FilterPanel(VerticalScroll):
         for pair in (FILTERS[:2], FILTERS[2:]):
             with Horizontal(classes="row filters"):
                 for f in pair:
-                    yield Checkbox(f, f in s.filters, id=f"use-{f}", compact=True)
+                    yield Tick(f, f in s.filters, id=f"use-{f}", compact=True)
         with Horizontal(classes="row"):
             yield Label("model", classes="key")
             yield Select(

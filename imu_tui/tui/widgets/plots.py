@@ -14,18 +14,27 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Vertical
+from textual.widgets import Static
 from textual_plotext import PlotextPlot
 
 from imu_tui.tui.buffers import RingTable, decimate, decimate_path
 from imu_tui.tui.engine import ADAPTIVE
 from imu_tui.tui.insview import equal_limits, nice_ticks, positions
 
-#: the track plot names its series only from this many canvas rows (its legend
-#: would hide the path on a small one)
-TRACK_LEGEND_ROWS = 10
 COLORS = {"meas": "white", "kf": "red", "ffkf": "magenta", "afkf1": "green", "afkf2": "cyan"}
+#: the same colours for the legend rows (rich names; plotext's "white" is the default fg)
+RICH_COLORS = {
+    "meas": "default",
+    "kf": "red",
+    "ffkf": "magenta",
+    "afkf1": "green",
+    "afkf2": "cyan",
+    "still": "grey50",
+}
+Y_LABEL_WIDTH = 6  # characters of every y tick label (so the time axes line up)
 
 
 class CountingPlot(PlotextPlot):
@@ -43,7 +52,9 @@ class LivePlots(Vertical):
     """Velocity plot above; λ (or NIS, bias, the ins trajectory) plot below."""
 
     def compose(self) -> ComposeResult:
+        yield Static("", id="legend-velocity", classes="legend")
         yield CountingPlot(id="plot-velocity")
+        yield Static("", id="legend-lambda", classes="legend")
         yield CountingPlot(id="plot-lambda")
 
     def on_mount(self) -> None:
@@ -51,26 +62,27 @@ class LivePlots(Vertical):
             plot.theme = "clear"
 
     @staticmethod
-    def _shade_still(p: Any, t: np.ndarray, still: np.ndarray, y: float, n_bins: int) -> None:
+    def _shade_still(p: Any, t: np.ndarray, still: np.ndarray, y: float, n_bins: int) -> bool:
         """zupt: a band of ``▁`` at height ``y`` (m/s) under the samples marked still,
-        one mark per time bin (``n_bins`` over the window) that holds a still sample."""
+        one mark per time bin (``n_bins`` over the window) that holds a still sample;
+        False when none is still (no band)."""
         ok = np.isfinite(still) & (still >= 0.5)
         if not ok.any():
-            return
+            return False
         edges = np.linspace(t[0], t[-1], n_bins + 1)
         hit = np.unique(np.clip(np.searchsorted(edges, t[ok], side="right") - 1, 0, n_bins - 1))
         centres = 0.5 * (edges[hit] + edges[hit + 1])
-        p.scatter(centres.tolist(), [y] * hit.shape[0], label="still", color="gray", marker="▁")
+        p.scatter(centres.tolist(), [y] * hit.shape[0], color="gray", marker="▁")
+        return True
 
     @staticmethod
     def _draw_track(plot: Any, table: RingTable, filters: tuple[str, ...]) -> None:
         """ins: each filter's x–y path over the buffer (about two points per column),
         equal metres per braille dot on both axes, its newest position marked ``●``."""
         q = plot.plt
-        q.title("track x-y [m], nav frame")
-        # the canvas: the widget less the y tick labels and the frame, the title and
-        # the x axis (the labels' width is known once the limits are: two passes)
-        width, rows = plot.size.width, max(2, plot.size.height - 4)
+        # the canvas: the widget less the y tick labels and the frame and the x axis
+        # (the labels' width is known once the limits are: two passes)
+        width, rows = plot.size.width, max(2, plot.size.height - 3)
         cols = max(4, width - 6)
         paths = [(f, decimate_path(positions(table, f), 2 * cols)) for f in filters]
         paths = [(f, xy) for f, xy in paths if xy.shape[0]]
@@ -78,11 +90,9 @@ class LivePlots(Vertical):
             q.xlim(-1, 1)
             q.ylim(-1, 1)
             return
-        legend = rows >= TRACK_LEGEND_ROWS  # else the colours are the velocity plot's
-        for f, xy in paths:
+        for f, xy in paths:  # (the names are in the legend row above)
             color = COLORS.get(f, "yellow")
-            label = f if legend else None
-            q.plot(xy[:, 0].tolist(), xy[:, 1].tolist(), label=label, color=color, marker="braille")
+            q.plot(xy[:, 0].tolist(), xy[:, 1].tolist(), color=color, marker="braille")
             q.scatter([float(xy[-1, 0])], [float(xy[-1, 1])], color=color, marker="●")
         every = np.concatenate([xy for _, xy in paths])
         lo, hi = every.min(axis=0), every.max(axis=0)
@@ -126,25 +136,24 @@ class LivePlots(Vertical):
         p = vel.plt
         p.clear_data()
         frame = "nav " if nav else ""
-        p.title(f"{frame}velocity {axis} [m/s]  {note}".rstrip())
         series = [("meas", f"v_meas_{axis}_mps")] + [(f, f"v_{f}_{axis}_mps") for f in filters]
         lows: list[float] = []  # each series' minimum (the still band goes under them)
+        highs: list[float] = []
         for name, col in series:
             if col in table.columns and t.shape[0]:
                 tx, y = decimate(t, table.column(col)[sl], width)
                 if y.shape[0]:
                     lows.append(float(y.min()))
+                    highs.append(float(y.max()))
                     p.plot(
-                        tx.tolist(),
-                        y.tolist(),
-                        label=name,
-                        color=COLORS.get(name, "yellow"),
-                        marker="braille",
+                        tx.tolist(), y.tolist(), color=COLORS.get(name, "yellow"), marker="braille"
                     )
+        names = [name for name, _ in series]
         if lows and "still" in table.columns and t.shape[0]:
-            self._shade_still(p, t, table.column("still")[sl], min(lows), 2 * width)
-        p.xlim(x_lo, x_hi)
-        p.xlabel("t [s]")
+            if self._shade_still(p, t, table.column("still")[sl], min(lows), 2 * width):
+                names.append("still")
+        self._legend("#legend-velocity", f"{frame}velocity {axis} [m/s]", names, note)
+        time_axes(vel, x_lo, x_hi, lows, highs)
         vel.refresh()
         if not draw_lower:
             return
@@ -152,35 +161,82 @@ class LivePlots(Vertical):
         q = lam.plt
         q.clear_data()
         if lower == "track":
+            self._legend("#legend-lambda", "track x-y [m], nav frame", list(filters))
             self._draw_track(lam, table, filters)
             lam.refresh()
             return
-        drawn = False
         log = lower != "bias"
         if lower == "nis":  # innovation consistency of every filter (≈ 1 when consistent)
-            q.title(f"log10 NIS {axis}")
+            title = f"log10 NIS {axis}"
             cols = [(f, f"nis_{f}_{axis}") for f in filters]
         elif lower == "bias":  # zupt, ins: the estimated accelerometer bias
-            q.title(f"bias {axis} [m/s²]")
+            title = f"bias {axis} [m/s²]"
             cols = [(f, f"bias_{f}_{axis}_mps2") for f in filters]
         else:
-            q.title(f"log10 λ {axis}")
+            title = f"log10 λ {axis}"
             cols = [(f, f"lambda_{f}_{axis}") for f in filters if f in ADAPTIVE]
+        lows, highs = [], []
         for f, col in cols:
             if col in table.columns and t.shape[0]:
                 tx, y = decimate(t, table.column(col)[sl], width)
                 if log:
                     y = np.log10(np.maximum(y, 1e-12))
                 if y.shape[0]:
-                    q.plot(
-                        tx.tolist(),
-                        y.tolist(),
-                        label=f,
-                        color=COLORS.get(f, "yellow"),
-                        marker="braille",
-                    )
-                    drawn = True
-        if not drawn:
-            q.ylim(0, 1)
-        q.xlim(x_lo, x_hi)
+                    lows.append(float(y.min()))
+                    highs.append(float(y.max()))
+                    q.plot(tx.tolist(), y.tolist(), color=COLORS.get(f, "yellow"), marker="braille")
+        self._legend("#legend-lambda", title, [f for f, _ in cols])
+        time_axes(lam, x_lo, x_hi, lows, highs)
         lam.refresh()
+
+    def _legend(self, selector: str, title: str, names: list[str], note: str = "") -> None:
+        """The row above a plot: its title, each series' name in its colour (a
+        legend inside the canvas would hide the data), then ``note``."""
+        text = Text(title, no_wrap=True, overflow="ellipsis")
+        if note:  # before the names: it is cut last
+            text.append(f" {note}", style="bold")
+        for name in names:
+            mark = " ▁" if name == "still" else " ━"
+            text.append(mark, style=RICH_COLORS.get(name, "yellow"))
+            text.append(name)
+        box = self.query_one(selector, Static)
+        box.update(text, layout=False)
+
+
+def time_axes(plot: Any, x_lo: float, x_hi: float, lows: list[float], highs: list[float]) -> None:
+    """Round ticks on both axes; the y labels are ``Y_LABEL_WIDTH`` wide on every
+    plot, so the plots sharing the time axis line up column for column."""
+    q = plot.plt
+    rows = max(2, plot.size.height - 3)  # the frame and the x labels take 3 rows
+    cols = max(4, plot.size.width - Y_LABEL_WIDTH - 2)
+    lo, hi = y_limits(lows, highs)
+    yticks = nice_ticks(lo, hi, max(2, (rows + 1) // 2))
+    q.ylim(lo, hi)
+    q.yticks(yticks, [tick_label(v).rjust(Y_LABEL_WIDTH) for v in yticks])
+    q.xlim(x_lo, x_hi)
+    xticks = nice_ticks(x_lo, x_hi, max(2, cols // 8))
+    labels = [tick_label(v) for v in xticks]
+    if labels:
+        labels[-1] += " s"
+    q.xticks(xticks, labels)
+
+
+def y_limits(lows: list[float], highs: list[float]) -> tuple[float, float]:
+    """The y range of the data, widened 5 % each way (a flat line: ±1 around it,
+    or ±10 % of its size; no data: 0 to 1)."""
+    if not lows:
+        return 0.0, 1.0
+    lo, hi = min(lows), max(highs)
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return 0.0, 1.0
+    span = hi - lo
+    if span <= 1e-12 * max(1.0, abs(hi)):
+        pad = 0.1 * abs(hi) if abs(hi) > 1e-9 else 1.0
+        return lo - pad, hi + pad
+    return lo - 0.05 * span, hi + 0.05 * span
+
+
+def tick_label(v: float) -> str:
+    """A round tick value in at most ``Y_LABEL_WIDTH`` characters (``0.25``, ``-12``, ``1e+06``)."""
+    text = f"{v:g}"
+    return text if len(text) <= Y_LABEL_WIDTH else f"{v:.2g}"
