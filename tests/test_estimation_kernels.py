@@ -261,3 +261,34 @@ def test_trace_n_pinv_m_equals_numpy_pinv(m, rank):
         got = _trace_n_pinv_m(N, M)
         assert got == pytest.approx(want, rel=1e-7, abs=1e-9 * abs(want) + 1e-300)
     assert _trace_n_pinv_m(np.eye(m), np.zeros((m, m))) == 0.0  # M = 0: no direction seen
+
+
+@pytest.mark.parametrize("policy", POLICIES)
+@pytest.mark.parametrize("c0", C0S)
+def test_plain_python_loop_is_bit_identical(policy, c0):
+    """velocity_loop_plain (floats and lists, the uncompiled path) gives exactly the
+    numbers of velocity_loop, run as plain Python and compiled, and the same state."""
+    spec = ModelSpec("velocity", n_axes=1, q=0.5, r=1e-3, p0=2.0, error=ModelError(phi=0.97))
+    compiled = kernels.compiled(kernels.velocity_loop, kernels.recursion.HELPERS)  # numba's
+    for seed, (warmup, beta, lmax) in enumerate([(0, 1.0, 1e6), (5, 1.5, 30.0), (2, 1.0, 2.0)]):
+        cfg = FilterConfig(policy, fading=1.3, c0=c0, warmup=warmup, beta=beta, lambda_max=lmax)
+        dt, y, has_meas = sequence(seed, 600, 1)
+        want = run_kernel(kernels.velocity_loop, cfg, spec, dt, y, has_meas)
+        for fn in (kernels.velocity_loop_plain, compiled):
+            # two chunks: the state carried in st/wbuf must continue exactly
+            st, wbuf = kernels.new_velocity_state(spec.p0, cfg.c0_spec.window, 1)
+            outs = [np.empty_like(y) for _ in range(4)]
+            skipped = 0
+            for lo, hi in ((0, 250), (250, 600)):
+                part = [o[lo:hi] for o in outs]
+                skipped += fn(
+                    dt[lo:hi], y[lo:hi], has_meas[lo:hi], 0, 1, 0.97, 0.5, 1e-3, cfg.beta,
+                    cfg.policy_code, cfg.fading, cfg.lambda_max, cfg.c0_spec.code,
+                    cfg.c0_spec.b, cfg.warmup, st, wbuf, *part,
+                )  # fmt: skip
+            for got, ref in zip(outs, want[0], strict=True):
+                np.testing.assert_array_equal(got, ref)
+            np.testing.assert_array_equal(st, want[1])
+            assert skipped == want[2] > 0
+        if policy.startswith("afkf"):
+            assert np.nanmax(want[0][1]) > 1.0

@@ -31,6 +31,7 @@ chunks stream.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -38,7 +39,7 @@ import numpy as np
 from imu_tui.jit import compiled, numba_available
 
 from . import recursion
-from .policies import C0_WINDOW
+from .policies import C0_FORGET, C0_HYBRID, C0_THESIS, C0_WINDOW, M_EPS, POLICY_FFKF, POLICY_KF
 from .recursion import (
     c0_fold,
     c0_update,
@@ -66,6 +67,7 @@ __all__ = [
     "numba_available",
     "velocity_kernel",
     "velocity_loop",
+    "velocity_loop_plain",
 ]
 
 STATE_LEN = 8
@@ -188,9 +190,148 @@ def velocity_loop(
     return skipped
 
 
+def velocity_loop_plain(
+    dt: np.ndarray,
+    y: np.ndarray,
+    has_meas: np.ndarray,
+    a0: int,
+    m: int,
+    phi: float,
+    q: float,
+    r: float,
+    beta: float,
+    policy: int,
+    fading: float,
+    lambda_max: float,
+    c0_kind: int,
+    c0_b: float,
+    warmup: int,
+    st: np.ndarray,
+    wbuf: np.ndarray,
+    x_out: np.ndarray,
+    lam_out: np.ndarray,
+    gain_out: np.ndarray,
+    nis_out: np.ndarray,
+) -> int:
+    """``velocity_loop`` for plain Python (no numba): the same arguments, the same numbers.
+
+    For one axis (m = 1, the ``velocity`` model) the per-sample loop runs on Python
+    floats and lists (the chunk's columns converted once with ``tolist``), with the
+    steps of ``velocity_loop`` written out: numpy scalar indexing costs ~100 ns a
+    value, a float operation ~15 ns. Every expression is the one of
+    ``velocity_loop`` in the same order (m = 1: m·X = X exactly), so the results
+    are bit for bit those of the numpy loop and of its compiled form. m > 1
+    (``joint``) runs ``velocity_loop`` itself.
+    """
+    if m != 1:
+        return velocity_loop(
+            dt, y, has_meas, a0, m, phi, q, r, beta, policy, fading, lambda_max,
+            c0_kind, c0_b, warmup, st, wbuf, x_out, lam_out, gain_out, nis_out,
+        )  # fmt: skip
+    nan = math.nan
+    dts = dt.tolist()
+    ys = y[:, a0].tolist()
+    hms = has_meas.tolist()
+    n_rows = len(dts)
+    xs = [0.0] * n_rows
+    lams = [nan] * n_rows
+    gains = [nan] * n_rows
+    niss = [nan] * n_rows
+    P = float(st[S_P])
+    lam_prev, D1, D2, n_upd = (float(v) for v in st[S_LAM : S_NUPD + 1])
+    wpos, wcount, wsum = int(st[S_WPOS]), int(st[S_WCOUNT]), float(st[S_WSUM])
+    x = float(st[S_X])
+    ring = wbuf.tolist()
+    W = len(ring)
+    window = c0_kind == C0_WINDOW
+    forget = c0_kind == C0_FORGET
+    thesis = c0_kind == C0_THESIS
+    hyb = 1.0 / c0_b if c0_kind == C0_HYBRID else 0.0  # hybrid: D / max(λ(k−1), 1/b)
+    fixed = policy in (POLICY_KF, POLICY_FFKF)  # λ does not depend on the innovations
+    lam_fixed = 1.0 if policy == POLICY_KF else fading
+    br = beta * r  # β m r, m = 1
+    guard = M_EPS * r  # M_EPS · tr R
+    skipped = 0
+    k = -1
+    for G, yk, meas in zip(dts, ys, hms, strict=True):
+        k += 1
+        GQG = G * q * G  # G Q Gᵀ
+        if not meas or yk != yk:  # predict only (a NaN measurement: counted)
+            if meas:
+                skipped += 1
+            x = phi * x  # (1) x⁻ = Φ x
+            xs[k] = x
+            P = phi * P * phi + GQG  # P⁻ = Φ P Φᵀ + G Q Gᵀ
+            continue
+        xp = phi * x  # x⁻ = Φ x
+        z = yk - xp  # (8) z = y − H x⁻
+        zz = z * z
+        if window:  # (14) tr C0: mean of |z|² over the last W (recursion.window_fold)
+            new_count = wcount + 1 if wcount + 1 < W else W
+            new_pos = (wpos + 1) % W
+            if wcount == W:
+                wsum = wsum - ring[wpos]
+            ring[wpos] = zz
+            wsum = wsum + zz
+            if new_pos == 0:  # re-added exactly each time the ring wraps
+                wsum = ring[0]
+                for i in range(1, new_count):
+                    wsum = wsum + ring[i]
+            wpos, wcount = new_pos, new_count
+            C0 = wsum / wcount
+        else:  # (12), (13) (recursion.c0_fold), (11) C0 = D1 / D2
+            if forget:
+                D1 = c0_b * D1 + zz
+                D2 = c0_b * D2 + 1.0
+            elif thesis:
+                D1 = D1 / lam_prev + zz
+                D2 = D2 / lam_prev + 1.0
+            else:
+                d = hyb if hyb > lam_prev else lam_prev
+                D1 = D1 / d + zz
+                D2 = D2 / d + 1.0
+            C0 = D1 / D2
+        M = phi * P * phi  # (16) M = H Φ P Φᵀ Hᵀ
+        # (15) = (18) with the guards of recursion.fading_factor
+        if fixed:
+            lam = lam_fixed
+        elif n_upd < warmup:
+            lam = 1.0
+        elif M <= guard:
+            lam = lam_prev
+        else:
+            lam = (C0 - GQG - br) / M  # (17) N = C0 − G Q Gᵀ − β R;  λ = N / M
+            if not lam > 1.0:  # max(1, ·)
+                lam = 1.0
+        if lambda_max < lam:
+            lam = lambda_max
+        P_prior = lam * M + GQG  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
+        S = P_prior + r  # (9) S = H P⁻ Hᵀ + R
+        K = P_prior / S  # K = P⁻ Hᵀ S⁻¹
+        IKH = 1.0 - K
+        P = IKH * P_prior * IKH + K * r * K  # Joseph form
+        x = xp + K * z  # x = x⁻ + K z
+        xs[k] = x
+        lams[k] = lam
+        gains[k] = K
+        niss[k] = zz / S  # NIS = zᵀ S⁻¹ z
+        lam_prev = lam
+        n_upd += 1
+    x_out[:, a0] = xs
+    lam_out[:, a0] = lams
+    gain_out[:, a0] = gains
+    nis_out[:, a0] = niss
+    st[S_P], st[S_X] = P, x
+    st[S_LAM], st[S_D1], st[S_D2], st[S_NUPD] = lam_prev, D1, D2, n_upd
+    st[S_WPOS], st[S_WCOUNT], st[S_WSUM] = wpos, wcount, wsum
+    wbuf[:] = ring
+    return skipped
+
+
 def velocity_kernel() -> Callable:
-    """The compiled ``velocity_loop`` (numba) if available, else the plain one."""
-    return compiled(velocity_loop, recursion.HELPERS)
+    """The compiled ``velocity_loop`` (numba) if available, else ``velocity_loop_plain``."""
+    fast = compiled(velocity_loop, recursion.HELPERS)
+    return velocity_loop_plain if fast is velocity_loop else fast
 
 
 def model_loop(
