@@ -5,6 +5,7 @@ from a serial source; both carry ``t_s`` (n,) and ``accel_mps2`` (n, 3))::
 
     a_si          = the chunk's accel_mps2 (the reader / source applied the sensor profile)
     a_cal         = calibration.apply(a_si)                    (when --calibration is given)
+    ω_cal         = calibration.apply_gyro(ω_si)               (its gyro block, format 2)
     a             = a_cal - s g e_up                           (gravity off the vertical axis)
     a_err         = a + bias                                   (--model-error bias=..., m/s^2)
     Δt[k]         = t[k] - t[k-1],   Δt[0] = 0 for the integral (t[1] - t[0] for the filters)
@@ -602,6 +603,8 @@ class Pipeline:
             a = self._calibrate(a)
         v_true = getattr(chunk, "vel_true_mps", None)
         gyro = getattr(chunk, "gyro_radps", None)
+        if gyro is not None and len(t) and getattr(self.config.calibration, "gyro", None):
+            gyro = self._calibrate_gyro(np.asarray(gyro, dtype=float))
         if self.navigator is not None:
             return self._navigate(t, a, v_true, gyro)
         if self._decided:
@@ -692,6 +695,16 @@ class Pipeline:
             return np.asarray(self.config.calibration.apply(a), dtype=float)
         out = np.full(a.shape, np.nan)
         out[~bad] = np.asarray(self.config.calibration.apply(a[~bad]), dtype=float)
+        return out
+
+    def _calibrate_gyro(self, w: np.ndarray) -> np.ndarray:
+        """The calibration's gyro block, ``ω = M_g (ω_raw − b_g)``, on the complete rows;
+        a row missing an axis stays NaN (the matrix mixes the axes)."""
+        bad = np.isnan(w).any(axis=1)
+        if not bad.any():
+            return np.asarray(self.config.calibration.apply_gyro(w), dtype=float)
+        out = np.full(w.shape, np.nan)
+        out[~bad] = np.asarray(self.config.calibration.apply_gyro(w[~bad]), dtype=float)
         return out
 
     def _release(self) -> EstimateChunk:

@@ -224,7 +224,7 @@ def test_json_round_trip(tmp_path):
     back = Calibration.load(path)
     assert back == cal
     d = json.loads(path.read_text())
-    assert d["format_version"] == FORMAT_VERSION == 1
+    assert d["format_version"] == 1 and FORMAT_VERSION == 2  # no gyro block: format 1
     assert d["units"] == "m/s^2" and d["kind"] == "full"
     assert set(d) == {
         "format_version",
@@ -251,7 +251,8 @@ def write(tmp_path, d, name="cal.json"):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"format_version": 2}, "format_version 2 is newer"),
+        ({"format_version": 3}, "format_version 3 is newer"),
+        ({"gyro": {"kind": "bias-only"}}, "needs format_version 2"),
         ({"units": "g"}, "units 'g'"),
         ({"matrix": [[1, 0], [0, 1]]}, "matrix must be 3x3"),
         ({"kind": "magic"}, "kind must be one of"),

@@ -229,7 +229,7 @@ def test_allan_refuses_motion_short_captures_and_bad_calibrations(tmp_path):
     short = write_csv(tmp_path / "short.csv", data[:500, 0], data[:500, 1:])
     assert_fails(run("--allan", short), "too short for Allan")
     cal = Calibration.identity().to_dict()
-    for change, msg in (({"format_version": 2}, "newer"), ({"units": "g"}, "units 'g'")):
+    for change, msg in (({"format_version": 3}, "newer"), ({"units": "g"}, "units 'g'")):
         p = tmp_path / "cal.json"
         p.write_text(json.dumps({**cal, **change}))
         assert_fails(run("--allan", f, "--calibration", p), str(p), msg)

@@ -377,3 +377,43 @@ def triangular_equivalent(T: np.ndarray) -> np.ndarray:
     (T = Q U): what ``fit_full`` can recover of a general misalignment-scale T."""
     _, U = np.linalg.qr(np.asarray(T, dtype=float))
     return U * np.sign(np.diag(U))[:, None]
+
+
+def held_out_residuals(
+    kind: str, pose_samples: Sequence[np.ndarray], gravity: float = STANDARD_GRAVITY
+) -> np.ndarray:
+    """Per pose, the residual ``|a| − g`` on samples the fit did not see (m/s^2, (k,)).
+
+    Each pose's samples are cut in halves; the ``kind`` fit from the first halves
+    of every pose is applied to the mean of each second half, and the other way
+    round; the result is the RMS of the two. Unlike the in-sample residual (0 by
+    construction when the poses are as many as the parameters, six-position from
+    six poses) it shows noise, drift and a board that moved.
+
+    Args:
+        kind: ``bias-only`` | ``six-position`` | ``full``.
+        pose_samples: per pose an (n_i, 3) array of readings, m/s^2, n_i >= 2.
+    Raises:
+        DataError: a half-data fit failed (too few samples, or the fit itself).
+    """
+    fits = {"six-position": fit_six_position, "full": fit_full}
+    halves = []
+    for s in pose_samples:
+        a = np.asarray(s, dtype=float)
+        if len(a) < 2:
+            raise DataError("calibration: a pose with fewer than 2 samples has no held-out half")
+        halves.append((a[: len(a) // 2].mean(axis=0), a[len(a) // 2 :].mean(axis=0)))
+    out = np.empty((2, len(halves)))
+    for h in (0, 1):
+        seen = np.array([p[h] for p in halves])
+        unseen = np.array([p[1 - h] for p in halves])
+        try:
+            cal = (
+                fit_bias_only(seen[0], gravity)
+                if kind == "bias-only"
+                else fits[kind](seen, gravity)
+            )
+        except ValueError as exc:
+            raise DataError(f"calibration: the half-data {kind} fit failed ({exc})") from None
+        out[h] = cal.residuals(unseen)
+    return np.sqrt(np.mean(out**2, axis=0))

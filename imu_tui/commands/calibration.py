@@ -1,10 +1,15 @@
 """The headless faces ``--calibrate`` and ``--allan``.
 
 ``imu-tui --calibrate FILE [FILE ...] --out CAL.json``: finds the still poses
-in each capture (one long capture, or one file per pose), fits the model
-(``--fit``), prints the result and the residual per pose, writes CAL.json
-(through ``imu_tui.io.outfile``: never over an input; nothing is written on any
-error).
+in each capture (one long capture, or one file per pose; a turn the gyro sees
+but the accelerometer does not, about the vertical, is cut out), fits the
+accelerometer model (``--fit``; ``auto`` falls back to six-position when the
+full fit is ill-conditioned), names the sign convention when the file names say
+which axis was up, fits the gyro (bias from the poses; scale and misalignment
+from the rotations between them, ``imu_tui.calibration.gyro``) when the files
+have gyro columns, prints the result with each pose's held-out residual, writes
+CAL.json (through ``imu_tui.io.outfile``: never over an input; nothing is
+written on any error).
 
 ``imu-tui --allan FILE [--json] [--plot]``: overlapping Allan deviation of a
 static capture per axis, the noise terms read off it, and the filter settings
@@ -16,8 +21,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +40,15 @@ from imu_tui.calibration.fit import (
     fit_bias_only,
     fit_full,
     fit_six_position,
+    held_out_residuals,
+    suggest_next,
+)
+from imu_tui.calibration.gyro import (
+    GYRO_STILL_RADPS,
+    GyroCapture,
+    GyroFit,
+    fit_gyro,
+    split_turning,
 )
 from imu_tui.calibration.model import MAX_ACCEL_MPS2, STANDARD_GRAVITY, Calibration
 from imu_tui.calibration.static import (
@@ -82,6 +97,10 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 def _warn(text: str) -> None:
     print(f"warning: {text}", file=sys.stderr)
+
+
+def _note(args: argparse.Namespace, text: str) -> None:
+    _say(args, f"note: {text}")
 
 
 def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Capture:
@@ -219,11 +238,27 @@ def _segments(args: argparse.Namespace, cap: Capture) -> list[StaticSegment]:
     return segs
 
 
-def _choose_fit(kind: str, poses: np.ndarray, gravity: float, sources: list[str]) -> Calibration:
+def _choose_fit(
+    kind: str, poses: np.ndarray, gravity: float, sources: list[str], args: argparse.Namespace
+) -> Calibration:
+    """The ``--fit`` model; ``auto``: full with >= 9 orientations, falling back to
+    six-position (with a warning that says why) when the full fit is ill-conditioned."""
     n_orient = int(distinct_orientations(poses).max() + 1)
     if kind == "auto":
         if n_orient >= FULL_MIN_ORIENTATIONS:
-            kind = "full"
+            try:
+                return _fit(fit_full, "full", poses, gravity, sources)
+            except DataError as exc:
+                why = str(exc).removeprefix("calibration: ").split(";")[0]
+                try:
+                    cal = _fit(fit_six_position, "six-position", poses, gravity, sources)
+                except DataError as six:
+                    raise DataError(f"{exc}; nor does a six-position fit: {six}") from None
+                _warn(
+                    f"--fit auto: the full fit is ill-conditioned ({why}); fell back to "
+                    "six-position (bias and scale per axis, no misalignment)"
+                )
+                return cal
         elif len(poses) == 1:
             kind = "bias-only"
         else:
@@ -234,12 +269,87 @@ def _choose_fit(kind: str, poses: np.ndarray, gravity: float, sources: list[str]
                 f"calibration: a bias-only fit takes one pose, found {len(poses)}; "
                 "use --fit six-position or full, or capture a single flat pose"
             )
-        return fit_bias_only(poses[0], gravity, sources)
-    fit = fit_six_position if kind == "six-position" else fit_full
+        cal = fit_bias_only(poses[0], gravity, sources)
+        nxt = ", ".join(suggest_next(poses, n=5))
+        _note(
+            args,
+            "bias-only from one pose: the vertical axis's scale error is folded into its "
+            f"bias; for bias and scale capture next: {nxt}",
+        )
+        return cal
+    if kind == "six-position":
+        return _fit(fit_six_position, kind, poses, gravity, sources)
+    return _fit(fit_full, kind, poses, gravity, sources)
+
+
+def _fit(fit, kind: str, poses: np.ndarray, gravity: float, sources: list[str]) -> Calibration:
     try:
         return fit(poses, gravity, sources)
     except ValueError as exc:  # a non-finite or singular result
         raise DataError(f"calibration: the {kind} fit gave no usable calibration ({exc})") from None
+
+
+#: a file stem naming the axis that was up: ``xplus``, ``x_minus``, ``zp``, ``+z``, ``y-up``
+_UP_NAME = re.compile(
+    r"(?<![a-z0-9])(?:([+-])([xyz])|([xyz])[_\- ]?(plus|minus|pos|neg|up|down|p|m))(?![a-z0-9])"
+)
+_NEGATIVE = {"-", "minus", "neg", "down", "m"}
+
+
+def named_up_axis(path: str) -> tuple[int, int] | None:
+    """(axis index, sign) when the file's name says which axis was up, else None."""
+    found = {
+        ("xyz".index(m[2] or m[3]), -1 if (m[1] or m[4]) in _NEGATIVE else 1)
+        for m in _UP_NAME.finditer(Path(path).stem.lower())
+    }
+    return found.pop() if len(found) == 1 else None
+
+
+def sign_convention(segments: list[tuple[Capture, StaticSegment]]) -> tuple[str, list[str]]:
+    """``specific-force`` (+g on the axis pointing up), ``gravity-vector`` (−g) or
+    ``unknown``, from the files whose names say which axis was up (their first still
+    pose); and the files whose reading names another axis."""
+    votes, other, seen = [], [], set()
+    for cap, seg in segments:
+        if cap.path in seen:
+            continue
+        seen.add(cap.path)
+        named = named_up_axis(cap.path)
+        if named is None:
+            continue
+        m = np.asarray(seg.mean_mps2)
+        i = int(np.argmax(np.abs(m)))
+        if i != named[0]:
+            other.append(f"{cap.path} reads gravity on {AXES[i]}")
+            continue
+        votes.append(int(np.sign(m[i])) * named[1])
+    if not votes or (0 < sum(v > 0 for v in votes) < len(votes)):
+        return "unknown", other
+    return ("specific-force" if votes[0] > 0 else "gravity-vector"), other
+
+
+def _report_convention(args, segments, cal: Calibration) -> Calibration:
+    """Say which sign convention the file names show; a gravity-vector sensor gets its
+    matrix negated so that the calibration outputs specific force (+g up)."""
+    conv, other = sign_convention(segments)
+    for o in other:
+        _warn(f"{o}, not the axis its name says was up")
+    if conv == "specific-force":
+        _note(args, "sign convention: specific force (reads +g on the axis named up)")
+    elif conv == "gravity-vector":
+        _note(
+            args,
+            "sign convention: gravity vector (reads -g on the axis named up); the "
+            "calibration's matrix is negated so that it outputs specific force (+g up)",
+        )
+        cal = replace(cal, matrix=-cal.matrix_array)
+    else:
+        _note(
+            args,
+            "sign convention: not known from these captures (name the files by the axis up, "
+            "e.g. xplus.csv, zminus.csv, to check it); assumed specific force (+g up)",
+        )
+    return cal
 
 
 def _inputs(files: list[str], calibration: str | None = None) -> list[str]:
@@ -267,13 +377,34 @@ def run_calibrate(args: argparse.Namespace) -> int:
     captures = [read_capture(f, args.rate, args.sensor) for f in files]
     _check_same(captures)
     segments: list[tuple[Capture, StaticSegment]] = []
+    per_capture: list[list[StaticSegment]] = []
     for cap in captures:
-        segments += [(cap, s) for s in _segments(args, cap)]
+        segs = _segments(args, cap)
+        segments += [(cap, s) for s in segs]
+        # the gyro's poses: a turn about the vertical leaves the accelerometer still (the
+        # accelerometer's pose is right through it; the gyro's bias and rotations are not)
+        if _has_gyro(cap):
+            segs = split_turning(
+                cap.t_s, cap.accel_mps2, cap.gyro_radps, segs, args.still_window, args.min_still
+            )
+        per_capture.append(segs)
     segs = [s for _, s in segments]
     poses = group_poses(segs)
     means = np.array([p.mean_mps2 for p in poses])
-    cal = _choose_fit(args.fit, means, args.gravity, files)
+    cal = _choose_fit(args.fit, means, args.gravity, files, args)
+    cal = _report_convention(args, segments, cal)
     resid = cal.residuals(means)
+    samples = [_pose_samples(segments, p) for p in poses]
+    try:
+        held = held_out_residuals(cal.kind, samples, cal.gravity_mps2)
+    except DataError:
+        held = np.full(len(poses), np.nan)
+    spread = np.array([np.std(np.linalg.norm(cal.apply(x), axis=1)) for x in samples])
+    if np.all(np.isfinite(held)):
+        cal = replace(cal, residual_rms_mps2=float(np.sqrt(np.mean(held**2))))
+    gyro_fit = _fit_gyro(captures, per_capture, cal)
+    if gyro_fit is not None:
+        cal = cal.with_gyro(gyro_fit.gyro)
 
     # warnings: poses that were not quite still, or do not fit
     med_std = float(np.median([max(s.std_mps2) for s in segs]))
@@ -301,15 +432,77 @@ def run_calibrate(args: argparse.Namespace) -> int:
         doc = {
             "calibration": cal.to_dict(),
             "out": str(out),
-            "poses": [_pose_json(segments, p, means[k], resid[k]) for k, p in enumerate(poses)],
+            "poses": [
+                _pose_json(segments, p, means[k], resid[k], held[k], spread[k])
+                for k, p in enumerate(poses)
+            ],
             "warnings": notes,
         }
+        if gyro_fit is not None:
+            doc["gyro_fit"] = _gyro_json(gyro_fit)
         print(json.dumps(doc, indent=2))
     else:
         print(cal.describe())
-        print(_pose_table(segments, poses, means, cal, resid))
+        print(_pose_table(segments, poses, means, cal, resid, held, spread))
+        if gyro_fit is not None:
+            print(gyro_fit.summary())
+        elif any(_has_gyro(c) for c in captures):
+            print(
+                f"gyro: none (no pose where the gyro was still: every window mean rate was "
+                f"more than {np.degrees(GYRO_STILL_RADPS):g} deg/s from the median)"
+            )
+        else:
+            print("gyro: none (the captures have no gyro columns)")
         print(f"written: {out}")
     return 0
+
+
+def _has_gyro(cap: Capture) -> bool:
+    return cap.gyro_radps is not None and bool(np.isfinite(cap.gyro_radps).any())
+
+
+def _pose_samples(segments: list[tuple[Capture, StaticSegment]], pose) -> np.ndarray:
+    """A pose's readings (n, 3) m/s^2: its segments' halves kept in order (first halves
+    first), so the held-out split is within each segment."""
+    parts = [segments[i][0].accel_mps2[segments[i][1].start : segments[i][1].stop]
+             for i in pose.members]  # fmt: skip
+    first = [p[: len(p) // 2] for p in parts]
+    second = [p[len(p) // 2 :] for p in parts]
+    if len(parts) == 1:
+        return parts[0]
+    a, b = np.vstack(first), np.vstack(second)
+    # equal halves so that the split in held_out_residuals falls between them
+    n = min(len(a), len(b))
+    return np.vstack([a[:n], b[:n]])
+
+
+def _fit_gyro(captures: list[Capture], per_capture, cal: Calibration) -> GyroFit | None:
+    caps = [
+        GyroCapture(c.path, c.t_s, c.accel_mps2, c.gyro_radps, s)
+        for c, s in zip(captures, per_capture, strict=True)
+        if _has_gyro(c)
+    ]
+    return fit_gyro(caps, cal) if caps else None
+
+
+def _gyro_json(f: GyroFit) -> dict:
+    return {
+        "kind": f.gyro.kind,
+        "poses": f.poses,
+        "bias_spread_radps": [float(v) for v in f.bias_spread_radps],
+        "rotations": [
+            {
+                "where": m.where,
+                "angle_deg": m.angle_deg,
+                "turn": m.turn or None,
+                "misfit_bias_only_deg": m.before_deg,
+                "misfit_deg": m.after_deg,
+            }
+            for m in f.motions
+        ],
+        "noise_gain": f.gain if np.isfinite(f.gain) else None,
+        "reason_bias_only": f.reason or None,
+    }
 
 
 def _pose_source(segments: list[tuple[Capture, StaticSegment]], member: int) -> str:
@@ -317,19 +510,23 @@ def _pose_source(segments: list[tuple[Capture, StaticSegment]], member: int) -> 
     return f"{Path(cap.path).name} {s.t_start_s:.1f}-{s.t_stop_s:.1f} s"
 
 
-def _pose_json(segments, pose, mean, r) -> dict:
+def _pose_json(segments, pose, mean, r, held, spread) -> dict:
     return {
         "mean_mps2": [float(v) for v in mean],
         "samples": pose.n,
         "sources": [_pose_source(segments, i) for i in pose.members],
         "residual_mps2": float(r),
+        "held_out_residual_mps2": float(held) if np.isfinite(held) else None,
+        "norm_spread_mps2": float(spread),
     }
 
 
-def _pose_table(segments, poses, means, cal: Calibration, resid: np.ndarray) -> str:
+def _pose_table(segments, poses, means, cal: Calibration, resid, held, spread) -> str:
+    mg = 1e3 / STANDARD_GRAVITY
     rows = [
         f"{'pose':>4}  {'mean reading x, y, z (m/s^2)':>30}  {'|a| raw':>8}  "
-        f"{'|a| cal':>8}  {'residual':>10}  {'(mg)':>7}  source"
+        f"{'|a| cal':>8}  {'residual':>10}  {'(mg)':>7}  {'held-out mg':>11}  "
+        f"{'spread mg':>9}  source"
     ]
     cal_norm = np.linalg.norm(cal.apply(means), axis=1)
     for k, p in enumerate(poses):
@@ -339,9 +536,14 @@ def _pose_table(segments, poses, means, cal: Calibration, resid: np.ndarray) -> 
             src += f" (+{len(p.members) - 1})"
         rows.append(
             f"{k + 1:>4}  {m[0]:+9.4f} {m[1]:+9.4f} {m[2]:+9.4f}  {np.linalg.norm(m):8.4f}  "
-            f"{cal_norm[k]:8.4f}  {resid[k]:+10.5f}  {resid[k] / STANDARD_GRAVITY * 1e3:+7.3f}  "
-            f"{src}"
+            f"{cal_norm[k]:8.4f}  {resid[k]:+10.5f}  {resid[k] * mg:+7.3f}  "
+            f"{held[k] * mg:11.3f}  {spread[k] * mg:9.3f}  {src}"
         )
+    rows.append(
+        "(residual: |a| - g of the pose mean, 0 by construction when the poses are as many "
+        "as the model's parameters; held-out: the same from a fit on the other half of "
+        "every pose's samples; spread: std of |a| over the pose's samples)"
+    )
     return "\n".join(rows)
 
 
