@@ -111,6 +111,17 @@ def suggest_next(poses: np.ndarray, n: int = 4, min_angle_deg: float = 45.0) -> 
     return [name for _, _, name in missing[:n]]
 
 
+def missing_axis_poses(
+    poses: np.ndarray, max_tilt_deg: float = SIX_POSITION_MAX_TILT_DEG
+) -> list[str]:
+    """The ``±axis up`` orientations (+x, −x, +y, −y, +z, −z order) that no pose comes
+    within ``max_tilt_deg`` of: what a six-position fit still lacks."""
+    m = np.atleast_2d(np.asarray(poses, dtype=float))
+    u = m / np.linalg.norm(m, axis=1, keepdims=True) if len(m) else m
+    cos_min = np.cos(np.radians(max_tilt_deg))
+    return [name for name, v in _directions()[:6] if not (len(u) and np.max(u @ v) >= cos_min)]
+
+
 def distinct_orientations(
     poses: np.ndarray, min_angle_deg: float = DISTINCT_MIN_ANGLE_DEG
 ) -> np.ndarray:

@@ -41,7 +41,7 @@ from imu_tui.calibration.fit import (
     fit_full,
     fit_six_position,
     held_out_residuals,
-    suggest_next,
+    missing_axis_poses,
 )
 from imu_tui.calibration.gyro import (
     GYRO_STILL_RADPS,
@@ -270,7 +270,7 @@ def _choose_fit(
                 "use --fit six-position or full, or capture a single flat pose"
             )
         cal = fit_bias_only(poses[0], gravity, sources)
-        nxt = ", ".join(suggest_next(poses, n=5))
+        nxt = ", ".join(missing_axis_poses(poses))
         _note(
             args,
             "bias-only from one pose: the vertical axis's scale error is folded into its "
