@@ -1,12 +1,25 @@
 """Static (still) segments in a capture, and grouping them into poses.
 
-A sample is *still* when it lies in a window of ``window_s`` seconds whose
-acceleration standard deviation (largest over the three axes) is below
-``threshold_mps2``. By default the threshold adapts to the capture's own noise
-floor: 4 × the 10th percentile of the window standard deviations, kept within
-[0.01, 0.5] m/s^2 (a MEMS part at rest reads 0.005–0.15 m/s^2 of noise; a hand
-moving a board, far more). Runs of still samples at least ``min_duration_s``
-long, trimmed by half a window at each end, are the static segments.
+A sample is *still* when it lies in a window of ``w`` samples whose acceleration
+standard deviation (largest over the three axes) is below ``threshold_mps2``. The
+window is sized in samples, so the test means the same from 1 Hz to several kHz:
+``w = max(MIN_WINDOW_SAMPLES, round(window_s · rate))`` (50 samples at least: the
+0.5 s default at 100 Hz and above; 5 s at 10 Hz, 50 s at 1 Hz), never more than
+the capture. A window of w samples of white noise σ has a standard deviation
+s with w s²/σ² ~ χ²(w − 1), so with 50 samples s stays within 0.7–1.3 σ and one
+outlier of 1 % of the windows cannot cross the threshold; with the 5 samples of
+0.5 s at 10 Hz, s ranged 0.2–1.9 σ and long quiet captures read as motion.
+
+By default the threshold adapts to the capture's own noise floor: 4 × the 10th
+percentile of the window standard deviations, kept within [0.01, 0.5] m/s^2 (a
+MEMS part at rest reads 0.005–0.15 m/s^2 of noise; a hand moving a board, far
+more). Runs of still samples at least ``min_duration_s`` long, trimmed by half a
+window at each end, are the static segments.
+
+Memory and speed: the window statistics run per axis over blocks of
+``BLOCK_SAMPLES`` (running sums relative to each block's start), so a capture of n
+samples needs the (n − w + 1,) result and a few block buffers, never (n, 3)
+temporaries.
 """
 
 from __future__ import annotations
@@ -18,6 +31,8 @@ import numpy as np
 
 from imu_tui.calibration.fit import distinct_orientations
 
+MIN_WINDOW_SAMPLES = 50  # the still test's window is never shorter (unless the capture is)
+BLOCK_SAMPLES = 1 << 16  # window statistics in blocks of this many windows
 AUTO_FACTOR = 4.0
 AUTO_MIN_MPS2 = 0.01
 AUTO_MAX_MPS2 = 0.5
@@ -60,22 +75,54 @@ class StaticSegment:
 def window_std(accel_mps2: np.ndarray, w: int) -> np.ndarray:
     """Standard deviation of each window of ``w`` samples, largest over the axes.
 
+    Per axis, with the axis's mean m removed (x = a − m) and running sums S1, S2 of
+    x and x² from the start of each block of windows::
+
+        var_i = (S2[i + w] − S2[i]) / w − ((S1[i + w] − S1[i]) / w)²
+
+    (population variance of samples [i, i + w)), clipped at 0 before the square root.
+
     Args:
-        accel_mps2: (n, 3) m/s^2.
-        w: window length in samples (>= 2).
+        accel_mps2: (n, k) m/s^2 (k axes, usually 3).
+        w: window length in samples (2 <= w <= n).
     Returns:
         (n − w + 1,) m/s^2; entry i covers samples [i, i + w).
     """
     if w < 2:
         raise ValueError(f"window must be >= 2 samples, got {w}")
     a = np.asarray(accel_mps2, dtype=float)
-    a = a - a.mean(axis=0)  # centre first: the sums of squares then lose no precision
-    c1 = np.vstack([np.zeros((1, a.shape[1])), np.cumsum(a, axis=0)])
-    c2 = np.vstack([np.zeros((1, a.shape[1])), np.cumsum(a * a, axis=0)])
-    s1 = c1[w:] - c1[:-w]
-    s2 = c2[w:] - c2[:-w]
-    var = np.maximum(s2 / w - (s1 / w) ** 2, 0.0)
-    return np.sqrt(var.max(axis=1))
+    a = a[:, None] if a.ndim == 1 else a
+    n = a.shape[0]
+    if n < w:
+        raise ValueError(f"window of {w} samples is longer than the {n} samples")
+    n_win = n - w + 1
+    out = np.zeros(n_win)
+    span = min(BLOCK_SAMPLES, n_win)
+    x = np.empty(span + w - 1)  # one block of samples, centred
+    c1 = np.empty(span + w)  # running sums from the block's start (c[0] = 0)
+    c2 = np.empty(span + w)
+    s1 = np.empty(span)
+    s2 = np.empty(span)
+    c1[0] = c2[0] = 0.0
+    for col in range(a.shape[1]):
+        col_mean = float(a[:, col].mean())  # centre first: the sums of squares lose no precision
+        for i0 in range(0, n_win, span):
+            i1 = min(n_win, i0 + span)
+            m = i1 - i0  # windows in this block, covering samples [i0, i1 + w − 1)
+            xb = x[: m + w - 1]
+            np.subtract(a[i0 : i1 + w - 1, col], col_mean, out=xb)
+            np.cumsum(xb, out=c1[1 : m + w])
+            np.multiply(xb, xb, out=xb)
+            np.cumsum(xb, out=c2[1 : m + w])
+            d1, d2 = s1[:m], s2[:m]
+            np.subtract(c1[w : m + w], c1[:m], out=d1)  # S1 of window i
+            np.subtract(c2[w : m + w], c2[:m], out=d2)  # S2 of window i
+            d1 /= w
+            d1 *= d1  # (S1 / w)²
+            d2 /= w
+            d2 -= d1  # S2 / w − (S1 / w)²
+            np.maximum(out[i0:i1], d2, out=out[i0:i1])  # largest over the axes (and >= 0)
+    return np.sqrt(out, out=out)
 
 
 def auto_threshold(wstd: np.ndarray) -> float:
@@ -87,10 +134,17 @@ def auto_threshold(wstd: np.ndarray) -> float:
 
 
 def _rate(t_s: np.ndarray) -> float:
+    """1 / median Δt of the stamps (Hz)."""
     dt = np.diff(t_s)
     if len(dt) == 0 or not np.median(dt) > 0:
         raise ValueError("t_s must hold at least 2 increasing times")
     return 1.0 / float(np.median(dt))
+
+
+def window_samples(window_s: float, rate_hz: float, n: int) -> int:
+    """The still test's window in samples: ``round(window_s · rate_hz)``, at least
+    ``MIN_WINDOW_SAMPLES`` (and 2), at most ``n`` (the whole capture)."""
+    return int(min(max(MIN_WINDOW_SAMPLES, 2, round(window_s * rate_hz)), max(n, 2)))
 
 
 def still_mask(
@@ -98,28 +152,35 @@ def still_mask(
     accel_mps2: np.ndarray,
     window_s: float = 0.5,
     threshold_mps2: float | None = None,
+    rate_hz: float | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Per-sample still flag (n,) bool and the threshold used (m/s^2)."""
+    """Per-sample still flag (n,) bool and the threshold used (m/s^2).
+
+    ``rate_hz``: the sample rate (Hz) sizing the window; None: 1 / the median Δt of
+    ``t_s``. The window is :func:`window_samples` samples long."""
     t = np.asarray(t_s, dtype=float)
     a = np.asarray(accel_mps2, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3 or len(a) != len(t):
         raise ValueError(f"accel_mps2 must be (n, 3) with n = len(t_s); got {a.shape}")
     if not window_s > 0:
         raise ValueError(f"window_s must be > 0 s, got {window_s}")
-    w = max(2, int(round(window_s * _rate(t))))
-    still = np.zeros(len(a), dtype=bool)
-    if len(a) < w:
-        return still, threshold_mps2 if threshold_mps2 is not None else AUTO_MIN_MPS2
+    n = len(a)
+    w = window_samples(window_s, _rate(t) if rate_hz is None else rate_hz, n)
+    if n < w:  # (fewer than 2 samples)
+        return np.zeros(n, dtype=bool), AUTO_MIN_MPS2 if threshold_mps2 is None else threshold_mps2
     s = window_std(a, w)
     thr = auto_threshold(s) if threshold_mps2 is None else float(threshold_mps2)
     ok = s < thr
-    # sample j is still when some still window [i, i + w) covers it
-    cover = np.concatenate([[0], np.cumsum(ok)])
-    idx = np.arange(len(a))
-    lo = np.clip(idx - w + 1, 0, len(ok))
-    hi = np.clip(idx + 1, 0, len(ok))
-    still = (cover[hi] - cover[lo]) > 0
-    return still, thr
+    del s
+    # sample j is still when some still window [i, i + w) covers it: each run of still
+    # windows [r0, r1) covers samples [r0, r1 − 1 + w); count the runs open at j
+    edges = np.flatnonzero(np.diff(ok.view(np.int8), prepend=0, append=0))
+    starts, stops = edges[::2], edges[1::2] + (w - 1)
+    opened = np.zeros(n + 1, dtype=np.int32)
+    opened[starts] += 1  # run starts are distinct, and so are their (shifted) ends
+    opened[stops] -= 1
+    np.cumsum(opened, out=opened)
+    return opened[:n] > 0, thr
 
 
 def detect_static_segments(
@@ -145,9 +206,10 @@ def detect_static_segments(
     a = np.asarray(accel_mps2, dtype=float)
     if not min_duration_s >= 0:
         raise ValueError(f"min_duration_s must be >= 0 s, got {min_duration_s}")
-    still, _ = still_mask(t, a, window_s, threshold_mps2)
-    rate = _rate(t)
-    trim = int(round(window_s * rate / 2))
+    rate = _rate(t) if len(t) > 1 else 1.0
+    still, _ = still_mask(t, a, window_s, threshold_mps2, rate_hz=rate)
+    # half a window (as round(window_s · rate / 2) when the window is not lengthened)
+    trim = max(int(round(window_s * rate / 2)), window_samples(window_s, rate, len(a)) // 2)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
     out = []
     for start, stop in zip(edges[::2], edges[1::2], strict=True):
