@@ -80,6 +80,17 @@ PHYSICAL_LIMITS: dict[str, tuple[float, str]] = {
 }
 
 
+def _groups(line: str, delimiter: str, ncells: int) -> list[str] | None:
+    """The upper row of a two-row header (gaitmap's ``sensor,left_sensor,right_sensor,
+    …`` over ``axis,acc_x,acc_x,…``): as many cells as the header, none a number,
+    a name repeated (it groups the columns below), or None."""
+    cells = [c.strip().strip('"') for c in split_cells(line, delimiter)]
+    named = [c for c in cells[1:] if c]
+    if len(cells) != ncells or not named or any(looks_numeric(c) for c in named):
+        return None
+    return cells if len(set(named)) < len(named) else None
+
+
 class TableReader(ChunkReader):
     """A CSV table opened for chunked reading (see the module docstring).
 
@@ -139,6 +150,8 @@ class TableReader(ChunkReader):
             )
         text = line.decode("utf-8").lstrip("\ufeff").strip()
         self.delimiter, self.header = split_header(text)
+        if self._overrides and len(self.header) == 1 and len(text.split()) >= 2:
+            self.delimiter, self.header = " ", text.split()  # blank-separated: --columns
         text = self._skip_preamble(stream, text)
         if self._overrides and all(looks_numeric(c) for c in self.header if c):
             # no header, but --columns names the columns by position
@@ -161,7 +174,8 @@ class TableReader(ChunkReader):
         ``PREAMBLE_LINES`` non-blank lines does, that line is the header. A rate
         line in the preamble is kept (``file_rate_hz``). Returns the header's text."""
         self.file_rate_hz: float | None = metadata_rate(text)
-        if self._overrides or map_columns(self.header).accel is not None:
+        self.groups: list[str] | None = None  # a two-row header's upper row (gaitmap)
+        if map_columns(self.header).accel is not None:
             return text
         if all(looks_numeric(c) for c in self.header if c):
             return text
@@ -181,10 +195,12 @@ class TableReader(ChunkReader):
                 self.file_rate_hz = rates.pop() if len(rates) == 1 else None
                 self.delimiter, self.header = delimiter, cells
                 self._header_lines = len(seen) + 1
-                self.warnings.append(
-                    f"{self._where}: {len(seen)} line(s) before the header skipped "
-                    f"(first: {seen[0][:40]!r})"
-                )
+                self.groups = _groups(seen[-1], delimiter, len(cells))
+                if self.groups is None or len(seen) > 1:
+                    self.warnings.append(
+                        f"{self._where}: {len(seen)} line(s) before the header skipped "
+                        f"(first: {seen[0][:40]!r})"
+                    )
                 return cand
             seen.append(cand)
         return text
@@ -240,9 +256,33 @@ class TableReader(ChunkReader):
                     pass
         return out
 
+    def _grouped_overrides(self) -> dict[str, str]:
+        """``--columns ax=right_sensor/acc_x`` on a two-row header: ``GROUP/NAME`` as
+        the column's 1-based position (other values as given)."""
+        if not self.groups:
+            return self._overrides
+        out = dict(self._overrides)
+        for key, value in self._overrides.items():
+            group, sep, name = value.partition("/")
+            if not sep:
+                continue
+            hits = [
+                i
+                for i, (g, h) in enumerate(zip(self.groups, self.header, strict=True))
+                if g.lower() == group.strip().lower() and h.lower() == name.strip().lower()
+            ]
+            if len(hits) != 1:
+                raise UsageError(
+                    f"--columns {key}={value}: {len(hits)} columns are {name.strip()!r} under "
+                    f"{group.strip()!r} (groups: {', '.join(dict.fromkeys(self.groups[1:]))})"
+                )
+            out[key] = str(hits[0] + 1)
+        return out
+
     def _map_columns(self, sensor: str | SensorProfile | None) -> None:
         try:
-            m = map_columns(self.header, self.extras, self._overrides, self._units)
+            overrides = self._grouped_overrides()
+            m = map_columns(self.header, self.extras, overrides, self._units)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
         found = found_list(self.header)
@@ -259,11 +299,14 @@ class TableReader(ChunkReader):
                 f"{self._where}: rate {self.rate_hz:g} Hz from the file's own rate line"
             )
         if m.time is None and self.rate_hz is None:
+            first = self._peek_values([Column(0, self.header[0], "index")])[:, 0]
+            counts = len(first) > 1 and bool(np.all(np.diff(first) == 1))
+            hint = f"; its first column {self.header[0]!r} counts samples" if counts else ""
             raise DataError.at(
                 self._where,
                 1,
                 f"no time column (t_s, time, timestamp, ...): give --rate HZ or --columns t=NAME "
-                f"(found {found})",
+                f"(found {found}){hint}",
             )
         if m.time is not None and self.rate_hz is not None:
             self.warnings.append(
@@ -294,6 +337,9 @@ class TableReader(ChunkReader):
         note = self.mapping.note
         if self.mapping.time is None and self.rate_hz is not None:
             note = f"t=k/{self.rate_hz:g} Hz" + (", " + note if note else "")
+        if self.groups:  # a two-row header: which group the used columns are under
+            used = dict.fromkeys(self.groups[c.index] for c in self._cols if c.kind != "time")
+            note += f" under {', '.join(used)} (two-row header)"
         return note + "".join(f" ({g})" for g in self._guessed)
 
     def _settle_units(self, m: ColumnMap, sensor: str | SensorProfile | None) -> None:

@@ -163,7 +163,10 @@ def is_binary(data: bytes) -> bool:
 
 def split_cells(text: str, delimiter: str) -> list[str]:
     """The cells of one line; a line with a double quote is split by the csv
-    module's rules (``"a,b"`` is one cell, ``""`` an escaped quote)."""
+    module's rules (``"a,b"`` is one cell, ``""`` an escaped quote); delimiter
+    ``" "`` means runs of blanks (a whitespace-separated, maybe aligned, file)."""
+    if delimiter == " ":
+        return text.split()
     if '"' not in text:
         return text.split(delimiter)
     try:
