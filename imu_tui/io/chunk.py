@@ -119,7 +119,8 @@ class ChunkReader:
         a = a[np.isfinite(a).all(axis=1)]
         if not a.size:
             return
-        med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
+        with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
+            med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
         if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
             self.warnings.append(
                 f"{self._where}:{line_no}: median |a| = {med * STANDARD_GRAVITY:.3g} m/s^2 "
@@ -145,7 +146,8 @@ class ChunkReader:
         a = prof.accel_to_si(accel_raw)
         a = a[np.isfinite(a).all(axis=1)]
         if a.size:
-            med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
+            with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
+                med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
             if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
                 self.warnings.append(
                     f"{self._where}:{line_no}: median |a| = {med:.3g} g with profile {prof.name} "

@@ -47,7 +47,8 @@ def accel_unit(a: np.ndarray) -> tuple[str | None, str]:
     a = a[np.isfinite(a).all(axis=1)]
     if a.size == 0:
         return None, "no values"
-    med = float(np.median(np.linalg.norm(a, axis=1)))
+    with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
+        med = float(np.median(np.linalg.norm(a, axis=1)))
     why = f"median |a| = {med:.4g}"
     if 0.3 <= med <= 3.0:
         return "g", why

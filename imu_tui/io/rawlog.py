@@ -378,7 +378,8 @@ class RawLogReader(ChunkReader):
         finite = accel[np.isfinite(accel).all(axis=1)]
         if finite.size == 0 or not np.array_equal(finite, np.round(finite)):
             return
-        norm = float(np.median(np.linalg.norm(finite, axis=1)))
+        with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
+            norm = float(np.median(np.linalg.norm(finite, axis=1)))
         if norm > COUNTS_MPS2:
             raise DataError.at(
                 self._where,

@@ -7,8 +7,9 @@ A reader hands :class:`TimeRules` its chunks with non-decreasing times (s);
 - **repeated stamps** (a quantised clock, e.g. 2.5 ms ticks at 204.8 Hz): a run
   of k equal stamps t followed by the next distinct stamp t' is spread evenly,
   t + j (t' − t) / k for j = 0..k−1; a run at the very end of the file is placed
-  one median Δt apart. The rows of a run at the end of a chunk wait for the next
-  chunk (so chunks may shift by a few rows).
+  one median Δt apart (when no two stamps differ at all, "time does not advance"
+  is an error). The rows of a run at the end of a chunk wait for the next chunk
+  (so chunks may shift by a few rows).
 - **bursty stamps** (a host stamping lines as they arrive in bursts): over the
   first ``WINDOW_ROWS`` rows (at least 200), median Δt below half of
   duration / (N − 1), and the Δt above twice that mean (the host's reads) are
@@ -153,6 +154,16 @@ class TimeRules:
                 t_last = self._gaps(c, t_last)
                 rows += len(c)
                 yield c
+        if held is not None and not st["median_dt_s"]:
+            # a last run of equal stamps and no step anywhere to spread it by (an
+            # error the reader raised, if any, is the one reported)
+            error = error or DataError.at(
+                self.where,
+                held.first_line,
+                f"time does not advance: {len(held)} rows from here all have "
+                f"t = {float(held.t_s[0]):.6g} s; give --rate HZ",
+            )
+            held = None
         if held is not None:
             dt = float(st["median_dt_s"] or 0.0)
             lead = np.empty(0) if t_last is None else np.array([t_last])
