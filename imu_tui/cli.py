@@ -80,7 +80,7 @@ _ESTIMATION = frozenset(
     | {dest for dest, _ in ZUPT_OPTIONS + INS_OPTIONS + STANCE_OPTIONS}
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
-    "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed"},
+    "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed", "raw"},
     "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth", "jobs"},
     "record": frozenset({"port", "baud", "sensor", "duration", "force"}),
     "calibrate": frozenset(
@@ -545,6 +545,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="--batch: unit of the time column (over what the header says)",
     )
     out.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
+    out.add_argument(
+        "--raw",
+        action="store_true",
+        help="TUI: start in the raw view (ax, ay, az, |a| and gx, gy, gz as they arrive)",
+    )
     out.add_argument("-q", "--quiet", action="store_true", help="no progress or status on stderr")
     out.add_argument("--debug", action="store_true", help="show tracebacks on errors")
 

@@ -126,3 +126,24 @@ def test_ins_walk_track_and_attitude_80x24(snap_compare):
 
 def test_ins_walk_tiny_terminal_40x12(snap_compare):
     assert snap_compare(_app(), terminal_size=(40, 12), run_before=_walk_with_ins)
+
+
+def test_raw_view_80x24(snap_compare):
+    assert snap_compare(_app("--raw"), terminal_size=(80, 24), run_before=_fed)
+
+
+def test_raw_view_tiny_terminal_40x12(snap_compare):
+    assert snap_compare(_app("--raw"), terminal_size=(40, 12), run_before=_fed)
+
+
+def test_send_line_sent_and_answered_80x24(snap_compare):
+    async def before(pilot):
+        await _fed(pilot)
+        app = pilot.app
+        app.dialog.extend(["← IMU ready", "→ rate 200⏎", "← ok rate 200"])
+        app.query_one("#rawpanel").show_dialog(list(app.dialog))
+        await pilot.press("s")
+        app.query_one("#send-line").value = "rate 400"
+        await pilot.pause()
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)

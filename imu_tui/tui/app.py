@@ -16,6 +16,7 @@ import argparse
 import functools
 import math
 import time
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,16 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
 from textual.screen import Screen
-from textual.widgets import Button, Checkbox, Footer, Input, Select, TabbedContent, TabPane
+from textual.widgets import (
+    Button,
+    Checkbox,
+    ContentSwitcher,
+    Footer,
+    Input,
+    Select,
+    TabbedContent,
+    TabPane,
+)
 
 from imu_tui.errors import DataError, UsageError
 from imu_tui.tui.buffers import RingTable
@@ -45,10 +55,13 @@ from imu_tui.tui.widgets.calibration import CalibrationPanel
 from imu_tui.tui.widgets.connection import ConnectionPanel
 from imu_tui.tui.widgets.filters import WINDOWS_S, FilterPanel
 from imu_tui.tui.widgets.plots import LivePlots
+from imu_tui.tui.widgets.rawpanel import RawPanel, encode_line
+from imu_tui.tui.widgets.rawplots import RAW_COLUMNS, RawPlots, raw_series
 from imu_tui.tui.widgets.status import StatusBar, link_text
 from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
+DIALOG_KEPT = 50  # sent lines and board messages kept for the Raw tab
 PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
 
@@ -108,6 +121,9 @@ class ImuApp(App[int]):
         Binding("1", "tab('tab-link')", "link tab", show=False),
         Binding("2", "tab('tab-cal')", "calib tab", show=False),
         Binding("3", "tab('tab-filter')", "filter tab", show=False),
+        Binding("4", "tab('tab-raw')", "raw tab", show=False),
+        Binding("v", "view", "raw/est"),
+        Binding("s", "send_line", "send", show=False),
     ]
 
     def __init__(
@@ -126,6 +142,9 @@ class ImuApp(App[int]):
         self.settings = self.engine.settings
         self.recorder = Recorder(recordings)
         self.table = self._new_table()
+        self.raw = RingTable(RAW_COLUMNS)  # the raw view's samples, SI
+        self.view = "raw" if getattr(args, "raw", False) else "estimates"
+        self.dialog: deque[str] = deque(maxlen=DIALOG_KEPT)  # sent lines, board messages
         self.feeder: Feeder | None = None
         self.source: Any = None
         self.redraw_hz = redraw_hz
@@ -160,7 +179,8 @@ class ImuApp(App[int]):
         a = self.args
         with Horizontal(id="main"):
             with Vertical(id="side"):
-                with TabbedContent(id="tabs", initial="tab-link"):
+                first = "tab-raw" if self.view == "raw" else "tab-link"
+                with TabbedContent(id="tabs", initial=first):
                     with TabPane("Link", id="tab-link"):
                         yield ConnectionPanel(
                             url=a.port or "", baud=a.baud, sensor=a.sensor, id="connection"
@@ -173,7 +193,12 @@ class ImuApp(App[int]):
                         yield FilterPanel(
                             self.settings, self.engine.axes, a.model_error, id="filters"
                         )
-            yield LivePlots(id="plots")
+                    with TabPane("Raw", id="tab-raw"):
+                        yield RawPanel(id="rawpanel")
+            initial = "raw-plots" if self.view == "raw" else "plots"
+            with ContentSwitcher(initial=initial, id="views"):
+                yield LivePlots(id="plots")
+                yield RawPlots(id="raw-plots")
         yield StatusBar(id="status")
         # the palette key as a plain footer key: docked right, it let one character
         # of the clipped keys show beside it
@@ -198,6 +223,7 @@ class ImuApp(App[int]):
         self._stop()
         self.source = source
         self.table.clear()
+        self.raw.clear()
         self.engine.configure(self.settings)
         self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
         self._last_state = ""
@@ -233,6 +259,10 @@ class ImuApp(App[int]):
         n = int(msg.batch.t_s.shape[0])
         self.samples_seen += n
         self.batches_seen += 1
+        if n:
+            self.raw.append(msg.batch.t_s, raw_series(msg.batch))
+            if self.view == "raw":
+                self._dirty = True
         est = msg.estimates
         if est is not None and msg.generation == self.engine.generation and len(est.t_s):
             self.table.append(est.t_s, est.series)
@@ -253,6 +283,11 @@ class ImuApp(App[int]):
         panel = self._main.query_one(ConnectionPanel)
         panel.show_state(f"{label}\n{text}".strip())
         panel.show_raw(msg.raw_lines)
+        raw_panel = self._main.query_one(RawPanel)
+        raw_panel.show_raw(msg.raw_lines)
+        if msg.messages:
+            self.dialog.extend(f"← {m}" for m in msg.messages)
+            raw_panel.show_dialog(list(self.dialog))
         err = getattr(msg.stats, "last_error", None)
         if state == "lost":
             err = err or "no data"
@@ -299,6 +334,10 @@ class ImuApp(App[int]):
         self._dirty = False
         self.redraws += 1
         s = self.settings
+        if self.view == "raw":
+            self._main.query_one(RawPlots).redraw(self.raw, self.window_s)
+            self._show_model_view()
+            return
         spec = MODEL_ERRORS.get(s.error) or (self.args.model_error if s.error == "custom" else None)
         note = f"[{spec}]" if spec else ""
         self._main.query_one(LivePlots).redraw(
@@ -533,6 +572,44 @@ class ImuApp(App[int]):
 
     def action_tab(self, tab: str) -> None:
         self._main.query_one(TabbedContent).active = tab
+
+    @on(TabbedContent.TabActivated, "#tabs")
+    def _tab_shown(self, event: TabbedContent.TabActivated) -> None:
+        if event.pane.id == "tab-raw" and self.view != "raw":  # the Raw tab: the raw view
+            self.action_view()
+
+    def action_view(self) -> None:
+        """Plots: the estimates (velocity, λ ...) <-> the raw samples (accel, gyro)."""
+        self.view = "estimates" if self.view == "raw" else "raw"
+        switcher = self._main.query_one("#views", ContentSwitcher)
+        switcher.current = "raw-plots" if self.view == "raw" else "plots"
+        self.call_after_refresh(self._redraw)  # once the shown plots have their size
+
+    def action_send_line(self) -> None:
+        """Go to the send line of the Raw tab."""
+        self.action_tab("tab-raw")
+        self._main.query_one("#send-line", Input).focus()
+
+    @on(Input.Submitted, "#send-line")
+    def _send(self, event: Input.Submitted) -> None:
+        """Send the line with the chosen ending; it shows among the raw lines."""
+        panel = self._main.query_one(RawPanel)
+        text = event.value
+        data = encode_line(text, panel.ending)
+        if self.feeder is None or not self.feeder.alive:
+            self._problem("not connected: nothing to send to (c connects)", cause="send")
+            return
+        shown = text + {"LF": "⏎", "CRLF": "␍⏎", "CR": "␍"}.get(panel.ending, "")
+        try:
+            self.feeder.send(data, shown)
+        except (OSError, ValueError, TypeError, AttributeError) as exc:
+            self._problem(f"send failed: {exc}", cause="send")
+            return
+        self.dialog.append(f"→ {shown}")
+        panel.show_dialog(list(self.dialog))
+        self._clear("send")
+        self._note(f"sent {len(data)} bytes: {data!r}")
+        event.input.value = ""
 
     def action_model_error(self) -> None:
         """Cycle the model error: none -> wrong Φ -> Q too small."""

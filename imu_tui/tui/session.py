@@ -25,6 +25,8 @@ from imu_tui.tui.engine import Engine
 from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
 from imu_tui.tui.recorder import Recorder
 
+RAW_KEPT = 16  # raw lines kept for the status (received and sent)
+
 
 class Feeder:
     """Reads one source in a thread and posts its batches.
@@ -57,7 +59,8 @@ class Feeder:
         self.batches_posted = 0
         self._stop = threading.Event()
         self._messages: list[str] = []
-        self._raw: deque[str] = deque(maxlen=8)
+        self._raw: deque[str] = deque(maxlen=RAW_KEPT)
+        self._raw_lock = threading.Lock()  # the UI thread adds the lines it sends
         self._thread = threading.Thread(target=self._run, name="imu-tui-reader", daemon=True)
         self._last_error: str | None = None
 
@@ -73,6 +76,17 @@ class Feeder:
     @property
     def alive(self) -> bool:
         return self._thread.is_alive()
+
+    def send(self, data: bytes, shown: str) -> int:
+        """Write ``data`` to the source (the UI thread; OSError if it takes no input
+        or is not connected) and show ``→ shown`` among the raw lines."""
+        write = getattr(self.source, "write", None)
+        if write is None:
+            raise OSError("this source takes no input (a replay)")
+        n = int(write(data) or 0)
+        with self._raw_lock:
+            self._raw.append(f"→ {shown}")
+        return n
 
     def _run(self) -> None:
         try:
@@ -93,7 +107,8 @@ class Feeder:
                     self.post(SourceProblem(_one_line(exc), fatal=True))
                     break
                 self._messages.extend(getattr(batch, "messages", []) or [])
-                self._raw.extend(getattr(batch, "raw_lines", []) or [])
+                with self._raw_lock:
+                    self._raw.extend(getattr(batch, "raw_lines", []) or [])
                 if int(batch.t_s.shape[0]):
                     pending.append(batch)
                 now = time.monotonic()
@@ -147,7 +162,9 @@ class Feeder:
             cause = "source" if fatal else "parse" if state == "streaming" else "link"
             self.post(SourceProblem(_one_line(err), fatal=fatal, cause=cause))
         rec = self.recorder.status() if self.recorder is not None else None
-        self.post(SourceStatus(stats, self._messages, list(self._raw), rec))
+        with self._raw_lock:
+            raw = list(self._raw)
+        self.post(SourceStatus(stats, self._messages, raw, rec))
         self._messages = []
 
 

@@ -302,6 +302,12 @@ class DemoSource:
     def read_batch(self, timeout: float = 0.05) -> Any:
         return self._src.read_batch(timeout=timeout)
 
+    def write(self, data: bytes) -> int:
+        """Send bytes to the emulated board (it reads and ignores them)."""
+        if self._src is None:
+            raise OSError("demo: not started")
+        return self._src.write(data)
+
     def stop(self) -> None:
         if self._src is not None:
             self._src.stop()

@@ -190,17 +190,25 @@ class LivePlots(Vertical):
         lam.refresh()
 
     def _legend(self, selector: str, title: str, names: list[str], note: str = "") -> None:
-        """The row above a plot: its title, each series' name in its colour (a
-        legend inside the canvas would hide the data), then ``note``."""
-        text = Text(title, no_wrap=True, overflow="ellipsis")
-        if note:  # before the names: it is cut last
-            text.append(f" {note}", style="bold")
-        for name in names:
-            mark = " ▁" if name == "still" else " ━"
-            text.append(mark, style=RICH_COLORS.get(name, "yellow"))
-            text.append(name)
         box = self.query_one(selector, Static)
-        box.update(text, layout=False)
+        box.update(legend_text(title, names, note), layout=False)
+
+
+def legend_text(
+    title: str, names: list[str], note: str = "", colors: dict[str, str] | None = None
+) -> Text:
+    """The row above a plot: its title, ``note`` (cut last), then each series' name
+    after a mark in its colour (a legend inside the canvas would hide the data)."""
+    colors = RICH_COLORS if colors is None else colors
+    text = Text(title, no_wrap=True, overflow="ellipsis")
+    if note:
+        text.append(f" {note}", style="bold")
+    for name in names:
+        mark = " ▁" if name == "still" else " ━"
+        color = colors.get(name, "yellow")
+        text.append(mark, style="default" if color == "white" else color)
+        text.append(name)
+    return text
 
 
 def time_axes(plot: Any, x_lo: float, x_hi: float, lows: list[float], highs: list[float]) -> None:
