@@ -177,7 +177,8 @@ def test_model_kernel_agrees_with_step(policy, c0, n, m):
         outs = [np.empty((N, n)), np.empty(N), np.empty((N, n, m)), np.empty(N)]
         rec = [np.empty((N, n)), np.empty((N, n, n)), np.empty((N, n, n))]
         skipped = fn(
-            idx, Phi, Q, B, R, H, u, y, hm, cfg.beta, cfg.policy_code,
+            idx, Phi, Q, B, R, H, kernels.STEP_TABLES, np.zeros((N, 0)), u, y, hm, cfg.beta,
+            cfg.policy_code,
             cfg.fading, cfg.lambda_max, cfg.c0_spec.code, cfg.c0_spec.b, cfg.warmup,
             c0s, D1, wsum, wbuf, x, P, *outs, *rec,
         )  # fmt: skip
@@ -292,3 +293,85 @@ def test_plain_python_loop_is_bit_identical(policy, c0):
             assert skipped == want[2] > 0
         if policy.startswith("afkf"):
             assert np.nanmax(want[0][1]) > 1.0
+
+
+def table_run(fn, spec: ModelSpec, cfg: FilterConfig, dt, y, u, hm):
+    """The reference: model_loop over a table per distinct Δt (np.unique, the model's
+    matrices_many, G Q Gᵀ by matrix products); per instance (x, λ, K, NIS)."""
+    from imu_tui.estimation.models import matrices_many
+
+    N, n, m = len(dt), spec.state_dim, spec.meas_dim
+    uniq, idx = np.unique(dt, return_inverse=True)
+    res = []
+    for a in range(spec.n_axes if spec.per_axis else 1):
+        mm = matrices_many(spec, uniq, a)
+        GQG = np.ascontiguousarray(mm.G @ mm.Q @ np.swapaxes(mm.G, 1, 2))
+        B = np.zeros((len(uniq), n, 0)) if mm.B is None else np.ascontiguousarray(mm.B)
+        c0, D1, wsum, wbuf = new_c0_state(m, cfg.c0_spec.window)
+        x, P = np.zeros(n), np.array(initial_covariance(spec, a), dtype=float)
+        outs = [np.empty((N, n)), np.empty(N), np.empty((N, n, m)), np.empty(N)]
+        none = [np.empty((0, n)), np.empty((0, n, n)), np.empty((0, n, n))]
+        ya = np.ascontiguousarray(y[:, a : a + 1] if spec.per_axis else y)
+        ua = np.ascontiguousarray(u[:, a : a + 1]) if B.shape[2] else np.zeros((N, 0))
+        fn(
+            idx.astype(np.int64).reshape(-1), np.ascontiguousarray(mm.Phi), GQG, B,
+            np.ascontiguousarray(mm.R), np.ascontiguousarray(mm.H[0]), kernels.STEP_TABLES,
+            np.zeros((N, 0)), ua, ya, hm, cfg.beta, cfg.policy_code, cfg.fading,
+            cfg.lambda_max, cfg.c0_spec.code, cfg.c0_spec.b, cfg.warmup, c0, D1, wsum, wbuf,
+            x, P, *outs, *none,
+        )  # fmt: skip
+        res.append(outs)
+    return res
+
+
+@pytest.mark.parametrize("jitter", [False, True])
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "plain"])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        ModelSpec("zupt", n_axes=2, r=1e-4, error=ModelError(phi=0.99, q=5.0)),
+        ModelSpec("zupt", n_axes=1, qb=0.0),
+        ModelSpec("joint", n_axes=3, q=(0.5, 2.0, 1.0), r=(1e-3, 1e-2, 1e-3)),
+    ],
+    ids=["zupt", "zupt-qb0", "joint-per-axis"],
+)
+def test_matrices_built_per_step_equal_the_tables(spec, compiled, jitter):
+    """The bank's model loop builds each step's Φ, G Q Gᵀ, B from the sample's Δt:
+    the same numbers, bit for bit, as a table per distinct Δt (host-clock Δt: nearly
+    every one distinct), compiled and plain, over two chunks."""
+    rng = np.random.default_rng(7)
+    N, A = 700, spec.n_axes
+    dt = np.full(N, 0.01) + (np.abs(rng.normal(0, 3e-4, N)) if jitter else 0.0)
+    u = rng.normal(0, 0.3, (N, A)) + 0.05
+    if spec.name == "zupt":
+        y, hm = np.zeros((N, A)), (np.arange(N) // 60) % 2 == 0
+    else:
+        y, hm = np.cumsum(rng.normal(0, 0.05, (N, A)), axis=0), rng.random(N) > 0.05
+        y[N // 2 :] += 1.0
+    y[rng.random((N, A)) < 0.02] = np.nan
+    fn = kernels.model_kernel() if compiled else kernels.model_loop
+    for cfg in (FilterConfig("kf"), FilterConfig("afkf1", c0="window:9"), FilterConfig("afkf2")):
+        want = table_run(fn, spec, cfg, dt, y, u, hm)
+        bank = FilterBank(spec, [cfg])
+        bank._model = fn
+        parts = []
+        for a, b in ((0, 300), (300, N)):
+            ua = u[a:b] if spec.name == "zupt" else None
+            parts.append(bank.process(dt[a:b], y[a:b], u=ua, has_meas=hm[a:b])[cfg.label])
+        x = np.concatenate([p.x for p in parts])
+        lam = np.concatenate([p.lam for p in parts])
+        nis = np.concatenate([p.nis for p in parts])
+        if spec.per_axis:
+            for a in range(A):
+                np.testing.assert_array_equal(x[:, a], want[a][0][:, 0])
+                np.testing.assert_array_equal(lam[:, a], want[a][1])
+                np.testing.assert_array_equal(nis[:, a], want[a][3])
+            bias = np.concatenate([p.bias for p in parts])
+            np.testing.assert_array_equal(bias[:, 0], want[0][0][:, 1])
+        else:
+            np.testing.assert_array_equal(x, want[0][0])
+            np.testing.assert_array_equal(lam[:, 0], want[0][1])
+            np.testing.assert_array_equal(nis[:, 0], want[0][3])
+        assert np.isfinite(x).all()
+        if cfg.adaptive:
+            assert np.nanmax(lam) > 1.0 or spec.name == "zupt"

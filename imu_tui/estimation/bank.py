@@ -4,8 +4,8 @@
 chunk and keeps the state, so ``process(a)`` then ``process(b)`` gives exactly the
 numbers of ``process(concat(a, b))``. The isotropic ``velocity`` and ``joint``
 models run the fast ``kernels.velocity_loop`` (one call per axis, or one for all
-axes with one λ); every other model runs ``kernels.model_loop`` over tables of
-Φ, G Q Gᵀ, B, R built once per distinct Δt of the chunk. Both loops, and the
+axes with one λ); every other model runs ``kernels.model_loop``, which builds
+each step's Φ, G Q Gᵀ, B from the sample's Δt (``_tables``). Both loops, and the
 generic ``kalman.step`` that ``FilterBank(..., fast=False)`` runs per sample (the
 reference), are made of the functions of ``recursion``.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from .kalman import FilterState, init_state, step
 from .models import ModelSpec, check_observable, initial_covariance, matrices, matrices_many
 from .policies import FilterConfig, unique_labels
 from .recursion import new_c0_state
+from .zupt import zupt_q_many
 
 #: Δt used for the observability check when a bank is built (s); the models'
 #: observability does not depend on the value of Δt > 0.
@@ -244,10 +246,26 @@ class FilterBank:
             )  # fmt: skip
         return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
 
-    def _tables(self, dt: np.ndarray, axis: int) -> tuple[np.ndarray, ...]:
-        """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n,c), R (U,m,m), H (m,n)) over the
-        U distinct Δt of the chunk for the instance of ``axis``; sample k uses model idx[k]."""
-        uniq, idx = np.unique(dt, return_inverse=True)
+    def _tables(self, dt: np.ndarray, axis: int) -> tuple[Any, ...]:
+        """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n,c), R (U,m,m), H (m,n), kind,
+        coef (N, C)) for ``kernels.model_loop``, for the instance of ``axis``.
+
+        ``zupt`` and ``joint``: the matrices of the chunk's first Δt (U = 1, their
+        constant entries) and per-sample coefficients (``kernels.STEP_*``) from
+        which the loop builds each step's Δt-dependent entries: no table per
+        distinct Δt, so host-clock stamps (nearly every Δt distinct) cost no more
+        than a constant rate. The coefficients are the very expressions of the
+        model's matrices (``zupt.zupt_q_many``; G Q Gᵀ = Q for zupt's G = I, and
+        (Δt qᵢ) Δt on the diagonal for joint's G = Δt I, as the matrix product
+        gives them), so the numbers are those of the tables. Other models: tables
+        over the U distinct Δt of the chunk (sample k uses model idx[k]).
+        """
+        name = self.model.name
+        if name in ("zupt", "joint"):
+            d = dt
+            uniq, idx = d[:1], np.zeros(0, dtype=np.int64)
+        else:
+            uniq, idx = np.unique(dt, return_inverse=True)
         mm = matrices_many(self.model, uniq, axis)
         Phi = np.ascontiguousarray(mm.Phi, dtype=np.float64)
         GQG = np.ascontiguousarray(mm.G @ mm.Q @ np.swapaxes(mm.G, 1, 2), dtype=np.float64)
@@ -257,7 +275,17 @@ class FilterBank:
             B = np.ascontiguousarray(mm.B, dtype=np.float64)
         R = np.ascontiguousarray(mm.R, dtype=np.float64)
         H = np.ascontiguousarray(mm.H[0], dtype=np.float64)
-        return idx.astype(np.int64).reshape(-1), Phi, GQG, B, R, H
+        if name == "zupt":
+            q11, q12, q22 = zupt_q_many(self.model, d)
+            # + 0.0: the product I Q Iᵀ sums from +0, so a −0 entry of Q reads +0 there
+            coef = np.column_stack([d, q11 + 0.0, q12 + 0.0, q22 + 0.0])
+            return idx, Phi, GQG, B, R, H, kernels.STEP_ZUPT, coef
+        if name == "joint":
+            q = np.diagonal(mm.Q[0])  # Q = diag(q) (× q error)
+            coef = np.ascontiguousarray((d[:, None] * q[None, :]) * d[:, None])  # (Δt qᵢ) Δt
+            return idx, Phi, GQG, B, R, H, kernels.STEP_DIAG, coef
+        idx = idx.astype(np.int64).reshape(-1)
+        return idx, Phi, GQG, B, R, H, kernels.STEP_TABLES, np.zeros((len(dt), 0))
 
     def _run_model(
         self,
@@ -282,7 +310,7 @@ class FilterBank:
                       np.empty((count, rows, n, n)))  # fmt: skip
         no_u = np.zeros((N, 0))
         for a, (c0, D1, wsum, wbuf, xv, P) in enumerate(self._mod[f.label]):
-            idx, Phi, GQG, B, R, H = tables[a]
+            idx, Phi, GQG, B, R, H, kind, coef = tables[a]
             cols = slice(a, a + 1) if per_axis else slice(0, n_axes)
             ya = np.ascontiguousarray(y[:, cols])
             if c == 0:
@@ -292,7 +320,7 @@ class FilterBank:
             else:
                 ua = np.ascontiguousarray(u[:, cols], dtype=np.float64)
             self._model(
-                idx, Phi, GQG, B, R, H, ua, ya, hm, f.beta, f.policy_code, f.fading,
+                idx, Phi, GQG, B, R, H, kind, coef, ua, ya, hm, f.beta, f.policy_code, f.fading,
                 f.lambda_max, f.c0_spec.code, f.c0_spec.b, f.warmup, c0, D1, wsum, wbuf,
                 xv, P, xs, lam_a, ks, nis_a, xp[a], Pp[a], Pq[a],
             )  # fmt: skip

@@ -1,8 +1,10 @@
 """The per-sample filter loops, each a loop over the one recursion of ``recursion``.
 
-- ``model_loop``: any linear model over tables of per-Δt matrices (Φ, G Q Gᵀ,
-  B, R; one fixed H): ``zupt`` (n = 2, m = 1, one control input) and every
-  model that is not isotropic. It runs exactly the steps of ``kalman.step``,
+- ``model_loop``: any linear model (Φ, G Q Gᵀ, B, R per step; one fixed H):
+  ``zupt`` (n = 2, m = 1, one control input) and every model that is not
+  isotropic. Each step's Δt-dependent entries are built in the loop from the
+  sample's coefficients (``step_matrices``), or taken from tables per distinct
+  Δt (``STEP_TABLES``, any model). It runs exactly the steps of ``kalman.step``,
   by calling the same functions, and can record x⁻, P⁻ and P per sample for
   the RTS smoother.
 - ``velocity_loop``: the isotropic fast path of the ``velocity`` (per axis) and
@@ -59,8 +61,11 @@ from .recursion import (
 __all__ = [
     "S_LAM",
     "S_P",
-    "S_X",
     "STATE_LEN",
+    "STEP_DIAG",
+    "STEP_TABLES",
+    "STEP_ZUPT",
+    "S_X",
     "model_kernel",
     "model_loop",
     "new_velocity_state",
@@ -334,6 +339,34 @@ def velocity_kernel() -> Callable:
     return velocity_loop_plain if fast is velocity_loop else fast
 
 
+#: ``model_loop`` kinds: per-sample model numbers into tables; ``zupt`` (coef row
+#: [Δt, (GQGᵀ)₁₁, (GQGᵀ)₁₂, (GQGᵀ)₂₂]); a diagonal G Q Gᵀ (coef row: its diagonal,
+#: Φ, B, R constant: ``joint``)
+STEP_TABLES, STEP_ZUPT, STEP_DIAG = 0, 1, 2
+
+
+def step_matrices(
+    kind: int, c: np.ndarray, Phi: np.ndarray, GQG: np.ndarray, B: np.ndarray
+) -> None:
+    """Write the Δt-dependent entries of one step's Φ (n, n), G Q Gᵀ (n, n) and
+    B (n, c) from the sample's coefficients ``c`` (``STEP_*``); the other entries
+    are left as the tables hold them.
+
+    ``STEP_ZUPT`` (``zupt.py``): Φ₁₂ = −Δt, B₁ = Δt, G Q Gᵀ = Q (G = I), c = [Δt,
+    Q₁₁, Q₁₂, Q₂₂]. ``STEP_DIAG``: G Q Gᵀ = diag(c), off-diagonal 0.
+    """
+    if kind == STEP_ZUPT:
+        Phi[0, 1] = -c[0]  # Φ = [[φ, −Δt], [0, 1]]
+        B[0, 0] = c[0]  # B = [Δt, 0]ᵀ
+        GQG[0, 0] = c[1]
+        GQG[0, 1] = c[2]
+        GQG[1, 0] = c[2]
+        GQG[1, 1] = c[3]
+    else:
+        for i in range(c.shape[0]):
+            GQG[i, i] = c[i]
+
+
 def model_loop(
     idx: np.ndarray,
     Phi: np.ndarray,
@@ -341,6 +374,8 @@ def model_loop(
     B: np.ndarray,
     R: np.ndarray,
     H: np.ndarray,
+    kind: int,
+    coef: np.ndarray,
     u: np.ndarray,
     y: np.ndarray,
     has_meas: np.ndarray,
@@ -367,8 +402,12 @@ def model_loop(
 ) -> int:
     """One filter of n states and m measurements over N samples (``kalman.step``'s steps).
 
-    The model of sample k is number ``idx[k]`` of the tables Φ (U, n, n),
-    G Q Gᵀ (U, n, n), B (U, n, c) and R (U, m, m); H (m, n) is fixed. u (N, c)
+    ``kind`` ``STEP_TABLES``: the model of sample k is number ``idx[k]`` of the
+    tables Φ (U, n, n), G Q Gᵀ (U, n, n), B (U, n, c) and R (U, m, m). Other kinds
+    build the Δt-dependent entries of each step's matrices in the loop from the
+    sample's row of ``coef`` (N, C) into table 0 (``step_matrices``; the tables
+    hold the constant entries, U = 1, and are overwritten), so a jittered Δt
+    costs no more than a constant one. H (m, n) is fixed. u (N, c)
     control input (c may be 0), y (N, m) measurement (a NaN: predict only,
     counted), has_meas (N,) bool (False: predict only). The filter's state, updated
     in place: ``c0`` (recursion.C0_LEN,), D1 and wsum (m, m), wbuf (W, m, m),
@@ -380,7 +419,7 @@ def model_loop(
     nan = np.nan
     n = x.shape[0]
     m = H.shape[0]
-    record = xp_out.shape[0] == idx.shape[0]
+    record = xp_out.shape[0] == y.shape[0]
     xp = np.zeros(n)  # x⁻
     A = np.zeros((n, n))  # Φ P Φᵀ
     Pp = np.zeros((n, n))  # P⁻
@@ -398,8 +437,12 @@ def model_loop(
     HP = np.zeros((m, n))
     TH = np.zeros((n, m))
     skipped = 0
-    for k in range(idx.shape[0]):
-        j = idx[k]
+    for k in range(y.shape[0]):
+        if kind == STEP_TABLES:
+            j = idx[k]
+        else:
+            j = 0
+            step_matrices(kind, coef[k], Phi[0], GQG[0], B[0])
         yk = y[k]
         meas = has_meas[k]
         if meas:
@@ -460,4 +503,4 @@ def model_loop(
 
 def model_kernel() -> Callable:
     """The compiled ``model_loop`` (numba) if available, else the plain one."""
-    return compiled(model_loop, recursion.HELPERS)
+    return compiled(model_loop, (*recursion.HELPERS, step_matrices))

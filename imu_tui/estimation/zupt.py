@@ -77,7 +77,6 @@ def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray, axis: int = 0) -> ModelM
     Φ (U,2,2), G (U,2,2), Q (U,2,2), H (U,1,2), R (U,1,1), B (U,2,1); ``dt`` (U,)
     must already be checked (finite, > 0).
     """
-    qa, qb = noise_densities(spec)
     e = spec.error
     d = np.asarray(dt, dtype=float).reshape(-1)
     U = d.shape[0]
@@ -88,14 +87,26 @@ def zupt_matrices_many(spec: ModelSpec, dt: np.ndarray, axis: int = 0) -> ModelM
     B = np.zeros((U, 2, 1))
     B[:, 0, 0] = d  # B = [Δt, 0]ᵀ
     Q = np.empty((U, 2, 2))
-    Q[:, 0, 0] = e.q * (qa * d + qb * d**3 / 3.0)
-    Q[:, 0, 1] = Q[:, 1, 0] = e.q * (-qb * d**2 / 2.0)
-    Q[:, 1, 1] = e.q * (qb * d)
+    Q[:, 0, 0], Q[:, 0, 1], Q[:, 1, 1] = zupt_q_many(spec, d)
+    Q[:, 1, 0] = Q[:, 0, 1]
     H = np.zeros((U, 1, 2))
     H[:, 0, 0] = 1.0
     R = np.full((U, 1, 1), spec.r * e.r)
     G = np.broadcast_to(np.eye(2), (U, 2, 2)).copy()
     return ModelMatrices(Phi=Phi, G=G, Q=Q, H=H, R=R, B=B)
+
+
+def zupt_q_many(spec: ModelSpec, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Q₁₁, Q₁₂, Q₂₂) (each (U,)) of Q for the Δt values d (U,) s, vectorised; the
+    one place these entries are computed for many Δt (``zupt_matrices_many``, and the
+    bank's per-sample coefficients of ``kernels.model_loop``)."""
+    qa, qb = noise_densities(spec)
+    e = spec.error
+    return (
+        e.q * (qa * d + qb * d**3 / 3.0),  # Q₁₁ = qa Δt + qb Δt³/3
+        e.q * (-qb * d**2 / 2.0),  # Q₁₂ = −qb Δt²/2
+        e.q * (qb * d),  # Q₂₂ = qb Δt
+    )
 
 
 def zupt_initial_covariance(spec: ModelSpec, axis: int = 0) -> np.ndarray:
