@@ -38,14 +38,19 @@ class _Sums:
 
 
 def _add(total: np.ndarray, count: np.ndarray, values: np.ndarray) -> None:
-    """total += column sums of values (n, k), count += non-NaN rows per column."""
-    if np.isnan(values).any():
-        ok = ~np.isnan(values)
-        values = np.where(ok, values, 0.0)
-        count += ok.sum(axis=0)
+    """total += column sums of values (n, k), count += non-NaN rows per column.
+
+    Each column is summed along contiguous memory (numpy's pairwise summation:
+    error O(log n · ε), the same on every machine and thread count), not with
+    BLAS (``ones @ values`` woke OpenBLAS worker threads that spun on the other
+    core, and its blocking depends on the CPU)."""
+    nan = np.isnan(values)
+    if nan.any():
+        count += values.shape[0] - nan.sum(axis=0)
+        values = np.where(nan, 0.0, values)
     else:
         count += values.shape[0]
-    total += np.ones(values.shape[0]) @ values  # BLAS: far faster than sum(axis=0)
+    total += np.add.reduce(np.ascontiguousarray(values.T), axis=1)
 
 
 def _column_max(values: np.ndarray) -> np.ndarray:
