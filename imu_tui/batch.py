@@ -169,6 +169,10 @@ class _Progress:
     def advance(self, rows: int) -> None:
         self._progress.advance(self._task, rows)
 
+    def describe(self, text: str) -> None:
+        """The text left of the bar (the file's name; "compiling filters…")."""
+        self._progress.update(self._task, description=text)
+
     def close(self) -> None:
         self._progress.stop()
 
@@ -241,10 +245,46 @@ def table_options(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+#: ``--batch`` runs the per-sample loops uncompiled for a file of up to this many
+#: samples (estimated from its size; by ``--model``): numba's fixed start-up (import,
+#: then loading the cached code: about 0.8 s on the 2-core development machine) costs
+#: more there than the uncompiled loops: ``velocity``/``joint`` about 15 µs a row (3
+#: filters × 2 axes and the gyro's turn check), ``zupt`` about 160 µs a row. The
+#: numbers are the same either way (tests/test_estimation_kernels.py,
+#: tests/test_batch_paths.py); ``benchmarks/batch_throughput.py`` measures both.
+PLAIN_ROWS = {"velocity": 30_000, "joint": 30_000, "zupt": 3_000}
+
+
+def _numba_loaded() -> bool:
+    return "numba" in sys.modules
+
+
+def compile_for(path: str, model: str) -> bool:
+    """Whether to run compiled loops for filtering ``path``: not when numba is not
+    loaded yet and the file holds at most ``PLAIN_ROWS[model]`` samples."""
+    if _numba_loaded():  # already paid for (several files in one process)
+        return True
+    rows = _estimate_rows(path)
+    return rows is None or rows > PLAIN_ROWS.get(model, 0)
+
+
 def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotData | None]:
     """Filter the one recording ``args.batch``: (the summary, its note lines, the plot
-    data or None). Writes ``--out``; errors are raised (DataError, UsageError)."""
+    data or None). Writes ``--out``; errors are raised (DataError, UsageError).
+    Short files run the loops uncompiled (``compile_for``)."""
+    from imu_tui import jit
+
     config = PipelineConfig.from_args(args)
+    before = jit.use_compiled(compile_for(args.batch, config.model.name))
+    try:
+        return _run_file(args, config)
+    finally:
+        jit.use_compiled(before)
+
+
+def _run_file(
+    args: argparse.Namespace, config: PipelineConfig
+) -> tuple[dict[str, Any], list[str], PlotData | None]:
     if args.out:  # a refused --out fails before any work
         from imu_tui.io.outfile import check_target
 
@@ -268,6 +308,11 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
         else None
     )
     progress = _Progress(path) if show_progress else None
+    if progress is not None:
+        from imu_tui.jit import cold
+
+        if cold():  # numba compiles on the first chunk (a first run: seconds)
+            progress.describe("compiling filters…")
 
     def consume(est: EstimateChunk) -> None:
         metrics.update(est)
@@ -289,6 +334,7 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
         for chunk in itertools.chain([first] if first is not None else [], chunks):
             take(_named(path, pipe.process, chunk))
             if progress is not None:
+                progress.describe(Path(path).name)
                 progress.advance(len(chunk.t_s))
         take(_named(path, pipe.flush))
         if smoother is not None:

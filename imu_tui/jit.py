@@ -16,6 +16,14 @@ private folder under the system's temporary folder is used
 (``imu-tui-numba-UID``, owned by the user and closed to others); where that
 fails too, the loops are compiled in memory (every run compiles again). Either
 way one note goes to stderr (``notes()`` keeps it); never a traceback.
+
+Start-up: numba is imported on the first ``compiled`` call only. Its import probes
+scipy's BLAS (``scipy.linalg``, 0.2 s) when scipy is installed; none of the
+loops uses BLAS (explicit loops only), so scipy is kept out of that import
+(``_import_numba``). ``use_compiled(False)`` makes ``compiled`` return the plain
+functions for the rest of the process: ``--batch`` does so for short files,
+where numba's fixed start-up (import and loading the cached code, about 1 s)
+costs more than running the loops uncompiled (the numbers are the same).
 """
 
 from __future__ import annotations
@@ -30,14 +38,43 @@ _COMPILED: dict[Callable, Callable] = {}
 _REGISTERED: set[Callable] = set()
 _NOTES: list[str] = []
 _CACHE: dict[str, bool] = {}  # file -> numba can cache functions of it
+_PLAIN: list[bool] = [False]  # use_compiled(False) was called
+
+
+def use_compiled(flag: bool) -> bool:
+    """``flag`` False: ``compiled`` returns the plain functions (and
+    ``numba_available`` is False) from now on in this process; True: back to the
+    default (compile when numba is available). Returns the previous setting."""
+    previous = not _PLAIN[0]
+    _PLAIN[0] = not flag
+    return previous
+
+
+def _import_numba() -> object:
+    """``import numba`` without letting it import scipy (see the module doc): while
+    numba is imported, ``scipy`` reads as missing unless something imported it
+    already; numba then records that it has no BLAS, which none of the loops needs."""
+    if "numba" in sys.modules:
+        return sys.modules["numba"]
+    hide = "scipy" not in sys.modules
+    if hide:
+        sys.modules["scipy"] = None  # type: ignore[assignment]  # import scipy -> ImportError
+    try:
+        import numba
+        import numba.np.arraymath  # noqa: F401  # (where the probe is; numba loads it later)
+    finally:
+        if hide and sys.modules.get("scipy", 0) is None:
+            del sys.modules["scipy"]
+    return numba
 
 
 def numba_available() -> bool:
-    """True when numba can be imported and is not disabled by ``IMU_TUI_NO_NUMBA``."""
-    if os.environ.get("IMU_TUI_NO_NUMBA", "") not in ("", "0"):
+    """True when numba can be imported and is not disabled by ``IMU_TUI_NO_NUMBA``
+    (or ``use_compiled(False)``)."""
+    if _PLAIN[0] or os.environ.get("IMU_TUI_NO_NUMBA", "") not in ("", "0"):
         return False
     try:
-        import numba  # noqa: F401
+        _import_numba()
     except ImportError:
         return False
     return True
@@ -110,6 +147,19 @@ def _use_cache(funcs: list[Callable]) -> bool:
     return False
 
 
+def cold() -> bool:
+    """True when a loop ``compiled`` returned has neither compiled code in memory nor
+    an index in numba's cache: its first call compiles it (seconds), not loads it."""
+    for fast in _COMPILED.values():
+        if getattr(fast, "signatures", None):
+            continue
+        cache_file = getattr(getattr(fast, "_cache", None), "_cache_file", None)
+        index = getattr(cache_file, "_index_path", None)
+        if index is None or not os.path.exists(index):
+            return True
+    return False
+
+
 def compiled(fn: Callable, helpers: Iterable[Callable] = (), **options: object) -> Callable:
     """``fn`` compiled with numba (``nogil=True``, cached) if available, else ``fn``.
 
@@ -119,6 +169,8 @@ def compiled(fn: Callable, helpers: Iterable[Callable] = (), **options: object) 
     ``error_model``), for the helpers too.
     The result is memoised per ``fn``.
     """
+    if _PLAIN[0]:
+        return fn
     if fn in _COMPILED:
         return _COMPILED[fn]
     if not numba_available():
