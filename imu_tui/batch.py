@@ -105,9 +105,16 @@ def estimate_table(
 
 class EstimatesWriter:
     """Streams the estimates CSV into an :class:`~imu_tui.io.outfile.OutputFile`
-    (a hidden temporary beside ``path``), renamed over ``path`` on ``commit``."""
+    (a hidden temporary beside ``path``), renamed over ``path`` on ``commit``.
+
+    The rows are formatted and written by one worker thread, in order, while the
+    caller goes on reading and filtering (the compiled formatter releases the GIL,
+    so the two share the machine's cores); at most ``PENDING`` chunks wait, which
+    bounds memory. A failure in the worker is raised by the next ``write`` or by
+    ``commit``."""
 
     BLOCK_ROWS = 16384
+    PENDING = 2
 
     def __init__(
         self,
@@ -117,6 +124,9 @@ class EstimatesWriter:
         model: str,
         inputs: tuple[str, ...] = (),
     ):
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
         from imu_tui.io.outfile import OutputFile
 
         self.path = Path(path)
@@ -126,6 +136,8 @@ class EstimatesWriter:
         self._precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
         self._out = OutputFile(path, inputs)
         self._out.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="imu-tui-out")
+        self._pending: deque = deque()
 
     def write(self, est: EstimateChunk) -> None:
         """Append one chunk of estimates (``numfmt.format_rows``: printf's digits, fast)."""
@@ -134,18 +146,37 @@ class EstimatesWriter:
             return
         table = estimate_table(est, self.axes, self.labels, self.model)
         table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
+        while len(self._pending) >= self.PENDING:
+            self._pending.popleft().result()
+        self._pending.append(self._pool.submit(self._write_table, table))
+
+    def _write_table(self, table: np.ndarray) -> None:
         # blocks of rows bound the Python floats alive at once (~25 MB per block)
-        for lo in range(0, n, self.BLOCK_ROWS):
+        for lo in range(0, table.shape[0], self.BLOCK_ROWS):
             block = table[lo : lo + self.BLOCK_ROWS]
             self._out.write(format_rows(block, self._precisions))
 
+    def _drain(self) -> None:
+        try:
+            while self._pending:
+                self._pending.popleft().result()
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
     def commit(self) -> None:
-        """Flush, fsync and rename to the final name."""
+        """Wait for the worker, flush, fsync and rename to the final name."""
+        self._drain()
         self._out.commit()
 
     def abort(self) -> None:
-        """Delete the temporary file (the final name is left as it was)."""
-        self._out.abort()
+        """Stop the worker and delete the temporary file (the final name is left as it
+        was)."""
+        try:
+            self._drain()
+        except Exception:  # noqa: BLE001  # the run failed already; the file goes
+            pass
+        finally:
+            self._out.abort()
 
 
 class _Progress:
