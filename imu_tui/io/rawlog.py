@@ -71,6 +71,107 @@ VOTE_LINES = 50  # data lines whose most common format is the stream's
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
 _INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
 
+#: the formats read a block at a time (``regular_lines``): the second label's letter
+_BLOCK_FORMATS = {"lsm6": ord("G"), "lsm303": ord("M")}
+_TO_SPACES = bytes.maketrans(b"AGM:", b"    ")
+_LF, _CR, _COLON = 10, 13, 58
+
+
+def _mask_table(values: bytes) -> bytes:
+    """A ``bytes.translate`` table: the bytes of ``values`` -> 1, every other -> 0."""
+    return bytes(1 if i in values else 0 for i in range(256))
+
+
+_DIGITS, _SIGNS, _BLANKS = b"0123456789", b"+-", b" \t"
+_IS_TOKEN = _mask_table(_DIGITS + _SIGNS)
+_IS_DIGIT = _mask_table(_DIGITS)
+_IS_SIGN = _mask_table(_SIGNS)
+_IS_BLANK = _mask_table(_BLANKS)
+_IS_OTHER = {  # any byte no plain line of the format has
+    second: bytes(
+        1 - v for v in _mask_table(_DIGITS + _SIGNS + _BLANKS + b"A:\r\n" + bytes([second]))
+    )
+    for second in _BLOCK_FORMATS.values()
+}
+
+
+def regular_lines(data: bytes, second: int, max_line: int) -> np.ndarray:
+    """Which lines of ``data`` (whole lines, each ending with ``\\n``) are plain
+    ``A: a a a  X: b b b`` lines (X = chr(second): ``G`` for lsm6, ``M`` for
+    lsm303), the (L,) bool mask, by vectorised byte checks.
+
+    True exactly when the line is what the per-line parser reads as data of that
+    format from ASCII: optional blanks (space, tab), ``A:``, three integers
+    ``[+-]?[0-9]+``, ``X:``, three integers, optional blanks, at most one ``\\r``
+    before the newline; blanks between the integers and before ``X:``, no other
+    byte, at most ``max_line`` bytes (the framer's bound). Anything else (blank
+    lines, messages, garbage, another format) is False: the caller parses those
+    lines one by one. (Masks of bytes come from ``bytes.translate``: one C pass each.)
+    """
+
+    def mask(table: bytes) -> np.ndarray:
+        return np.frombuffer(data.translate(table), dtype=np.bool_)
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    ends = np.flatnonzero(buf == _LF)
+    L = ends.shape[0]
+    if L == 0:
+        return np.zeros(0, dtype=np.bool_)
+    last = buf.shape[0] - 1
+    starts = np.empty(L, dtype=np.int64)
+    starts[:1] = 0
+    starts[1:] = ends[:-1] + 1
+    ok = (ends - starts <= max_line) & (ends > starts)
+
+    def line_of(positions: np.ndarray) -> np.ndarray:  # the line of each position
+        return np.searchsorted(ends, positions)
+
+    ok[line_of(np.flatnonzero(mask(_IS_OTHER[second])))] = False  # no other byte
+    a_pos, x_pos = np.flatnonzero(buf == ord("A")), np.flatnonzero(buf == second)
+    a_line, x_line = line_of(a_pos), line_of(x_pos)
+    ok &= np.bincount(a_line, minlength=L) == 1
+    ok &= np.bincount(x_line, minlength=L) == 1
+    ok &= np.bincount(line_of(np.flatnonzero(buf == _COLON)), minlength=L) == 2
+    cr = np.flatnonzero(buf == _CR)
+    ok[line_of(cr[buf[np.minimum(cr + 1, last)] != _LF])] = False  # \r only before the newline
+    token = mask(_IS_TOKEN)
+    sign = np.flatnonzero(mask(_IS_SIGN))  # only first in a token, then a digit
+    after = np.frombuffer(data.translate(_IS_DIGIT), dtype=np.bool_)[np.minimum(sign + 1, last)]
+    bad = (token[np.maximum(sign - 1, 0)] & (sign > 0)) | ~after
+    ok[line_of(sign[bad])] = False
+    a_at = np.array(starts)
+    x_at = np.minimum(starts + 1, last)
+    a_at[a_line] = a_pos  # (lines already refused keep any index inside the buffer)
+    x_at[x_line] = x_pos
+    a_at, x_at = np.where(ok, a_at, starts), np.where(ok, x_at, np.minimum(starts + 1, last))
+    ok &= (a_at < x_at) & (buf[np.minimum(a_at + 1, last)] == _COLON)
+    ok &= buf[np.minimum(x_at + 1, last)] == _COLON
+    blank = mask(_IS_BLANK)
+    ok &= blank[np.maximum(x_at - 1, 0)]  # a blank before the second label
+    nonblank = np.flatnonzero(~blank)  # every line has one (its newline)
+    ok &= nonblank[np.searchsorted(nonblank, starts)] == a_at  # only blanks before "A:"
+    # three integers after each label (a token starts after a blank or a colon)
+    first = np.flatnonzero(token[1:] & ~token[:-1]) + 1
+    if token[0]:
+        first = np.concatenate([[0], first])
+    before = lambda q: np.searchsorted(first, q)  # noqa: E731  # token starts before q
+    ok &= (before(x_at) - before(a_at) == 3) & (before(ends) - before(x_at) == 3)
+    return ok
+
+
+def parse_regular(data: bytes) -> np.ndarray | None:
+    """The six integers of each line of ``data`` (lines ``regular_lines`` accepted),
+    (n, 6) float64, or None if numpy refuses them (then the lines go one by one)."""
+    import io
+
+    try:
+        values = np.loadtxt(
+            io.BytesIO(data.translate(_TO_SPACES)), dtype=np.float64, comments=None, ndmin=2
+        )
+    except ValueError:
+        return None
+    return values if values.shape[1] == 6 else None
+
 
 class RawLogReader(ChunkReader):
     """A raw serial log opened for chunked reading (see the module docstring).
@@ -273,10 +374,17 @@ class RawLogReader(ChunkReader):
                 self.bytes_read = stream.raw.tell()
                 if not data:
                     break
-                rows = self._parse_block(data, line_no + 1, framer, parser)
+                if self.fmt in _BLOCK_FORMATS:
+                    lines, accel, gyro = self._parse_regular_block(
+                        data, line_no + 1, framer, parser
+                    )
+                    if lines.shape[0]:
+                        yield self._make_chunk_of(lines, accel, gyro, None)
+                else:
+                    rows = self._parse_block(data, line_no + 1, framer, parser)
+                    if rows:
+                        yield self._make_chunk(rows)
                 line_no += data.count(b"\n") + (0 if data.endswith(b"\n") else 1)
-                if rows:
-                    yield self._make_chunk(rows)
             ok, bad = self._clock.finish()
             self._settle(ok, bad, rows := [])
             if rows:
@@ -341,20 +449,83 @@ class RawLogReader(ChunkReader):
                 self._skip(line_no, p.text)
         return rows
 
+    def _parse_regular_block(
+        self, data: bytes, first_line: int, framer: LineFramer, parser: LineParser
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``_parse_block`` for lsm6 / lsm303 (no time column): (file lines (n,),
+        accel (n, 3), gyro (n, 3)) of the data lines, the same values.
+
+        The runs of lines ``regular_lines`` accepts are parsed at once
+        (``parse_regular``); every other line (and a last line without its newline)
+        goes through ``_parse_block`` alone, in order, so messages, malformed lines
+        and their counts are exactly those of the per-line path."""
+        whole = data if data.endswith(b"\n") else data[: data.rfind(b"\n") + 1]
+        ok = regular_lines(whole, _BLOCK_FORMATS[self.fmt], framer.max_line)
+        ends = np.flatnonzero(np.frombuffer(whole, dtype=np.uint8) == 10)
+        parts: list[tuple[np.ndarray, np.ndarray]] = []  # (lines, (k, 6) values)
+        nan3 = (math.nan, math.nan, math.nan)
+
+        def one_by_one(lo: int, hi: int, i: int) -> None:
+            rows = self._parse_block(data[lo:hi], first_line + i, framer, parser)
+            if rows:
+                vals = [(*r[1], *r[2]) for r in rows]
+                parts.append((np.array([r[0] for r in rows], dtype=np.int64), np.array(vals)))
+
+        # runs of accepted lines [i, j), then the refused line j, one by one
+        refused = np.flatnonzero(~ok).tolist() + [ok.shape[0]]
+        i = 0
+        for j in refused:
+            if j > i:
+                lo = 0 if i == 0 else int(ends[i - 1]) + 1
+                hi = int(ends[j - 1]) + 1
+                values = parse_regular(whole[lo:hi])
+                if values is None or values.shape[0] != j - i:
+                    for k in range(i, j):  # (never seen: the byte checks held)
+                        one_by_one(0 if k == 0 else int(ends[k - 1]) + 1, int(ends[k]) + 1, k)
+                else:
+                    self._data_seen = True
+                    parser.counts["data"] += j - i
+                    if self.fmt == "lsm303":  # A: accel  M: magnetometer (no gyro)
+                        values[:, 3:] = nan3
+                    parts.append((np.arange(first_line + i, first_line + j), values))
+            if j < ok.shape[0]:
+                one_by_one(0 if j == 0 else int(ends[j - 1]) + 1, int(ends[j]) + 1, j)
+            i = j + 1
+        if len(whole) < len(data):  # the last line, without its newline
+            one_by_one(len(whole), len(data), ok.shape[0])
+        if not parts:
+            return np.empty(0, dtype=np.int64), np.empty((0, 3)), np.empty((0, 3))
+        lines = np.concatenate([p[0] for p in parts])
+        values = np.concatenate([p[1].reshape(-1, 6) for p in parts])
+        return lines, values[:, :3].copy(), values[:, 3:].copy()
+
     def _make_chunk(self, rows: list[tuple[int, tuple, tuple, float | None]]) -> TableChunk:
         n = len(rows)
         lines = np.fromiter((r[0] for r in rows), dtype=np.int64, count=n)
         accel_raw = np.array([r[1] for r in rows], dtype=np.float64).reshape(n, 3)
         gyro_raw = np.array([r[2] for r in rows], dtype=np.float64).reshape(n, 3)
+        times = None if self._time_scale is None else [r[3] for r in rows]
+        return self._make_chunk_of(lines, accel_raw, gyro_raw, times)
+
+    def _make_chunk_of(
+        self,
+        lines: np.ndarray,
+        accel_raw: np.ndarray,
+        gyro_raw: np.ndarray,
+        times: list[float | None] | None,
+    ) -> TableChunk:
+        """A chunk from the data lines' file lines (n,), raw accel and gyro (n, 3)
+        and device times (None: from the rate)."""
+        n = lines.shape[0]
         if not self._counts_checked:
             self._check_counts(accel_raw, int(lines[0]))
         if not self._range_checked:
             self._range_checked = True
             self._check_range(accel_raw, gyro_raw, int(lines[0]))
-        if self._time_scale is None:
+        if times is None:
             t = self._rate_times(n)
         else:
-            t = np.fromiter((r[3] for r in rows), dtype=np.float64, count=n)
+            t = np.asarray(times, dtype=np.float64)
         self.rows += n
         return TableChunk(
             t_s=t,
