@@ -105,9 +105,16 @@ def estimate_table(
 
 class EstimatesWriter:
     """Streams the estimates CSV into an :class:`~imu_tui.io.outfile.OutputFile`
-    (a hidden temporary beside ``path``), renamed over ``path`` on ``commit``."""
+    (a hidden temporary beside ``path``), renamed over ``path`` on ``commit``.
+
+    The rows are formatted and written by one worker thread, in order, while the
+    caller goes on reading and filtering (the compiled formatter releases the GIL,
+    so the two share the machine's cores); at most ``PENDING`` chunks wait, which
+    bounds memory. A failure in the worker is raised by the next ``write`` or by
+    ``commit``."""
 
     BLOCK_ROWS = 16384
+    PENDING = 2
 
     def __init__(
         self,
@@ -117,6 +124,9 @@ class EstimatesWriter:
         model: str,
         inputs: tuple[str, ...] = (),
     ):
+        from collections import deque
+        from concurrent.futures import ThreadPoolExecutor
+
         from imu_tui.io.outfile import OutputFile
 
         self.path = Path(path)
@@ -126,6 +136,8 @@ class EstimatesWriter:
         self._precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
         self._out = OutputFile(path, inputs)
         self._out.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="imu-tui-out")
+        self._pending: deque = deque()
 
     def write(self, est: EstimateChunk) -> None:
         """Append one chunk of estimates (``numfmt.format_rows``: printf's digits, fast)."""
@@ -134,18 +146,37 @@ class EstimatesWriter:
             return
         table = estimate_table(est, self.axes, self.labels, self.model)
         table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
+        while len(self._pending) >= self.PENDING:
+            self._pending.popleft().result()
+        self._pending.append(self._pool.submit(self._write_table, table))
+
+    def _write_table(self, table: np.ndarray) -> None:
         # blocks of rows bound the Python floats alive at once (~25 MB per block)
-        for lo in range(0, n, self.BLOCK_ROWS):
+        for lo in range(0, table.shape[0], self.BLOCK_ROWS):
             block = table[lo : lo + self.BLOCK_ROWS]
             self._out.write(format_rows(block, self._precisions))
 
+    def _drain(self) -> None:
+        try:
+            while self._pending:
+                self._pending.popleft().result()
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
     def commit(self) -> None:
-        """Flush, fsync and rename to the final name."""
+        """Wait for the worker, flush, fsync and rename to the final name."""
+        self._drain()
         self._out.commit()
 
     def abort(self) -> None:
-        """Delete the temporary file (the final name is left as it was)."""
-        self._out.abort()
+        """Stop the worker and delete the temporary file (the final name is left as it
+        was)."""
+        try:
+            self._drain()
+        except Exception:  # noqa: BLE001  # the run failed already; the file goes
+            pass
+        finally:
+            self._out.abort()
 
 
 class _Progress:
@@ -168,6 +199,10 @@ class _Progress:
 
     def advance(self, rows: int) -> None:
         self._progress.advance(self._task, rows)
+
+    def describe(self, text: str) -> None:
+        """The text left of the bar (the file's name; "compiling filters…")."""
+        self._progress.update(self._task, description=text)
 
     def close(self) -> None:
         self._progress.stop()
@@ -241,10 +276,46 @@ def table_options(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+#: ``--batch`` runs the per-sample loops uncompiled for a file of up to this many
+#: samples (estimated from its size; by ``--model``): numba's fixed start-up (import,
+#: then loading the cached code: about 0.8 s on the 2-core development machine) costs
+#: more there than the uncompiled loops: ``velocity``/``joint`` about 15 µs a row (3
+#: filters × 2 axes and the gyro's turn check), ``zupt`` about 160 µs a row. The
+#: numbers are the same either way (tests/test_estimation_kernels.py,
+#: tests/test_batch_paths.py); ``benchmarks/batch_throughput.py`` measures both.
+PLAIN_ROWS = {"velocity": 30_000, "joint": 30_000, "zupt": 3_000}
+
+
+def _numba_loaded() -> bool:
+    return "numba" in sys.modules
+
+
+def compile_for(path: str, model: str) -> bool:
+    """Whether to run compiled loops for filtering ``path``: not when numba is not
+    loaded yet and the file holds at most ``PLAIN_ROWS[model]`` samples."""
+    if _numba_loaded():  # already paid for (several files in one process)
+        return True
+    rows = _estimate_rows(path)
+    return rows is None or rows > PLAIN_ROWS.get(model, 0)
+
+
 def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotData | None]:
     """Filter the one recording ``args.batch``: (the summary, its note lines, the plot
-    data or None). Writes ``--out``; errors are raised (DataError, UsageError)."""
+    data or None). Writes ``--out``; errors are raised (DataError, UsageError).
+    Short files run the loops uncompiled (``compile_for``)."""
+    from imu_tui import jit
+
     config = PipelineConfig.from_args(args)
+    before = jit.use_compiled(compile_for(args.batch, config.model.name))
+    try:
+        return _run_file(args, config)
+    finally:
+        jit.use_compiled(before)
+
+
+def _run_file(
+    args: argparse.Namespace, config: PipelineConfig
+) -> tuple[dict[str, Any], list[str], PlotData | None]:
     if args.out:  # a refused --out fails before any work
         from imu_tui.io.outfile import check_target
 
@@ -270,6 +341,11 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
         else None
     )
     progress = _Progress(path) if show_progress else None
+    if progress is not None:
+        from imu_tui.jit import cold
+
+        if cold():  # numba compiles on the first chunk (a first run: seconds)
+            progress.describe("compiling filters…")
 
     def consume(est: EstimateChunk) -> None:
         metrics.update(est)
@@ -291,6 +367,7 @@ def run_file(args: argparse.Namespace) -> tuple[dict[str, Any], list[str], PlotD
         for chunk in itertools.chain([first] if first is not None else [], chunks):
             take(_named(path, pipe.process, chunk))
             if progress is not None:
+                progress.describe(Path(path).name)
                 progress.advance(len(chunk.t_s))
         take(_named(path, pipe.flush))
         if smoother is not None:
