@@ -88,6 +88,7 @@ class ImuApp(App[int]):
         Binding("c", "connect", "connect"),
         Binding("r", "record", "rec"),
         Binding("b", "capture", "bias"),
+        Binding("g", "capture_gyro", "gyro bias", show=False),
         Binding("w", "wizard", "wizard"),
         Binding("f", "filters", "filters"),
         Binding("e", "model_error", "model err"),
@@ -222,7 +223,9 @@ class ImuApp(App[int]):
         if self.capture is not None:
             self._feed_capture(msg.batch)
         if self._wizard is not None:
-            self._wizard.feed(msg.batch.t_s, msg.batch.accel_mps2)
+            self._wizard.feed(
+                msg.batch.t_s, msg.batch.accel_mps2, getattr(msg.batch, "gyro_radps", None)
+            )
 
     @_while_mounted
     def on_source_status(self, msg: SourceStatus) -> None:
@@ -431,23 +434,38 @@ class ImuApp(App[int]):
         self._main.query_one(CalibrationPanel).set_progress(0.0)
         self._status(extra=f"capturing {seconds:g} s for the bias…")
 
+    def action_capture_gyro(self) -> None:
+        """Gyro bias capture (board still): kept with the calibration in use."""
+        seconds = self._main.query_one(CalibrationPanel).seconds
+        try:
+            self.capture = StaticCapture(seconds, kind="gyro")
+        except ValueError as exc:
+            self._problem(str(exc))
+            return
+        self._main.query_one(CalibrationPanel).set_progress(0.0)
+        self._status(extra=f"capturing {seconds:g} s for the gyro bias…")
+
     def _feed_capture(self, batch: Any) -> None:
         cap = self.capture
         assert cap is not None
-        cap.feed(batch.t_s, batch.accel_mps2)
+        cap.feed(batch.t_s, batch.accel_mps2, getattr(batch, "gyro_radps", None))
         panel = self._main.query_one(CalibrationPanel)
         panel.set_progress(cap.progress)
         if not cap.done:
             return
         self.capture = None
         try:
-            from imu_tui.tui.calfit import fit_bias
+            from imu_tui.tui.calfit import fit_bias, fit_gyro_bias
 
-            cal = fit_bias(cap.samples, gravity=self.args.gravity)
+            if cap.kind == "gyro":
+                cal = fit_gyro_bias(cap, self.engine.calibration)
+            else:
+                cal = fit_bias(cap.samples, gravity=self.args.gravity, gyro=cap.gyro_samples)
         except USER_ERRORS as exc:
             self._problem(str(exc))
             return
-        self._use_calibration(cal, f"bias from {cap.samples.shape[0]} samples")
+        what = "gyro bias" if cap.kind == "gyro" else "bias"
+        self._use_calibration(cal, f"{what} from {cap.samples.shape[0]} samples")
 
     def _use_calibration(self, cal: Any, how: str) -> None:
         self.engine.configure(self.settings, calibration=cal, apply_calibration=True)
@@ -568,6 +586,10 @@ class ImuApp(App[int]):
     def _b_capture(self) -> None:
         self.action_capture()
 
+    @on(Button.Pressed, "#capture-gyro")
+    def _b_capture_gyro(self) -> None:
+        self.action_capture_gyro()
+
     @on(Button.Pressed, "#wizard")
     def _b_wizard(self) -> None:
         self.action_wizard()
@@ -620,6 +642,7 @@ class ImuApp(App[int]):
             ("connect", "Connect / disconnect", "the port or URL of the Link tab"),
             ("record", "Record on / off", "recording CSV + .meta.json in recordings/"),
             ("capture", "Capture bias", "bias-only calibration, board still"),
+            ("capture_gyro", "Capture gyro bias", "gyro bias, board still; keeps the rest"),
             ("wizard", "Six-position wizard", "bias and scale from six poses"),
             ("filters", "Filter panel", "filters, model, model error, q, r, c, λ cap"),
             ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),

@@ -7,13 +7,15 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError
-from imu_tui.tui.capture import POSES, STILL_STD_MPS2, SixPositionCapture
+from imu_tui.tui.capture import POSES, STILL_STD_MPS2, SixPositionCapture, StaticCapture
+
+#: the gyro-bias capture refuses a capture whose rate wanders more than this (std per
+#: axis), rad/s: 2 °/s, ten times a MEMS gyro's noise, far below a hand turning the
+#: board. (A steady slow turn cannot be told from a bias: keep the board still.)
+GYRO_STILL_STD_RADPS = np.radians(2.0)
 
 
-def fit_bias(samples: np.ndarray, gravity: float) -> Any:
-    """Bias-only Calibration from a still capture (n, 3) m/s^2; DataError if unusable."""
-    from imu_tui.calibration import fit_bias_only
-
+def _check_still(samples: np.ndarray) -> None:
     if samples.shape[0] == 0:
         raise DataError("calibration: no samples captured (is the link streaming?)")
     std = samples.std(axis=0)
@@ -23,22 +25,83 @@ def fit_bias(samples: np.ndarray, gravity: float) -> Any:
             f"calibration: the board moved during the capture (std {std[j]:.3f} m/s^2 on "
             f"{'xyz'[j]} > {STILL_STD_MPS2:g}); keep it still and capture again"
         )
-    return fit_bias_only(samples, gravity=gravity)
+
+
+def _gyro_bias(gyro: np.ndarray) -> tuple[float, float, float]:
+    """Mean rate (3,) rad/s of a still capture; DataError when the rate wanders."""
+    std = gyro.std(axis=0)
+    if np.any(std > GYRO_STILL_STD_RADPS):
+        j = int(np.argmax(std))
+        raise DataError(
+            f"calibration: the gyro rate wanders during the capture (std "
+            f"{np.degrees(std[j]):.2f} deg/s on {'xyz'[j]} > "
+            f"{np.degrees(GYRO_STILL_STD_RADPS):g}); keep the board still and capture again"
+        )
+    return tuple(float(v) for v in gyro.mean(axis=0))
+
+
+def fit_bias(samples: np.ndarray, gravity: float, gyro: np.ndarray | None = None) -> Any:
+    """Bias-only Calibration from a still capture (n, 3) m/s^2, with a bias-only gyro
+    block from its gyro rows (m, 3) rad/s when given; DataError if unusable."""
+    from imu_tui.calibration import GyroCalibration, fit_bias_only
+
+    _check_still(samples)
+    cal = fit_bias_only(samples, gravity=gravity)
+    if gyro is not None and len(gyro):
+        cal = cal.with_gyro(GyroCalibration("bias-only", _gyro_bias(gyro)))
+    return cal
+
+
+def fit_gyro_bias(capture: StaticCapture, current: Any) -> Any:
+    """The calibration in use (identity when none) with the gyro bias of a still
+    capture: a new bias-only block, or a ``full`` block's matrix kept with the new
+    bias (a gyro's bias changes from one power-up to the next, its scale does not)."""
+    from imu_tui.calibration import Calibration, GyroCalibration
+
+    gyro = capture.gyro_samples
+    if gyro is None:
+        raise DataError("calibration: the link sends no gyro rates; nothing to capture")
+    _check_still(capture.samples)
+    bias = _gyro_bias(gyro)
+    base = current if current is not None else Calibration.identity()
+    old = base.gyro
+    block = (
+        GyroCalibration("bias-only", bias)
+        if old is None or old.kind != "full"
+        else GyroCalibration("full", bias, old.matrix)
+    )
+    return base.with_gyro(block)
 
 
 def fit_six(capture: SixPositionCapture, gravity: float) -> Any:
-    """Six-position Calibration from the wizard's six pose captures; DataError if unusable."""
-    from imu_tui.calibration import fit_six_position
+    """Six-position Calibration from the wizard's six pose captures (with a bias-only
+    gyro block from the still poses when the link has a gyro); DataError if unusable."""
+    from imu_tui.calibration import GyroCalibration, fit_six_position
 
     means = np.array([capture.captured[p].mean for p in POSES if p in capture.captured])
-    return fit_six_position(means, gravity=gravity)
+    cal = fit_six_position(means, gravity=gravity)
+    gyro = capture.gyro_samples()
+    if gyro is not None:
+        cal = cal.with_gyro(GyroCalibration("bias-only", _gyro_bias(gyro)))
+    return cal
 
 
 def pose_residuals(cal: Any, capture: SixPositionCapture, gravity: float) -> dict[str, float]:
-    """Per pose: | |cal.apply(mean)| − g |, m/s^2."""
-    out = {}
-    for p in POSES:
-        if p in capture.captured:
-            a = cal.apply(capture.captured[p].mean[None, :])[0]
-            out[p] = abs(float(np.linalg.norm(a)) - gravity)
-    return out
+    """Per pose: the held-out | |a| − g |, m/s^2 (``fit.held_out_residuals``: a fit from
+    the other half of each pose's samples; six poses fix six parameters, so the
+    in-sample residual is 0 by construction). ``cal`` gives the kind of fit."""
+    from imu_tui.calibration.fit import held_out_residuals
+
+    names = [p for p in POSES if p in capture.captured]
+    samples = [capture.captured[p].samples for p in names]
+    held = held_out_residuals(cal.kind, samples, gravity)
+    return dict(zip(names, (float(v) for v in held), strict=True))
+
+
+def norm_spread(cal: Any, capture: SixPositionCapture) -> dict[str, float]:
+    """Per pose: the std of |a| over its samples after calibration, m/s^2."""
+    return {
+        p: float(np.std(np.linalg.norm(cal.apply(capture.captured[p].samples), axis=1)))
+        for p in POSES
+        if p in capture.captured
+    }

@@ -1,10 +1,12 @@
 """Calibration captures fed from the live stream (pure numpy; no textual).
 
-:class:`StaticCapture` collects N seconds of accelerometer samples for the
-bias-only fit. :class:`SixPositionCapture` drives the six-position wizard:
-it names the next face to put up, waits until the board is still with one
-not-yet-captured face up, captures ``capture_s`` seconds of it, and moves on
-until all six are in. Samples are m/s^2 before any calibration.
+:class:`StaticCapture` collects N seconds of accelerometer and gyro samples for
+the bias-only fit (``kind="accel"``) or the gyro bias (``kind="gyro"``).
+:class:`SixPositionCapture` drives the six-position wizard: it names the next
+face to put up, waits until the board is still with one not-yet-captured face
+up, captures ``capture_s`` seconds of it (with the gyro, for its bias), and
+moves on until all six are in. Samples are m/s^2 and rad/s before any
+calibration.
 """
 
 from __future__ import annotations
@@ -22,23 +24,47 @@ STEP_S = 0.05  # the wizard decides at most every 50 ms of data
 STILL_STD_MPS2 = 0.08
 
 
+def _gyro_rows(gyro_radps: np.ndarray | None, n: int) -> np.ndarray:
+    """The gyro rows (n, 3) rad/s, NaN when the batch has none."""
+    if gyro_radps is None:
+        return np.full((n, 3), np.nan)
+    return np.asarray(gyro_radps, dtype=np.float64)
+
+
+def _gyro_or_none(parts: list[np.ndarray]) -> np.ndarray | None:
+    """Stacked gyro rows (n, 3), or None when no row has all three rates."""
+    g = np.concatenate(parts) if parts else np.zeros((0, 3))
+    ok = np.isfinite(g).all(axis=1)
+    return g[ok] if ok.any() else None
+
+
 class StaticCapture:
     """Collect ``duration_s`` seconds of samples (board at rest).
 
     Args:
         duration_s: capture length, s (> 0).
+        kind: ``"accel"`` (the bias-only calibration, with the gyro's bias when there
+            is a gyro) or ``"gyro"`` (the gyro bias alone, kept with the calibration
+            in use).
     """
 
-    def __init__(self, duration_s: float):
+    def __init__(self, duration_s: float, kind: str = "accel"):
         if not duration_s > 0:
             raise ValueError(f"duration_s must be > 0 s, got {duration_s}")
+        if kind not in ("accel", "gyro"):
+            raise ValueError(f"kind must be 'accel' or 'gyro', got {kind!r}")
         self.duration_s = float(duration_s)
+        self.kind = kind
         self._t0: float | None = None
         self._t_last = 0.0
         self._parts: list[np.ndarray] = []
+        self._gyro: list[np.ndarray] = []
 
-    def feed(self, t_s: np.ndarray, accel_mps2: np.ndarray) -> None:
-        """Add n samples: t_s (n,) s, accel_mps2 (n, 3) m/s^2 (rows past the end are dropped)."""
+    def feed(
+        self, t_s: np.ndarray, accel_mps2: np.ndarray, gyro_radps: np.ndarray | None = None
+    ) -> None:
+        """Add n samples: t_s (n,) s, accel_mps2 (n, 3) m/s^2, gyro_radps (n, 3) rad/s
+        or None (rows past the end are dropped)."""
         t_s = np.asarray(t_s, dtype=np.float64)
         if t_s.shape[0] == 0 or self.done:
             return
@@ -46,6 +72,7 @@ class StaticCapture:
             self._t0 = float(t_s[0])
         keep = t_s - self._t0 < self.duration_s
         self._parts.append(np.asarray(accel_mps2, dtype=np.float64)[keep])
+        self._gyro.append(_gyro_rows(gyro_radps, len(t_s))[keep])
         self._t_last = float(t_s[-1])
 
     @property
@@ -64,13 +91,20 @@ class StaticCapture:
         """(n, 3) captured samples, m/s^2."""
         return np.concatenate(self._parts) if self._parts else np.zeros((0, 3))
 
+    @property
+    def gyro_samples(self) -> np.ndarray | None:
+        """(m, 3) captured gyro rows with all three rates, rad/s; None without a gyro."""
+        return _gyro_or_none(self._gyro)
+
 
 @dataclass
 class PoseCapture:
-    """One captured pose: the face up and its samples (n, 3) m/s^2."""
+    """One captured pose: the face up, its samples (n, 3) m/s^2 and gyro rows (n, 3)
+    rad/s (NaN without a gyro)."""
 
     pose: str
     samples: np.ndarray
+    gyro: np.ndarray | None = None
 
     @property
     def mean(self) -> np.ndarray:
@@ -108,6 +142,7 @@ class SixPositionCapture:
     _a: list[np.ndarray] = field(default_factory=list)
     _still_since: float | None = None
     _capture: list[np.ndarray] = field(default_factory=list)
+    _capture_gyro: list[np.ndarray] = field(default_factory=list)
     _capture_t0: float = 0.0
     _t_last: float = 0.0
     _capturing: str = ""
@@ -127,18 +162,23 @@ class SixPositionCapture:
             return 1.0 if self.state == "done" else 0.0
         return min(1.0, (self._t_last - self._capture_t0) / self.capture_s)
 
-    def feed(self, t_s: np.ndarray, accel_mps2: np.ndarray) -> None:
-        """Add n samples: t_s (n,) s, accel_mps2 (n, 3) m/s^2 (any batch size: long
-        batches are taken in steps of ``STEP_S`` so the result does not depend on it)."""
+    def feed(
+        self, t_s: np.ndarray, accel_mps2: np.ndarray, gyro_radps: np.ndarray | None = None
+    ) -> None:
+        """Add n samples: t_s (n,) s, accel_mps2 (n, 3) m/s^2, gyro_radps (n, 3) rad/s or
+        None (any batch size: long batches are taken in steps of ``STEP_S`` so the result
+        does not depend on it)."""
         t_s = np.asarray(t_s, dtype=np.float64)
         a = np.asarray(accel_mps2, dtype=np.float64)
         if t_s.shape[0] == 0:
             return
+        g = _gyro_rows(gyro_radps, len(t_s))
         cuts = np.flatnonzero(np.diff(np.floor((t_s - t_s[0]) / STEP_S))) + 1
-        for tp, ap in zip(np.split(t_s, cuts), np.split(a, cuts), strict=True):
-            self._step(tp, ap)
+        parts = zip(np.split(t_s, cuts), np.split(a, cuts), np.split(g, cuts), strict=True)
+        for tp, ap, gp in parts:
+            self._step(tp, ap, gp)
 
-    def _step(self, t_s: np.ndarray, a: np.ndarray) -> None:
+    def _step(self, t_s: np.ndarray, a: np.ndarray, g: np.ndarray) -> None:
         if self.state == "done":
             return
         self._t.append(t_s)
@@ -162,11 +202,15 @@ class SixPositionCapture:
         if self.state == "capturing":
             if not self.still or self.current != self._capturing:
                 self.state, self._capture = "waiting", []  # moved: start this pose again
+                self._capture_gyro = []
             else:
                 self._capture.append(a)
+                self._capture_gyro.append(g)
                 if self._t_last - self._capture_t0 >= self.capture_s:
                     self.captured[self._capturing] = PoseCapture(
-                        self._capturing, np.concatenate(self._capture)
+                        self._capturing,
+                        np.concatenate(self._capture),
+                        np.concatenate(self._capture_gyro),
                     )
                     self.state = "done" if self.next_pose is None else "waiting"
                     self._still_since = None
@@ -180,6 +224,7 @@ class SixPositionCapture:
                 self._capturing = self.current
                 self._capture_t0 = self._t_last
                 self._capture = []
+                self._capture_gyro = []
         else:
             self._still_since = None
             self.state = "waiting"
@@ -187,3 +232,7 @@ class SixPositionCapture:
     def pose_samples(self) -> list[np.ndarray]:
         """The six captures in POSES order, each (n_i, 3) m/s^2."""
         return [self.captured[p].samples for p in POSES if p in self.captured]
+
+    def gyro_samples(self) -> np.ndarray | None:
+        """The gyro rows of every captured pose (m, 3) rad/s; None without a gyro."""
+        return _gyro_or_none([c.gyro for c in self.captured.values() if c.gyro is not None])

@@ -1,6 +1,7 @@
 """Six-position calibration wizard (modal): asks for each face up in turn,
 waits until the board is still, captures, shows live |a|, and ends with the
-fitted calibration and the residual of each pose."""
+fitted calibration (with the gyro's bias from the six still poses when the link
+has a gyro) and each pose's held-out residual."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from textual.screen import ModalScreen
 from textual.widgets import Footer, ProgressBar, Static
 
 from imu_tui.errors import DataError
-from imu_tui.tui.calfit import fit_six, pose_residuals
+from imu_tui.tui.calfit import fit_six, norm_spread, pose_residuals
 from imu_tui.tui.capture import POSES, SixPositionCapture
 
 
@@ -47,11 +48,13 @@ class WizardScreen(ModalScreen[Any]):
     def on_mount(self) -> None:
         self._show()
 
-    def feed(self, t_s: np.ndarray, accel_mps2: np.ndarray) -> None:
-        """Live samples (n,) s and (n, 3) m/s^2 before calibration."""
+    def feed(
+        self, t_s: np.ndarray, accel_mps2: np.ndarray, gyro_radps: np.ndarray | None = None
+    ) -> None:
+        """Live samples (n,) s, (n, 3) m/s^2 and (n, 3) rad/s (or None) before calibration."""
         if self.capture.state == "done":
             return
-        self.capture.feed(t_s, accel_mps2)
+        self.capture.feed(t_s, accel_mps2, gyro_radps)
         if self.capture.state == "done":
             self._fit()
         self._show()
@@ -91,13 +94,27 @@ class WizardScreen(ModalScreen[Any]):
             self.query_one("#wiz-result", Static).update(Text(self.result_text()))
 
     def result_text(self) -> str:
-        """The fitted bias and scale and each pose's residual ||a_cal| − g|, m/s^2."""
+        """The fitted bias and scale, each pose's held-out residual ||a| − g| and the
+        spread of |a| over its samples (mg), and the gyro bias (°/s) when there is one."""
         d = self.result.to_dict()
         bias = " ".join(f"{b:+.4f}" for b in d["bias"])
         scale = " ".join(f"{s:.4f}" for s in np.diag(np.asarray(d["matrix"])))
-        res = pose_residuals(self.result, self.capture, self.gravity)
-        per_pose = "  ".join(f"{p} {r:.4f}" for p, r in res.items())
-        return f"bias {bias} m/s²\nscale {scale}\nresidual per pose (m/s²): {per_pose}"
+        mg = 1e3 / self.gravity
+        try:
+            res = pose_residuals(self.result, self.capture, self.gravity)
+            per_pose = "  ".join(f"{p} {r * mg:.2f}" for p, r in res.items())
+        except DataError as exc:
+            per_pose = f"- ({exc})"
+        spread = norm_spread(self.result, self.capture)
+        text = (
+            f"bias {bias} m/s²\nscale {scale}\n"
+            f"held-out residual per pose (mg): {per_pose}\n"
+            "spread of |a| (mg): " + "  ".join(f"{p} {r * mg:.2f}" for p, r in spread.items())
+        )
+        if self.result.gyro is not None:
+            gb = " ".join(f"{v:+.3f}" for v in np.degrees(self.result.gyro.bias_array))
+            text += f"\ngyro bias {gb} °/s (the six still poses)"
+        return text
 
     def action_cancel(self) -> None:
         self.dismiss(None)

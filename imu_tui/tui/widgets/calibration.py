@@ -1,4 +1,5 @@
-"""Calibration panel: bias-only capture with progress, wizard, save/load, apply."""
+"""Calibration panel: bias-only capture with progress, gyro-bias capture, wizard,
+save/load, apply."""
 
 from __future__ import annotations
 
@@ -26,6 +27,12 @@ def describe(cal: Any) -> str:
     ]
     if res is not None:
         lines.append(f"residual {float(res):.4f} m/s²")
+    gyro = d.get("gyro")
+    if gyro:
+        gb = np.degrees(np.asarray(gyro.get("bias", [0, 0, 0]), dtype=float))
+        lines.append(
+            f"gyro {gyro.get('kind', '?')} bias " + " ".join(f"{b:+.3f}" for b in gb) + " °/s"
+        )
     return "\n".join(lines)
 
 
@@ -42,6 +49,7 @@ class CalibrationPanel(VerticalScroll):
             yield Label("sec ", classes="key")
             yield Input("5", id="capture-seconds", compact=True, type="number")
         yield Button("Capture bias (b)", id="capture", compact=True)
+        yield Button("Capture gyro bias (g)", id="capture-gyro", compact=True)
         yield ProgressBar(total=1.0, show_eta=False, id="capture-progress")
         yield Button("Six-position wizard (w)", id="wizard", compact=True)
         with Horizontal(classes="row"):
