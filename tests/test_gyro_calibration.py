@@ -132,6 +132,53 @@ def test_quarter_turns_about_body_axes_only_give_bias_only_and_say_why():
     assert np.array_equal(fit.gyro.matrix_array, np.eye(3))
 
 
+def tumble(rng, steps, K, bias, rate=100.0, hold_s=3.0, turn_s=2.0):
+    """From +z up, for each (axis n (3,), angle) hold still, then turn about the body
+    axis n: u(t) = exp(−θ(t)[n]×) u0, ω = θ' n, θ(τ) = (angle/2)(1 − cos πτ); a hold
+    at the end. The accelerometer reads G u + noise, the gyro K ω + bias + noise."""
+    from imu_tui.calibration.gyro import _rotations
+
+    u = np.array([0.0, 0.0, 1.0])
+    ups, rates = [], []
+    n_hold, n_turn = int(hold_s * rate), int(turn_s * rate)
+    for axis, angle in steps:
+        ups.append(np.tile(u, (n_hold, 1)))
+        rates.append(np.zeros((n_hold, 3)))
+        n = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        tau = np.arange(1, n_turn + 1) / n_turn
+        th = angle / 2 * (1 - np.cos(np.pi * tau))
+        th_dot = angle / 2 * np.pi / turn_s * np.sin(np.pi * tau)
+        ups.append(np.einsum("kij,j->ki", _rotations(-th[:, None] * n), u))
+        rates.append(th_dot[:, None] * n)
+        u = ups[-1][-1]
+    ups.append(np.tile(u, (n_hold, 1)))
+    rates.append(np.zeros((n_hold, 3)))
+    up, w_true = np.vstack(ups), np.vstack(rates)
+    a = G * up + rng.normal(0, 0.01, up.shape)
+    w = w_true @ K.T + bias + rng.normal(0, 2e-3, up.shape)
+    return np.arange(len(up)) / rate, a, w
+
+
+@pytest.mark.parametrize("diagonals, kind", [(0, "bias-only"), (3, "full")])
+def test_the_readme_procedure_six_faces_then_three_diagonal_quarter_turns(diagonals, kind):
+    """The six faces by quarter turns about body axes alone: bias only; three more
+    quarter turns about diagonals (README, "Gyro calibration", step 3): the matrix."""
+    sensor = SensorModel(**ERRORS)
+    K, bias = sensor.gyro_matrix(), sensor.vec("gyro_bias_radps")
+    x, y, z = np.eye(3)
+    q = np.pi / 2
+    faces = [(y, q), (z, q), (-x, q), (y, q), (z, q), (-x, q)]  # +z +x +y -z -x -y +z
+    steps = faces + [(x + y, q), (y + z, q), (x - z, q)][:diagonals]
+    t, a, w = tumble(np.random.default_rng(8), steps, K, bias)
+    segs = split_turning(t, a, w, detect_static_segments(t, a))
+    assert len(segs) == len(steps) + 1
+    fit = fit_gyro([GyroCapture("tumble", t, a, w, segs)], Calibration.identity())
+    assert fit.gyro.kind == kind, fit.reason
+    np.testing.assert_allclose(fit.gyro.bias_array, bias, atol=BIAS_TOL)
+    if kind == "full":
+        assert np.max(np.abs(fit.gyro.matrix_array - np.linalg.inv(K))) < MATRIX_TOL
+
+
 def vertical_turn(rng, axis, sense, K, bias, rate=100.0, hold_s=2.0, turn_s=4.0, noise=2e-3):
     """Rest with body ``axis`` up, one full turn about it, rest: t, accel, gyro (raw)."""
     n_hold, n_turn = int(hold_s * rate), int(turn_s * rate)

@@ -37,7 +37,8 @@ Levenberg–Marquardt, started from the best of the eight diag(±1) (so a gyro
 whose axes are wired opposite to the accelerometer's is found). The fit is kept
 only when the rotations fix every entry: 1 mrad of error in a gravity direction
 may move an entry by at most ``MAX_NOISE_GAIN``·1e-3 (sqrt(diag((JᵀJ)⁻¹)); well
-spread rotations give 0.1–0.4); otherwise the block is bias-only and the reason
+spread rotations give 0.1–0.4, the six faces with three quarter turns about
+diagonals 1.1); otherwise the block is bias-only and the reason
 says which rotations to add. Quarter turns about the board's own axes (the
 six-position tumble) are not enough: turns about y with gravity across y see the
 tilts of the gyro's y axis towards x and towards z only as their difference.
@@ -55,7 +56,7 @@ from imu_tui.calibration.model import Calibration, GyroCalibration
 from imu_tui.calibration.static import StaticSegment
 
 #: a full fit is refused when 1 rad of direction error can move an entry by more than this
-MAX_NOISE_GAIN = 1.0
+MAX_NOISE_GAIN = 2.0
 #: a motion between two poses within TURN_SAME_POSE_DEG that turns more than TURN_MIN_DEG
 #: is a whole turn; about the vertical when its raw axis is within TURN_AXIS_MAX_DEG of
 #: it (a gyro's own misalignment, ~1°, tilts the raw axis; a turn on a table is vertical)
