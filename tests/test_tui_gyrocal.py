@@ -119,3 +119,39 @@ async def test_gyro_bias_key_in_the_app(tmp_path):
             assert "gyro bias-only bias" in str(app.query_one("#cal-current").render())
     finally:
         srv.stop()
+
+
+def test_recording_with_a_calibration_applies_its_gyro_block(tmp_path):
+    """The sidecar says the calibration (gyro block included) was applied: the gyro
+    columns in SI are calibrated like the acceleration; the raw counts are kept."""
+    import csv
+    import json
+    from types import SimpleNamespace
+
+    from imu_tui.tui.recorder import Recorder
+
+    n = 20
+    rng = np.random.default_rng(3)
+    batch = SimpleNamespace(
+        t_s=np.arange(n) / 100.0,
+        seq=np.arange(n),
+        accel_raw=rng.integers(-100, 100, (n, 3)),
+        gyro_raw=rng.integers(-100, 100, (n, 3)),
+        accel_mps2=rng.normal(0, 1, (n, 3)) + [0, 0, G],
+        gyro_radps=rng.normal(0, 0.1, (n, 3)),
+    )
+    gyro = GyroCalibration("full", (0.01, -0.02, 0.03), np.eye(3) * 1.01 + 0.002)
+    cal = Calibration(kind="bias-only", bias=(0.1, 0.0, 0.0), matrix=np.eye(3)).with_gyro(gyro)
+    rec = Recorder(tmp_path)
+    rec.calibration = cal
+    path = rec.start({"sensor": "test"})
+    assert rec.write(batch) is None
+    rec.stop()
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    w = np.array([[float(r[f"g{c}_radps"]) for c in "xyz"] for r in rows])
+    np.testing.assert_allclose(w, gyro.apply(batch.gyro_radps), rtol=1e-6, atol=1e-9)
+    raw = np.array([[int(r[f"g{c}_raw"]) for c in "xyz"] for r in rows])
+    np.testing.assert_array_equal(raw, batch.gyro_raw)
+    meta = json.loads(path.with_name(path.name + ".meta.json").read_text())
+    assert meta["calibration"]["gyro"]["kind"] == "full"

@@ -34,7 +34,8 @@ class Recorder:
         self._writer: Any = None
         self.path: Path | None = None
         self.rows = 0
-        self.calibration: Any = None  # applied to accel_mps2 before writing, when set
+        # applied to accel_mps2 (and, its gyro block, to gyro_radps) before writing, when set
+        self.calibration: Any = None
 
     @property
     def active(self) -> bool:
@@ -80,17 +81,13 @@ class Recorder:
                 return None
             if self._t0 is None:  # t_s: seconds since the start of this recording
                 self._t0 = float(t[0])
+            gyro = batch.gyro_radps
             if self.calibration is not None:
                 accel = self.calibration.apply(accel)
+                gyro = self.calibration.apply_gyro(gyro)  # unchanged without a gyro block
             try:
-                self._writer.write(
-                    t - self._t0,
-                    batch.seq,
-                    batch.accel_raw,
-                    batch.gyro_raw,
-                    accel,
-                    batch.gyro_radps,
-                )
+                self._writer.write(t - self._t0, batch.seq, batch.accel_raw, batch.gyro_raw,
+                                   accel, gyro)  # fmt: skip
             except (OSError, ValueError) as exc:
                 self._close_locked()
                 return f"recording stopped: {exc} ({self.rows} rows kept in {self.path})"
