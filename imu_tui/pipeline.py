@@ -244,6 +244,17 @@ def _parse_filters(args: argparse.Namespace, FilterConfig: Any) -> tuple[Any, ..
         raise UsageError(f"--filter: {exc}") from None
 
 
+def _complete_rows(fn: Any, x: np.ndarray) -> np.ndarray:
+    """``fn`` (a 3-axis calibration) on the rows of x (n, 3) that have all three axes;
+    the others stay NaN."""
+    bad = np.isnan(x).any(axis=1)
+    if not bad.any():
+        return np.asarray(fn(x), dtype=float)
+    out = np.full(x.shape, np.nan)
+    out[~bad] = np.asarray(fn(x[~bad]), dtype=float)
+    return out
+
+
 def load_calibration(path: str) -> Any:
     """``Calibration.load(path)``; anything wrong with the file becomes a DataError
     naming it (exit 1)."""
@@ -690,22 +701,12 @@ class Pipeline:
         if gone.any():
             missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
             raise DataError(f"--calibration needs x, y and z acceleration; missing: {missing}")
-        bad = np.isnan(a).any(axis=1)
-        if not bad.any():
-            return np.asarray(self.config.calibration.apply(a), dtype=float)
-        out = np.full(a.shape, np.nan)
-        out[~bad] = np.asarray(self.config.calibration.apply(a[~bad]), dtype=float)
-        return out
+        return _complete_rows(self.config.calibration.apply, a)
 
     def _calibrate_gyro(self, w: np.ndarray) -> np.ndarray:
         """The calibration's gyro block, ``ω = M_g (ω_raw − b_g)``, on the complete rows;
         a row missing an axis stays NaN (the matrix mixes the axes)."""
-        bad = np.isnan(w).any(axis=1)
-        if not bad.any():
-            return np.asarray(self.config.calibration.apply_gyro(w), dtype=float)
-        out = np.full(w.shape, np.nan)
-        out[~bad] = np.asarray(self.config.calibration.apply_gyro(w[~bad]), dtype=float)
-        return out
+        return _complete_rows(self.config.calibration.apply_gyro, w)
 
     def _release(self) -> EstimateChunk:
         t, a, v_true, gyro = self._held.take()

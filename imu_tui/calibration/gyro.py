@@ -53,7 +53,7 @@ import numpy as np
 
 from imu_tui.calibration.fit import _levenberg_marquardt
 from imu_tui.calibration.model import Calibration, GyroCalibration
-from imu_tui.calibration.static import StaticSegment
+from imu_tui.calibration.static import StaticSegment, segment_of
 
 #: a full fit is refused when 1 rad of direction error can move an entry by more than this
 MAX_NOISE_GAIN = 2.0
@@ -189,22 +189,6 @@ class GyroFit:
         return "\n".join(out)
 
 
-def _segment(t: np.ndarray, a: np.ndarray, s0: int, s1: int) -> StaticSegment:
-    """The StaticSegment of samples [s0, s1) (fields as ``detect_static_segments``)."""
-    seg = a[s0:s1]
-    half = (s1 - s0) // 2
-    drift = float(np.max(np.abs(seg[:half].mean(axis=0) - seg[half:].mean(axis=0))))
-    return StaticSegment(
-        start=int(s0),
-        stop=int(s1),
-        t_start_s=float(t[s0]),
-        t_stop_s=float(t[s1 - 1]),
-        mean_mps2=tuple(float(v) for v in seg.mean(axis=0)),
-        std_mps2=tuple(float(v) for v in seg.std(axis=0)),
-        drift_mps2=drift,
-    )
-
-
 def split_turning(
     t_s: np.ndarray,
     accel_mps2: np.ndarray,
@@ -257,7 +241,7 @@ def split_turning(
         for r0, r1 in zip(edges[::2], edges[1::2], strict=True):
             s0, s1 = s.start + int(r0), s.start + int(r1)
             if s1 - s0 >= 2 and t_s[s1 - 1] - t_s[s0] >= min_duration_s:
-                out.append(_segment(t_s, accel_mps2, s0, s1))
+                out.append(segment_of(t_s, accel_mps2, s0, s1))
     return out
 
 

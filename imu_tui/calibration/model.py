@@ -67,8 +67,32 @@ def _vector_matrix(bias: Any, matrix: Any, max_bias: float, unit: str) -> tuple[
     return tuple(float(v) for v in b), tuple(tuple(float(v) for v in row) for row in m)
 
 
+class _Affine:
+    """``bias`` (3,) and ``matrix`` (3, 3) as arrays, and ``x = matrix (x_raw − bias)``."""
+
+    bias: tuple[float, float, float]
+    matrix: tuple[tuple[float, float, float], ...]
+
+    @property
+    def bias_array(self) -> np.ndarray:
+        """Bias as a (3,) float array (the block's units)."""
+        return np.array(self.bias)
+
+    @property
+    def matrix_array(self) -> np.ndarray:
+        """Matrix as a (3, 3) float array."""
+        return np.array(self.matrix)
+
+    def _affine(self, x: np.ndarray, name: str) -> np.ndarray:
+        """``matrix (x − bias)`` for x (n, 3) or (3,); NaN stays NaN."""
+        v = np.asarray(x, dtype=float)
+        if v.shape[-1:] != (3,):
+            raise ValueError(f"{name} must have 3 columns (x, y, z), got shape {v.shape}")
+        return (v - self.bias_array) @ self.matrix_array.T
+
+
 @dataclass(frozen=True)
-class GyroCalibration:
+class GyroCalibration(_Affine):
     """Frozen gyro calibration ``ω = matrix · (ω_raw_si − bias)``.
 
     Attributes:
@@ -96,22 +120,9 @@ class GyroCalibration:
         object.__setattr__(self, "bias", b)
         object.__setattr__(self, "matrix", m)
 
-    @property
-    def bias_array(self) -> np.ndarray:
-        """Bias as a (3,) float array, rad/s."""
-        return np.array(self.bias)
-
-    @property
-    def matrix_array(self) -> np.ndarray:
-        """Matrix as a (3, 3) float array."""
-        return np.array(self.matrix)
-
     def apply(self, gyro_radps: np.ndarray) -> np.ndarray:
         """Calibrate rates (n, 3) or (3,) rad/s: ``ω = M_g (ω_raw − b_g)`` (NaN stays NaN)."""
-        w = np.asarray(gyro_radps, dtype=float)
-        if w.shape[-1:] != (3,):
-            raise ValueError(f"gyro_radps must have 3 columns (x, y, z), got shape {w.shape}")
-        return (w - self.bias_array) @ self.matrix_array.T
+        return self._affine(gyro_radps, "gyro_radps")
 
     def to_dict(self) -> dict[str, Any]:
         """The contract's ``gyro`` object."""
@@ -160,7 +171,7 @@ def _now_iso() -> str:
 
 
 @dataclass(frozen=True)
-class Calibration:
+class Calibration(_Affine):
     """Frozen accelerometer calibration ``a = matrix · (a_raw_si − bias)``.
 
     Attributes:
@@ -216,16 +227,6 @@ class Calibration:
             kind="bias-only", bias=(0.0, 0.0, 0.0), matrix=np.eye(3), gravity_mps2=gravity_mps2
         )
 
-    @property
-    def bias_array(self) -> np.ndarray:
-        """Bias as a (3,) float array, m/s^2."""
-        return np.array(self.bias)
-
-    @property
-    def matrix_array(self) -> np.ndarray:
-        """Matrix as a (3, 3) float array."""
-        return np.array(self.matrix)
-
     # --- use ----------------------------------------------------------------------
     def apply(self, accel_mps2: np.ndarray) -> np.ndarray:
         """Calibrate readings: ``a = M (a_raw − b)``.
@@ -235,10 +236,7 @@ class Calibration:
         Returns:
             Calibrated specific force, same shape, m/s^2.
         """
-        a = np.asarray(accel_mps2, dtype=float)
-        if a.shape[-1:] != (3,):
-            raise ValueError(f"accel_mps2 must have 3 columns (x, y, z), got shape {a.shape}")
-        return (a - self.bias_array) @ self.matrix_array.T
+        return self._affine(accel_mps2, "accel_mps2")
 
     def apply_gyro(self, gyro_radps: np.ndarray) -> np.ndarray:
         """Calibrate gyro rates (n, 3) rad/s with the gyro block (unchanged without one)."""

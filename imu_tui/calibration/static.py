@@ -156,21 +156,24 @@ def detect_static_segments(
         s1 = stop - (trim if stop < len(a) else 0)
         if s1 - s0 < 2 or t[s1 - 1] - t[s0] < min_duration_s:
             continue
-        seg = a[s0:s1]
-        half = (s1 - s0) // 2
-        drift = float(np.max(np.abs(seg[:half].mean(axis=0) - seg[half:].mean(axis=0))))
-        out.append(
-            StaticSegment(
-                start=int(s0),
-                stop=int(s1),
-                t_start_s=float(t[s0]),
-                t_stop_s=float(t[s1 - 1]),
-                mean_mps2=tuple(float(v) for v in seg.mean(axis=0)),
-                std_mps2=tuple(float(v) for v in seg.std(axis=0)),
-                drift_mps2=drift,
-            )
-        )
+        out.append(segment_of(t, a, int(s0), int(s1)))
     return out
+
+
+def segment_of(t_s: np.ndarray, accel_mps2: np.ndarray, s0: int, s1: int) -> StaticSegment:
+    """The StaticSegment of samples [s0, s1) (s1 − s0 >= 2) of t_s (n,), accel_mps2 (n, 3)."""
+    seg = accel_mps2[s0:s1]
+    half = (s1 - s0) // 2
+    drift = float(np.max(np.abs(seg[:half].mean(axis=0) - seg[half:].mean(axis=0))))
+    return StaticSegment(
+        start=int(s0),
+        stop=int(s1),
+        t_start_s=float(t_s[s0]),
+        t_stop_s=float(t_s[s1 - 1]),
+        mean_mps2=tuple(float(v) for v in seg.mean(axis=0)),
+        std_mps2=tuple(float(v) for v in seg.std(axis=0)),
+        drift_mps2=drift,
+    )
 
 
 @dataclass(frozen=True)

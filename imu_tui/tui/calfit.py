@@ -15,28 +15,27 @@ from imu_tui.tui.capture import POSES, STILL_STD_MPS2, SixPositionCapture, Stati
 GYRO_STILL_STD_RADPS = np.radians(2.0)
 
 
+def _wandering(samples: np.ndarray, limit: float, what: str, unit: str, scale: float = 1.0):
+    """DataError naming the axis whose standard deviation exceeds ``limit`` (``scale``
+    converts to the ``unit`` shown)."""
+    std = samples.std(axis=0)
+    if np.any(std > limit):
+        j = int(np.argmax(std))
+        raise DataError(
+            f"calibration: {what} during the capture (std {std[j] * scale:.3f} {unit} on "
+            f"{'xyz'[j]} > {limit * scale:g}); keep the board still and capture again"
+        )
+
+
 def _check_still(samples: np.ndarray) -> None:
     if samples.shape[0] == 0:
         raise DataError("calibration: no samples captured (is the link streaming?)")
-    std = samples.std(axis=0)
-    if np.any(std > STILL_STD_MPS2):
-        j = int(np.argmax(std))
-        raise DataError(
-            f"calibration: the board moved during the capture (std {std[j]:.3f} m/s^2 on "
-            f"{'xyz'[j]} > {STILL_STD_MPS2:g}); keep it still and capture again"
-        )
+    _wandering(samples, STILL_STD_MPS2, "the board moved", "m/s^2")
 
 
 def _gyro_bias(gyro: np.ndarray) -> tuple[float, float, float]:
     """Mean rate (3,) rad/s of a still capture; DataError when the rate wanders."""
-    std = gyro.std(axis=0)
-    if np.any(std > GYRO_STILL_STD_RADPS):
-        j = int(np.argmax(std))
-        raise DataError(
-            f"calibration: the gyro rate wanders during the capture (std "
-            f"{np.degrees(std[j]):.2f} deg/s on {'xyz'[j]} > "
-            f"{np.degrees(GYRO_STILL_STD_RADPS):g}); keep the board still and capture again"
-        )
+    _wandering(gyro, GYRO_STILL_STD_RADPS, "the gyro rate wanders", "deg/s", np.degrees(1.0))
     return tuple(float(v) for v in gyro.mean(axis=0))
 
 
