@@ -475,8 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--fit",
         default="auto",
         choices=["auto", "bias-only", "six-position", "full"],
-        help="calibration model (default auto: full with >= 9 orientations, else "
-        "six-position, else bias-only from one pose)",
+        help="accelerometer model (default auto: full with >= 9 orientations, six-position "
+        "when they do not fix it; else six-position, else bias-only from one pose); the "
+        "gyro block is fitted as the rotations between poses allow",
     )
     cal.add_argument(
         "--still-window",

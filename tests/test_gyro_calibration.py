@@ -300,3 +300,26 @@ def test_batch_applies_the_gyro_block(tmp_path, model):
         np.testing.assert_allclose(outs["block"][k], outs["pre"][k], rtol=1e-9, atol=1e-9)
     if model == "ins":  # the gyro matters to ins: without the block the estimates differ
         assert max(np.nanmax(np.abs(outs["block"][k] - outs["none"][k])) for k in keys) > 1e-3
+
+
+def test_calibrate_without_gyro_columns_writes_format_1_and_a_bad_gyro_fails_cleanly(tmp_path):
+    sensor, c = simulate("six-position", 70, 9)
+    keep = np.column_stack([c.t_s, c.accel_mps2])
+    f = tmp_path / "accel.csv"
+    np.savetxt(f, keep, delimiter=",", header="t_s,ax_mps2,ay_mps2,az_mps2", comments="",
+               fmt="%.9g")  # fmt: skip
+    out = tmp_path / "cal.json"
+    proc = run("--calibrate", f, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "gyro: none (the captures have no gyro columns)" in proc.stdout
+    assert json.loads(out.read_text())["format_version"] == 1
+    # a gyro column in °/s labelled rad/s... beyond any bias: one line, exit 1, no file
+    bad = tmp_path / "bad.csv"
+    gyro = c.gyro_radps + [60.0, 0.0, 0.0]
+    np.savetxt(bad, np.column_stack([keep, gyro]), delimiter=",", comments="", fmt="%.9g",
+               header="t_s,ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps")  # fmt: skip
+    out2 = tmp_path / "cal2.json"
+    proc = run("--calibrate", bad, "--out", out2, "-q")
+    assert proc.returncode == 1 and not out2.exists()
+    assert proc.stderr.count("\n") == 1 and f"{bad}: the gyro gives no usable" in proc.stderr
+    assert "Traceback" not in proc.stderr

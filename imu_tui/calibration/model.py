@@ -59,7 +59,7 @@ def _vector_matrix(bias: Any, matrix: Any, max_bias: float, unit: str) -> tuple[
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise ValueError(f"matrix must be 3x3 finite numbers, got {matrix!r}")
     if np.max(np.abs(b)) > max_bias:
-        raise ValueError(f"bias must be within ±{max_bias:g} {unit}, got {list(b)}")
+        raise ValueError(f"bias must be within ±{max_bias:g} {unit}, got {[float(v) for v in b]}")
     if np.max(np.abs(m)) > MAX_MATRIX_ENTRY:
         raise ValueError(f"matrix entries must be within ±{MAX_MATRIX_ENTRY:g}")
     if abs(np.linalg.det(m)) < 1e-6:

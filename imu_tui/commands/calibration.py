@@ -482,7 +482,13 @@ def _fit_gyro(captures: list[Capture], per_capture, cal: Calibration) -> GyroFit
         for c, s in zip(captures, per_capture, strict=True)
         if _has_gyro(c)
     ]
-    return fit_gyro(caps, cal) if caps else None
+    try:
+        return fit_gyro(caps, cal) if caps else None
+    except ValueError as exc:  # a bias beyond any gyro: wrong units
+        where = caps[0].path if len(caps) == 1 else "calibration"
+        raise DataError.at(
+            where, None, f"the gyro gives no usable calibration ({exc}); check its unit"
+        ) from None
 
 
 def _gyro_json(f: GyroFit) -> dict:
