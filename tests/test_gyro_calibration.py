@@ -323,3 +323,25 @@ def test_calibrate_without_gyro_columns_writes_format_1_and_a_bad_gyro_fails_cle
     assert proc.returncode == 1 and not out2.exists()
     assert proc.stderr.count("\n") == 1 and f"{bad}: the gyro gives no usable" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_blocks_of_steps_carry_gravity_as_the_steps_do(monkeypatch):
+    """At 1 kHz the steps go in 10 ms blocks (second-order BCH with cof(M)); the
+    carried gravity direction matches the step-by-step product to 1e-7 rad."""
+    import imu_tui.calibration.gyro as gyro
+
+    rng = np.random.default_rng(11)
+    t = np.arange(2001) / 1000.0
+    w = np.column_stack([np.sin(3 * t + k) * 2.0 for k in range(3)])  # rad/s, ~100 °/s
+    M = np.eye(3) + rng.normal(0, 0.02, (3, 3))
+    u0, bias = np.array([0.0, 0.0, 1.0]), np.array([0.01, -0.01, 0.02])
+    blocked = Rotation.from_samples("b", t, w, u0, u0, bias)
+    monkeypatch.setattr(gyro, "BLOCK_S", 1e-9)  # one step per block
+    steps = Rotation.from_samples("s", t, w, u0, u0, bias)
+    assert len(blocked.p1) == 200 and len(steps.p1) == 2000 and not steps.p2.any()
+    np.testing.assert_allclose(blocked.raw_rotation, steps.raw_rotation, atol=1e-12)
+    a, b = gyro._carried(M, blocked), gyro._carried(M, steps)
+    assert np.linalg.norm(a - b) < 1e-7
+    assert np.linalg.norm(b - u0) > 0.1  # it did turn
+    blocked.p2[:] = 0.0  # without the second-order term: 2e-4 rad off
+    assert np.linalg.norm(gyro._carried(M, blocked) - b) > 1e-5

@@ -16,7 +16,8 @@ The model (interfaces.md, "Calibration file", format 2)::
   the calibrated gyro over the motion must carry u_k into u_{k+1}::
 
       ω̄_i  = M_g (½ (ω_raw,i + ω_raw,i+1) − b_g)           (trapezoid rate of step i)
-      û    = Π_i exp(−[ω̄_i Δt_i]×) u_k                      (later steps on the left)
+      û    = Π_i exp(−[ω̄_i Δt_i]×) u_k                      (later steps on the left;
+                                                              in blocks, see Rotation)
       r_k  = û − u_{k+1}                                     (3,), ≈ radians
 
 * Whole turns (Ferraris): a motion that starts and ends in the same pose and turns
@@ -88,23 +89,36 @@ class GyroCapture:
     segments: Sequence[StaticSegment]
 
 
+#: steps are taken in blocks of about this long, s (one step at 100 Hz, ten at 1 kHz)
+BLOCK_S = 0.01
+
+
 @dataclass
 class Rotation:
-    """The samples of one motion between two static poses, ready for the residuals.
+    """One motion between two static poses, ready for the residuals.
+
+    The steps are taken in blocks of ``k`` (≈ ``BLOCK_S``); with the raw angle
+    increments p_i = (½ (ω_raw,i + ω_raw,i+1) − b_g) Δt_i of a block, its rotation
+    vector under M_g is, to second order in the block's angle (Baker–Campbell–
+    Hausdorff; (M a) × (M b) = cof(M) (a × b), cof(M) = det(M) M⁻ᵀ)::
+
+        φ_block = −M P1 + ½ cof(M) P2,   P1 = Σ_i p_i,   P2 = Σ_{i<j} p_j × p_i
+
+    (the sign: a world-fixed vector turns by −ω Δt in the body). One step per block
+    (k = 1) is the plain trapezoid, P2 = 0.
 
     Attributes:
         where: file and time span (for the report).
         u0, u1: (3,) unit gravity directions before and after (calibrated accel frame).
-        dt: (m,) step lengths, s.
-        q: (m, 3) trapezoid raw rate minus bias per step, rad/s.
+        p1, p2: (blocks, 3) the block sums P1 and P2 above, rad and rad².
         turn: (sense ±1 about u0, whole turns N, about the vertical) of a whole turn.
     """
 
     where: str
     u0: np.ndarray
     u1: np.ndarray
-    dt: np.ndarray
-    q: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
     turn: tuple[int, int, bool] | None = None
 
     @classmethod
@@ -120,14 +134,20 @@ class Rotation:
         """From the samples t_s (m+1,) s and gyro_radps (m+1, 3) rad/s of the motion,
         the gravity directions before (u0) and after (u1) and the gyro bias (3,)."""
         w = np.asarray(gyro_radps, dtype=float)
-        q = 0.5 * (w[:-1] + w[1:]) - np.asarray(bias, dtype=float)
+        t = np.asarray(t_s, dtype=float)
+        p = (0.5 * (w[:-1] + w[1:]) - np.asarray(bias, dtype=float)) * np.diff(t)[:, None]
+        k = max(1, int(round(BLOCK_S / float(np.median(np.diff(t)))))) if len(t) > 1 else 1
+        pad = (-len(p)) % k  # zero increments: no turn, no change
+        blocks = np.vstack([p, np.zeros((pad, 3))]).reshape(-1, k, 3)
+        before = np.cumsum(blocks, axis=1) - blocks  # Σ_{i<j} p_i within the block
+        p2 = np.cross(blocks, before).sum(axis=1)  # Σ_j p_j × Σ_{i<j} p_i
         return cls(where, _unit(np.asarray(u0, float)), _unit(np.asarray(u1, float)),
-                   np.diff(np.asarray(t_s, dtype=float)), q)  # fmt: skip
+                   blocks.sum(axis=1), p2)  # fmt: skip
 
     @property
     def raw_rotation(self) -> np.ndarray:
         """∫(ω_raw − b) dt (3,), rad."""
-        return (self.q * self.dt[:, None]).sum(axis=0)
+        return self.p1.sum(axis=0)
 
 
 @dataclass(frozen=True)
@@ -317,7 +337,10 @@ def _product(R: np.ndarray) -> np.ndarray:
 
 def _carried(M: np.ndarray, m: Rotation) -> np.ndarray:
     """û: u0 carried through the motion by the calibrated gyro (3,)."""
-    phi = -(m.q @ M.T) * m.dt[:, None]  # −ω̄_i Δt_i
+    phi = -(m.p1 @ M.T)  # −M P1 per block
+    if m.p2.any():
+        cof = np.linalg.det(M) * np.linalg.inv(M).T
+        phi += 0.5 * (m.p2 @ cof.T)  # + ½ cof(M) P2
     return _product(_rotations(phi)) @ m.u0
 
 
