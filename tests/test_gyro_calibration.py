@@ -132,6 +132,53 @@ def test_quarter_turns_about_body_axes_only_give_bias_only_and_say_why():
     assert np.array_equal(fit.gyro.matrix_array, np.eye(3))
 
 
+def tumble(rng, steps, K, bias, rate=100.0, hold_s=3.0, turn_s=2.0):
+    """From +z up, for each (axis n (3,), angle) hold still, then turn about the body
+    axis n: u(t) = exp(−θ(t)[n]×) u0, ω = θ' n, θ(τ) = (angle/2)(1 − cos πτ); a hold
+    at the end. The accelerometer reads G u + noise, the gyro K ω + bias + noise."""
+    from imu_tui.calibration.gyro import _rotations
+
+    u = np.array([0.0, 0.0, 1.0])
+    ups, rates = [], []
+    n_hold, n_turn = int(hold_s * rate), int(turn_s * rate)
+    for axis, angle in steps:
+        ups.append(np.tile(u, (n_hold, 1)))
+        rates.append(np.zeros((n_hold, 3)))
+        n = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        tau = np.arange(1, n_turn + 1) / n_turn
+        th = angle / 2 * (1 - np.cos(np.pi * tau))
+        th_dot = angle / 2 * np.pi / turn_s * np.sin(np.pi * tau)
+        ups.append(np.einsum("kij,j->ki", _rotations(-th[:, None] * n), u))
+        rates.append(th_dot[:, None] * n)
+        u = ups[-1][-1]
+    ups.append(np.tile(u, (n_hold, 1)))
+    rates.append(np.zeros((n_hold, 3)))
+    up, w_true = np.vstack(ups), np.vstack(rates)
+    a = G * up + rng.normal(0, 0.01, up.shape)
+    w = w_true @ K.T + bias + rng.normal(0, 2e-3, up.shape)
+    return np.arange(len(up)) / rate, a, w
+
+
+@pytest.mark.parametrize("diagonals, kind", [(0, "bias-only"), (3, "full")])
+def test_the_readme_procedure_six_faces_then_three_diagonal_quarter_turns(diagonals, kind):
+    """The six faces by quarter turns about body axes alone: bias only; three more
+    quarter turns about diagonals (README, "Gyro calibration", step 3): the matrix."""
+    sensor = SensorModel(**ERRORS)
+    K, bias = sensor.gyro_matrix(), sensor.vec("gyro_bias_radps")
+    x, y, z = np.eye(3)
+    q = np.pi / 2
+    faces = [(y, q), (z, q), (-x, q), (y, q), (z, q), (-x, q)]  # +z +x +y -z -x -y +z
+    steps = faces + [(x + y, q), (y + z, q), (x - z, q)][:diagonals]
+    t, a, w = tumble(np.random.default_rng(8), steps, K, bias)
+    segs = split_turning(t, a, w, detect_static_segments(t, a))
+    assert len(segs) == len(steps) + 1
+    fit = fit_gyro([GyroCapture("tumble", t, a, w, segs)], Calibration.identity())
+    assert fit.gyro.kind == kind, fit.reason
+    np.testing.assert_allclose(fit.gyro.bias_array, bias, atol=BIAS_TOL)
+    if kind == "full":
+        assert np.max(np.abs(fit.gyro.matrix_array - np.linalg.inv(K))) < MATRIX_TOL
+
+
 def vertical_turn(rng, axis, sense, K, bias, rate=100.0, hold_s=2.0, turn_s=4.0, noise=2e-3):
     """Rest with body ``axis`` up, one full turn about it, rest: t, accel, gyro (raw)."""
     n_hold, n_turn = int(hold_s * rate), int(turn_s * rate)
@@ -253,3 +300,48 @@ def test_batch_applies_the_gyro_block(tmp_path, model):
         np.testing.assert_allclose(outs["block"][k], outs["pre"][k], rtol=1e-9, atol=1e-9)
     if model == "ins":  # the gyro matters to ins: without the block the estimates differ
         assert max(np.nanmax(np.abs(outs["block"][k] - outs["none"][k])) for k in keys) > 1e-3
+
+
+def test_calibrate_without_gyro_columns_writes_format_1_and_a_bad_gyro_fails_cleanly(tmp_path):
+    sensor, c = simulate("six-position", 70, 9)
+    keep = np.column_stack([c.t_s, c.accel_mps2])
+    f = tmp_path / "accel.csv"
+    np.savetxt(f, keep, delimiter=",", header="t_s,ax_mps2,ay_mps2,az_mps2", comments="",
+               fmt="%.9g")  # fmt: skip
+    out = tmp_path / "cal.json"
+    proc = run("--calibrate", f, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "gyro: none (the captures have no gyro columns)" in proc.stdout
+    assert json.loads(out.read_text())["format_version"] == 1
+    # a gyro column in °/s labelled rad/s... beyond any bias: one line, exit 1, no file
+    bad = tmp_path / "bad.csv"
+    gyro = c.gyro_radps + [60.0, 0.0, 0.0]
+    np.savetxt(bad, np.column_stack([keep, gyro]), delimiter=",", comments="", fmt="%.9g",
+               header="t_s,ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps")  # fmt: skip
+    out2 = tmp_path / "cal2.json"
+    proc = run("--calibrate", bad, "--out", out2, "-q")
+    assert proc.returncode == 1 and not out2.exists()
+    assert proc.stderr.count("\n") == 1 and f"{bad}: the gyro gives no usable" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_blocks_of_steps_carry_gravity_as_the_steps_do(monkeypatch):
+    """At 1 kHz the steps go in 10 ms blocks (second-order BCH with cof(M)); the
+    carried gravity direction matches the step-by-step product to 1e-7 rad."""
+    import imu_tui.calibration.gyro as gyro
+
+    rng = np.random.default_rng(11)
+    t = np.arange(2001) / 1000.0
+    w = np.column_stack([np.sin(3 * t + k) * 2.0 for k in range(3)])  # rad/s, ~100 °/s
+    M = np.eye(3) + rng.normal(0, 0.02, (3, 3))
+    u0, bias = np.array([0.0, 0.0, 1.0]), np.array([0.01, -0.01, 0.02])
+    blocked = Rotation.from_samples("b", t, w, u0, u0, bias)
+    monkeypatch.setattr(gyro, "BLOCK_S", 1e-9)  # one step per block
+    steps = Rotation.from_samples("s", t, w, u0, u0, bias)
+    assert len(blocked.p1) == 200 and len(steps.p1) == 2000 and not steps.p2.any()
+    np.testing.assert_allclose(blocked.raw_rotation, steps.raw_rotation, atol=1e-12)
+    a, b = gyro._carried(M, blocked), gyro._carried(M, steps)
+    assert np.linalg.norm(a - b) < 1e-7
+    assert np.linalg.norm(b - u0) > 0.1  # it did turn
+    blocked.p2[:] = 0.0  # without the second-order term: 2e-4 rad off
+    assert np.linalg.norm(gyro._carried(M, blocked) - b) > 1e-5
