@@ -97,7 +97,17 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
         }
     ),
     "allan": frozenset(
-        {"sensor", "rate", "calibration", "out", "json", "plot", "still_window", "still_threshold"}
+        {
+            "sensor",
+            "rate",
+            "calibration",
+            "out",
+            "json",
+            "plot",
+            "still_window",
+            "still_threshold",
+            "kalibr",
+        }
     ),
     "emulate": frozenset(
         {
@@ -483,13 +493,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.5,
         metavar="S",
-        help="still test window, s (default 0.5)",
+        help="still test window, s (default 0.5; never fewer than 50 samples)",
     )
     cal.add_argument(
         "--still-threshold",
         type=float,
         metavar="MPS2",
         help="still when the window std is below this, m/s^2 (default: 4x the noise floor)",
+    )
+    cal.add_argument(
+        "--kalibr",
+        metavar="YAML",
+        help="--allan: also write an imu.yaml for Kalibr / OpenVINS / VINS-Fusion "
+        "(noise densities and random walks of the noisiest axis, update_rate)",
     )
     cal.add_argument(
         "--min-still",

@@ -34,6 +34,14 @@ def noise_from_allan(
 
     path = Path(path)
     doc: Any = read_json(path, "Allan summary")
+    return noise_from_doc(doc, axes, key, path.name)
+
+
+def noise_from_doc(
+    doc: Any, axes: tuple[str, ...], key: str = "axes", name: str = "Allan summary"
+) -> tuple[float, float, list[str]]:
+    """(N², K², notes) of an Allan summary already read (see :func:`noise_from_allan`;
+    ``name`` is the file's name in the notes). Also what ``--allan --kalibr`` writes."""
     if not isinstance(doc, dict) or not isinstance(doc.get("axes"), dict):
         raise ValueError('not an Allan summary: no "axes" object')
     if key != "axes" and not isinstance(doc.get(key), dict):
@@ -59,7 +67,7 @@ def noise_from_allan(
             raise ValueError(f'axis "{a}": neither random_walk nor bias_instability is usable')
         qb_all.append(3.0 * b * b / tau)  # K² ≤ 3 B²/τ_B (σ_K(τ) = K √(τ/3))
         notes.append(
-            f"{path.name}: {'gyro ' if key != 'axes' else ''}axis {a} has no rate random walk; "
+            f"{name}: {'gyro ' if key != 'axes' else ''}axis {a} has no rate random walk; "
             "K² from the bias instability "
             f"3 B²/τ = 3·{b:.3g}²/{tau:.3g} s (an upper bound)"
         )

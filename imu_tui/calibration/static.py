@@ -32,7 +32,7 @@ import numpy as np
 from imu_tui.calibration.fit import distinct_orientations
 
 MIN_WINDOW_SAMPLES = 50  # the still test's window is never shorter (unless the capture is)
-BLOCK_SAMPLES = 1 << 16  # window statistics in blocks of this many windows
+BLOCK_SAMPLES = 1 << 13  # window statistics in blocks of this many windows (in cache)
 AUTO_FACTOR = 4.0
 AUTO_MIN_MPS2 = 0.01
 AUTO_MAX_MPS2 = 0.5

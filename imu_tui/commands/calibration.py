@@ -60,7 +60,10 @@ GAP_WARN_S = 1.0  # a time step longer than this (and 100 intervals) is named in
 @dataclass
 class Capture:
     """One file read whole: time (n,) s, acceleration (n, 3) m/s^2, file lines (n,),
-    and the gyro rate (n, 3) rad/s (NaN without a gyro)."""
+    and the gyro rate (n, 3) rad/s (NaN without a gyro); with ``temperature`` the
+    temperature column (n,) as written (``temp_column`` its name), else None.
+    ``rate_hz`` is 1 / the median Δt; ``mean_rate_hz`` (n − 1) / duration;
+    ``bursty_rate_hz`` the reader's honest rate when it found bursty stamps."""
 
     path: str
     t_s: np.ndarray
@@ -69,6 +72,10 @@ class Capture:
     unit: str
     rate_hz: float
     gyro_radps: np.ndarray | None = None
+    temp: np.ndarray | None = None
+    temp_column: str | None = None
+    mean_rate_hz: float | None = None
+    bursty_rate_hz: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -84,19 +91,55 @@ def _warn(text: str) -> None:
     print(f"warning: {text}", file=sys.stderr)
 
 
-def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Capture:
-    """Read a recording's time and acceleration (chunked, keeping only those)."""
+class _Buffers:
+    """Room for ``MAX_SAMPLES`` rows, filled chunk by chunk: the arrays are reserved
+    once (untouched pages cost no memory), so the capture is never held twice (no
+    list of chunks joined at the end); ``gyro`` and ``temp`` are filled only once a
+    chunk has them."""
+
+    def __init__(self, temperature: bool):
+        self.n = 0
+        self.t = np.empty(MAX_SAMPLES)
+        self.a = np.empty((MAX_SAMPLES, 3))
+        self.lines = np.empty(MAX_SAMPLES, dtype=np.int64)
+        self.g: np.ndarray | None = None
+        self.temp: np.ndarray | None = None
+        self.temperature = temperature
+
+    def add(self, chunk) -> None:
+        i0, i1 = self.n, self.n + len(chunk.t_s)
+        self.t[i0:i1] = chunk.t_s
+        self.a[i0:i1] = chunk.accel_mps2
+        self.lines[i0:i1] = chunk.lines
+        g = getattr(chunk, "gyro_radps", None)
+        if self.g is None and g is not None and not np.isnan(g).all():
+            self.g = np.empty((MAX_SAMPLES, 3))
+            self.g[:i0] = np.nan
+        if self.g is not None:
+            self.g[i0:i1] = np.nan if g is None else g
+        temp = getattr(chunk, "temp", None)
+        if self.temperature and self.temp is None and temp is not None:
+            self.temp = np.empty(MAX_SAMPLES)
+            self.temp[:i0] = np.nan
+        if self.temp is not None:
+            self.temp[i0:i1] = np.nan if temp is None else temp
+        self.n = i1
+
+
+def read_capture(
+    path: str, rate_hz: float | None, sensor: str | None, temperature: bool = False
+) -> Capture:
+    """Read a recording's time and acceleration (chunked, keeping only those, the
+    gyro, and with ``temperature`` a temperature column)."""
     from imu_tui.io.table import open_table  # lazy: keeps `import imu_tui.calibration` light
 
     try:
-        reader = open_table(path, rate_hz=rate_hz, sensor=sensor)
+        reader = open_table(path, rate_hz=rate_hz, sensor=sensor, temperature=temperature)
     except ValueError as exc:  # a bad --sensor spec
         raise UsageError(f"--sensor: {exc}") from None
-    ts, accs, gyros, lines = [], [], [], []
-    n = 0
+    buf = _Buffers(temperature)
     for chunk in reader:
-        n += len(chunk.t_s)
-        if n > MAX_SAMPLES:
+        if buf.n + len(chunk.t_s) > MAX_SAMPLES:
             raise DataError.at(
                 path,
                 int(chunk.lines[-1]),
@@ -104,28 +147,38 @@ def read_capture(path: str, rate_hz: float | None, sensor: str | None) -> Captur
                 f"{BYTES_PER_SAMPLE} bytes each); split or decimate it",
             )
         _check_cells(path, chunk.accel_mps2, chunk.lines)
-        ts.append(np.array(chunk.t_s))  # copies: a view would keep the whole chunk alive
-        accs.append(np.array(chunk.accel_mps2))
-        g = getattr(chunk, "gyro_radps", None)
-        gyros.append(np.full((len(chunk.t_s), 3), np.nan) if g is None else np.array(g))
-        lines.append(np.array(chunk.lines))
+        buf.add(chunk)
     for w in reader.warnings:
         _warn(w)
     if reader.meta.get("calibration") and reader.columns.get("accel") == "mps2":
         _warn(f"{path}: recorded with a calibration applied (sidecar); results are relative to it")
-    if not ts:
+    n = buf.n
+    if not n:
         raise DataError.at(path, None, "no data rows")
-    t = np.concatenate(ts)
-    a = np.concatenate(accs)
+    t, a, lines = buf.t[:n], buf.a[:n], buf.lines[:n]
     missing = [AXES[i] for i in range(3) if np.isnan(a[:, i]).all()]
     if missing:
         raise DataError.at(
             path, None, f"no a{missing[0]} column: --calibrate and --allan need all three axes"
         )
     rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
-    _warn_gap(path, t, np.concatenate(lines) if lines else np.zeros(0, dtype=np.int64))
-    gyro = np.concatenate(gyros)
-    return Capture(path, t, a, np.concatenate(lines), str(reader.columns.get("accel")), rate, gyro)
+    _warn_gap(path, t, lines)
+    gyro = buf.g[:n] if buf.g is not None else np.full((n, 3), np.nan)
+    rules = getattr(reader, "time_rules", None)
+    bursty = rules.stats.get("bursty_rate_hz") if rules is not None else None
+    return Capture(
+        path,
+        t,
+        a,
+        lines,
+        str(reader.columns.get("accel")),
+        rate,
+        gyro,
+        temp=None if buf.temp is None else buf.temp[:n],
+        temp_column=getattr(reader, "temperature_column", None),
+        mean_rate_hz=(n - 1) / float(t[-1] - t[0]) if n > 1 and t[-1] > t[0] else None,
+        bursty_rate_hz=None if bursty is None else float(bursty),
+    )
 
 
 def _check_cells(path: str, accel: np.ndarray, lines: np.ndarray) -> None:
@@ -360,7 +413,7 @@ UNITS = {
 
 
 def _allan_capture(args: argparse.Namespace) -> Capture:
-    cap = read_capture(args.allan, args.rate, args.sensor)
+    cap = read_capture(args.allan, args.rate, args.sensor, temperature=True)
     if args.calibration:
         cap.accel_mps2 = Calibration.load(args.calibration).apply(cap.accel_mps2)
     if len(cap.t_s) < ALLAN_MIN_SAMPLES or cap.duration_s < ALLAN_MIN_DURATION_S:
@@ -371,7 +424,10 @@ def _allan_capture(args: argparse.Namespace) -> Capture:
             f"{cap.duration_s:.1f} s); need at least {ALLAN_MIN_DURATION_S:g} s "
             "(minutes for the white noise, hours for the bias instability)",
         )
-    still, thr = still_mask(cap.t_s, cap.accel_mps2, args.still_window, args.still_threshold)
+    irregular = _honest_rate(cap)
+    still, thr = still_mask(
+        cap.t_s, cap.accel_mps2, args.still_window, args.still_threshold, rate_hz=cap.rate_hz
+    )
     if not still.all():
         j = int(np.argmin(still))
         raise DataError.at(
@@ -380,16 +436,59 @@ def _allan_capture(args: argparse.Namespace) -> Capture:
             f"motion at t = {cap.t_s[j]:.2f} s (window std above {thr:.3g} m/s^2): "
             "Allan deviation needs a static capture",
         )
-    dt = np.diff(cap.t_s)
-    gaps = int(np.count_nonzero(dt > 1.5 * np.median(dt)))
-    if gaps:
-        _warn(f"{cap.path}: {gaps} gap(s) in time (lost samples?); treated as evenly spaced")
+    del still
+    if not irregular:
+        dt = np.diff(cap.t_s)
+        gaps = int(np.count_nonzero(dt > 1.5 * np.median(dt)))
+        if gaps:
+            _warn(f"{cap.path}: {gaps} gap(s) in time (lost samples?); treated as evenly spaced")
     return cap
 
 
-def allan_summary(cap: Capture, res: AllanResult, gyro_res: AllanResult | None = None) -> dict:
-    """The contract's ``--allan --json`` document; with ``gyro_res`` also ``gyro_axes``
-    (``gyro_axes``) and ``gyro_units``."""
+#: median Δt below this fraction of duration / samples: the stamps are no sample clock
+IRREGULAR_MEDIAN = 1.0 / 1.5
+
+
+def _honest_rate(cap: Capture) -> bool:
+    """Set ``cap.rate_hz`` to the rate the samples were taken at; True when the stamps
+    were irregular (then the mean rate is used, with a warning).
+
+    Allan deviation takes τ0 = 1 / rate, and N = σ(τ0) √τ0: a rate read from
+    bursty host stamps (the median Δt of a burst) gives N several times too low.
+    The reader's burst test re-times regular bursts (``bursty_rate_hz``: the rate is
+    then its mean rate); stamps whose median Δt is still below 2/3 of duration /
+    samples (irregular bursts) are read at the mean rate (n − 1) / duration."""
+    if cap.bursty_rate_hz is not None:
+        cap.rate_hz = cap.bursty_rate_hz
+        return False
+    mean = cap.mean_rate_hz
+    if mean is None or not cap.rate_hz * IRREGULAR_MEDIAN > mean:
+        return False
+    _warn(
+        f"{cap.path}: time stamps irregular (median Δt {1e3 / cap.rate_hz:.3g} ms but "
+        f"duration / samples {1e3 / mean:.3g} ms: stamped by the host in bursts?); Allan "
+        f"deviation uses the mean rate {mean:.6g} Hz (--rate HZ sets it)"
+    )
+    cap.rate_hz = mean
+    return True
+
+
+def _fit_fields(p: NoiseParameters) -> dict:
+    """The fit's extras of one axis: 1-σ errors of N, B, K, the bound on an unseen
+    K, the τ fitted and whether a filter rise was left out."""
+    return {
+        "white_noise_density_err": p.white_noise_density_err,
+        "bias_instability_err": p.bias_instability_err,
+        "random_walk_err": p.random_walk_err,
+        "random_walk_bound": p.random_walk_bound,
+        "tau_fit_s": None if p.tau_fit_s is None else list(p.tau_fit_s),
+        "filter_rise": p.filter_rise,
+    }
+
+
+def accel_axes(cap: Capture, res: AllanResult) -> dict:
+    """Per accelerometer axis: deviations, N, B, K with errors, datasheet and filter
+    figures; a constant axis is a DataError naming the file."""
     dt = 1.0 / res.rate_hz
     axes = {}
     for i, name in enumerate(AXES):
@@ -404,6 +503,7 @@ def allan_summary(cap: Capture, res: AllanResult, gyro_res: AllanResult | None =
             ) from None
         axes[name] = {
             **_curve(res, i, p),
+            **_fit_fields(p),
             "tau_white_s": list(p.tau_white_s),
             "tau_bias_instability_s": p.tau_bias_s,
             "tau_random_walk_s": None if p.tau_random_walk_s is None else list(p.tau_random_walk_s),
@@ -411,19 +511,42 @@ def allan_summary(cap: Capture, res: AllanResult, gyro_res: AllanResult | None =
             "datasheet": p.datasheet(),
             "filter": p.filter_settings(dt),
         }
+    return axes
+
+
+def allan_summary(
+    cap: Capture,
+    res: AllanResult,
+    gyro_res: AllanResult | None = None,
+    temperature: dict | None = None,
+) -> dict:
+    """The contract's ``--allan --json`` document; with ``gyro_res`` also ``gyro_axes``
+    and ``gyro_units``; with ``temperature`` (:func:`temperature_block`) a
+    ``temperature`` block."""
     doc = {
         "file": cap.path,
         "samples": int(res.n_samples),
         "duration_s": cap.duration_s,
         "rate_hz": res.rate_hz,
-        "axes": axes,
+        "axes": accel_axes(cap, res),
         "units": UNITS,
         "confidence": "68.3 % chi-squared interval, white-noise edf (NIST SP 1065 Table 5)",
+        "fit": FIT_NOTE,
     }
     if gyro_res is not None:
         doc["gyro_axes"] = gyro_axes(gyro_res)
         doc["gyro_units"] = GYRO_UNITS
+    if temperature is not None:
+        doc["temperature"] = temperature
     return doc
+
+
+FIT_NOTE = (
+    "N, B, K: weighted least squares of sigma^2 = N^2/tau + 0.4413 B^2 + K^2 tau/3 "
+    "(weights edf / (2 model^2)) over tau_fit_s, from the -1/2 slope on; *_err: 1-sigma "
+    "errors from the edf; K null when not seen (random_walk_bound bounds it); "
+    "bias_instability_is_bound: B is the bound sigma_min / 0.664"
+)
 
 
 def _curve(res: AllanResult, i: int, p: NoiseParameters) -> dict:
@@ -450,8 +573,9 @@ GYRO_UNITS = {
 
 
 def gyro_axes(res: AllanResult) -> dict:
-    """Per gyro axis: the deviations and N (angle random walk), B, K, with the datasheet
-    figures in °/√h and °/h. An axis whose deviation is 0 everywhere is left out."""
+    """Per gyro axis: the deviations and N (angle random walk), B, K with their errors,
+    the datasheet figures in °/√h and °/h. An axis whose deviation is 0 everywhere is
+    left out."""
     out = {}
     deg = 180.0 / math.pi
     for i, name in enumerate(AXES):
@@ -459,12 +583,19 @@ def gyro_axes(res: AllanResult) -> dict:
             p = identify_noise(res, i)
         except ValueError:  # a constant channel (a board without a gyro prints 0)
             continue
+        n_err, b_err = p.white_noise_density_err, p.bias_instability_err
         out[name] = {
             **_curve(res, i, p),
+            **_fit_fields(p),
             "tau_bias_instability_s": p.tau_bias_s,
+            "bias_instability_is_bound": p.bias_instability_is_bound,
             "datasheet": {
                 "angle_random_walk_deg_per_sqrt_h": p.white_noise_density * deg * 60.0,
+                "angle_random_walk_err_deg_per_sqrt_h": (
+                    None if n_err is None else n_err * deg * 60.0
+                ),
                 "bias_instability_deg_per_h": p.bias_instability * deg * 3600.0,
+                "bias_instability_err_deg_per_h": None if b_err is None else b_err * deg * 3600.0,
                 "rate_random_walk_deg_per_h_1_5": (
                     None if p.random_walk is None else p.random_walk * deg * 3600.0**1.5
                 ),
@@ -473,8 +604,125 @@ def gyro_axes(res: AllanResult) -> dict:
     return out
 
 
+# ---- temperature -----------------------------------------------------------------------
+TEMP_MIN_SPAN = 0.5  # a temperature range narrower than this (unit of the column): no slope
+
+
+def _bias_slopes(y: np.ndarray, tc: np.ndarray, names: str) -> tuple[dict, np.ndarray]:
+    """Per column of ``y`` (n, k), the least-squares slope s of y = c + s·tc (``tc``:
+    the centred temperature), its white-residual standard error and the correlation
+    coefficient; and the slopes (k,)."""
+    stt = float(np.einsum("i,i->", tc, tc))
+    out, slopes = {}, np.zeros(y.shape[1])
+    n = len(tc)
+    for j, name in enumerate(names[: y.shape[1]]):
+        col = y[:, j]
+        yc_mean = float(col.mean())
+        sty = float(np.einsum("i,i->", tc, col)) - yc_mean * float(tc.sum())  # Σ tc (y − ȳ)
+        syy = float(np.einsum("i,i->", col, col)) - n * yc_mean * yc_mean  # Σ (y − ȳ)²
+        slope = sty / stt  # s = Σ tc (y − ȳ) / Σ tc²
+        resid = max(syy - slope * sty, 0.0)  # Σ r² = Σ (y − ȳ)² − s Σ tc (y − ȳ)
+        out[name] = {
+            "bias_slope": slope,
+            "bias_slope_err": math.sqrt(resid / max(n - 2, 1) / stt),
+            "correlation": sty / math.sqrt(stt * syy) if syy > 0 else 0.0,
+        }
+        slopes[j] = slope
+    return out, slopes
+
+
+def temperature_block(cap: Capture, gyro_ok: bool) -> dict | None:
+    """The ``temperature`` block of the Allan summary, or None without a temperature
+    column: the column's range; per accelerometer (and gyro) axis the bias slope
+    against temperature (a straight line y = c + s (T − T̄) by least squares;
+    ``bias_slope_err`` assumes white residuals, so it is a lower bound when the
+    bias also drifts), and the Allan deviation and N, B, K of the corrected signal
+    y − s (T − T̄). Empty temperature cells are filled by linear interpolation."""
+    if cap.temp is None:
+        return None
+    temp = cap.temp
+    good = np.isfinite(temp)
+    block: dict = {"column": cap.temp_column, "unit": "as written in the file (e.g. degC)"}
+    if good.sum() < 2:
+        return {**block, "note": "no temperature values"}
+    if not good.all():
+        idx = np.arange(len(temp))
+        temp = np.interp(idx, idx[good], temp[good])
+    lo, hi, mean = float(temp.min()), float(temp.max()), float(temp.mean())
+    block.update({"min": lo, "max": hi, "mean": mean})
+    if hi - lo < TEMP_MIN_SPAN:
+        return {**block, "note": f"temperature spans less than {TEMP_MIN_SPAN:g}: no slope"}
+    tc = temp - mean
+    rate = cap.rate_hz
+    for key, data, names in (("axes", cap.accel_mps2, AXES), ("gyro_axes", cap.gyro_radps, AXES)):
+        if key == "gyro_axes" and (not gyro_ok or data is None):
+            continue
+        slopes_doc, slopes = _bias_slopes(data, tc, names)
+        corrected = data - tc[:, None] * slopes[None, :]  # y − s (T − T̄)
+        res = allan_deviation(corrected, rate)
+        del corrected
+        for i, name in enumerate(names):
+            try:
+                p = identify_noise(res, i)
+            except ValueError:
+                continue
+            slopes_doc[name]["corrected"] = {**_curve(res, i, p), **_fit_fields(p)}
+            slopes_doc[name]["corrected"]["bias_instability_is_bound"] = p.bias_instability_is_bound
+        block[key] = slopes_doc
+    block["slope_units"] = {
+        "axes": "m/s^2 per unit of temperature",
+        "gyro_axes": "rad/s per unit of temperature",
+    }
+    return block
+
+
+# ---- Kalibr / OpenVINS / VINS imu.yaml -------------------------------------------------
+KALIBR_TOPIC = "/imu0"
+
+
+def kalibr_yaml(doc: dict, source: str) -> str:
+    """An ``imu.yaml`` as Kalibr, OpenVINS and VINS-Fusion read it, from an Allan
+    summary: the continuous-time densities of the noisiest axis (the rule of
+    ``--noise-from``, ``imu_tui.calibration.noisefile.noise_from_doc``): noise density
+    N and bias random walk K (where K is not seen, the bound √(3 B²/τ_B), said in a
+    comment). Needs the gyro block."""
+    from imu_tui.calibration.noisefile import noise_from_doc
+
+    if not doc.get("gyro_axes"):
+        raise DataError.at(
+            source,
+            None,
+            "--kalibr needs the gyroscope's noise too, and the capture has no gyro "
+            "columns (gx_radps, gx_dps, ...)",
+        )
+    qa, qb, notes_a = noise_from_doc(doc, tuple(AXES), "axes", Path(source).name)
+    qg, qbg, notes_g = noise_from_doc(doc, tuple(doc["gyro_axes"]), "gyro_axes", Path(source).name)
+    bound_a = "; an upper bound: K not seen, record longer" if notes_a else ""
+    bound_g = "; an upper bound: K not seen, record longer" if notes_g else ""
+    lines = [
+        f"# IMU noise for Kalibr / OpenVINS / VINS-Fusion, from imu-tui --allan {source}",
+        "# continuous-time densities of the noisiest axis (Allan deviation fit)",
+        f"rostopic: {KALIBR_TOPIC}",
+        f"update_rate: {float(doc['rate_hz']):.10g}  # Hz",
+        f"accelerometer_noise_density: {math.sqrt(qa)!r}  # m/s^2/sqrt(Hz) (white noise N)",
+        f"accelerometer_random_walk: {math.sqrt(qb)!r}  # m/s^3/sqrt(Hz) (bias random walk K"
+        f"{bound_a})",
+        f"gyroscope_noise_density: {math.sqrt(qg)!r}  # rad/s/sqrt(Hz) (angle random walk N)",
+        f"gyroscope_random_walk: {math.sqrt(qbg)!r}  # rad/s^2/sqrt(Hz) (bias random walk K"
+        f"{bound_g})",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def _fmt(v: float | None, spec: str = ".4g") -> str:
     return "-" if v is None else format(v, spec)
+
+
+def _pm(v: float | None, err: float | None) -> str:
+    """``v ± err`` (3 significant figures), ``v`` alone without an error, ``-`` for None."""
+    if v is None:
+        return "-"
+    return f"{v:.3e}" + ("" if err is None else f" ±{err:.1e}")
 
 
 def _allan_table(doc: dict, res: AllanResult) -> str:
@@ -506,6 +754,23 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
             f"{_fmt(ds['random_walk_ug_per_sqrt_s'], '8.3f'):>8}"
         )
     lines.append("")
+    lines.append("weighted fit sigma^2 = N^2/tau + 0.4413 B^2 + K^2 tau/3, 1-sigma errors:")
+    for a in AXES:
+        ax = doc["axes"][a]
+        fit = ax["tau_fit_s"]
+        rise = "; filter rise before it left out" if ax["filter_rise"] else ""
+        k_text = (
+            _pm(ax["random_walk"], ax["random_walk_err"])
+            if ax["random_walk"] is not None
+            else f"< {_fmt(ax['random_walk_bound'], '.3e')} (not seen)"
+        )
+        lines.append(
+            f"  {a}: N {_pm(ax['white_noise_density'], ax['white_noise_density_err'])}  "
+            f"B {'<' if ax['bias_instability_is_bound'] else ''}"
+            f"{_pm(ax['bias_instability'], ax['bias_instability_err'])}  K {k_text}  "
+            f"(tau {fit[0]:.4g}-{fit[1]:.4g} s{rise})"
+        )
+    lines.append("")
     lines.append(
         f"filter settings at dt = {1 / doc['rate_hz']:.4g} s (zupt model: qa = N^2, qb = K^2):"
     )
@@ -517,32 +782,80 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
             f"sigma_bd = K sqrt(dt) = {_fmt(f['sigma_bd_mps2'], '.4e')} m/s^2"
         )
     if any(doc["axes"][a]["random_walk"] is None for a in AXES):
-        lines.append("  (K '-': no +1/2 slope within the capture; record longer to see it)")
+        lines.append("  (K '-': no rate random walk seen within the capture; record longer)")
     if any(doc["axes"][a]["bias_instability_is_bound"] for a in AXES):
-        lines.append("  (B '<': still falling at the longest tau, an upper bound; record longer)")
+        lines.append("  (B '<': no flicker floor seen, an upper bound; record longer)")
+    gyro = doc.get("gyro_axes")
+    if gyro:
+        lines.append("")
+        lines.append("gyro: angle random walk deg/sqrt(h), bias instability deg/h (1-sigma errors)")
+        for a, g in gyro.items():
+            ds = g["datasheet"]
+            lines.append(
+                f"  {a}: ARW {_pm(ds['angle_random_walk_deg_per_sqrt_h'], ds['angle_random_walk_err_deg_per_sqrt_h'])}"  # noqa: E501
+                f"  BI {'<' if g['bias_instability_is_bound'] else ''}"
+                f"{_pm(ds['bias_instability_deg_per_h'], ds['bias_instability_err_deg_per_h'])}"
+                f"  K {_fmt(g['random_walk'], '.3e')} rad/s^2/sqrt(Hz)"
+            )
+    temp = doc.get("temperature")
+    if temp:
+        lines += _temperature_lines(temp)
     return "\n".join(lines)
 
 
+def _temperature_lines(temp: dict) -> list[str]:
+    out = ["", f"temperature column {temp['column']}:"]
+    if "note" in temp:
+        return [*out[:-1], f"temperature column {temp['column']}: {temp['note']}"]
+    out[-1] += f" {temp['min']:.4g} to {temp['max']:.4g} (mean {temp['mean']:.4g})"
+    for key, unit in (("axes", "m/s^2"), ("gyro_axes", "rad/s")):
+        for a, t in temp.get(key, {}).items():
+            c = t.get("corrected", {})
+            label = ("a" if key == "axes" else "g") + a
+            out.append(
+                f"  {label}: bias slope {t['bias_slope']:+.4e} ±{t['bias_slope_err']:.1e} "
+                f"{unit}/unit (r {t['correlation']:+.3f}); corrected: N "
+                f"{_fmt(c.get('white_noise_density'), '.3e')} B "
+                f"{'<' if c.get('bias_instability_is_bound') else ''}"
+                f"{_fmt(c.get('bias_instability'), '.3e')} K {_fmt(c.get('random_walk'), '.3e')}"
+            )
+    return out
+
+
 def run_allan(args: argparse.Namespace) -> int:
-    """``--allan FILE [--json] [--plot]``; returns the exit code."""
+    """``--allan FILE [--json] [--plot] [--out JSON] [--kalibr YAML]``; returns the exit
+    code."""
     _check_still_options(args)
     inputs = _inputs([args.allan], args.calibration)
     _check_out(args.out, inputs)
+    kalibr = getattr(args, "kalibr", None)
+    if kalibr:
+        if args.out and Path(args.out).resolve() == Path(kalibr).resolve():
+            raise UsageError("--kalibr and --out name the same file")
+        _check_out(kalibr, inputs)
     cap = _allan_capture(args)
     res = allan_deviation(cap.accel_mps2, cap.rate_hz)
     gyro = cap.gyro_radps
     gyro_res = None
-    if gyro is not None and np.isfinite(gyro).all():
+    gyro_ok = gyro is not None and bool(np.isfinite(gyro).all())
+    if gyro_ok:
         gyro_res = allan_deviation(gyro, cap.rate_hz)
-    doc = allan_summary(cap, res, gyro_res)
+    doc = allan_summary(cap, res, gyro_res, temperature_block(cap, gyro_ok))
+    yaml_text = kalibr_yaml(doc, cap.path) if kalibr else None  # (a refusal writes nothing)
     if args.out:
         from imu_tui.io.outfile import write_atomic
 
         write_atomic(args.out, json.dumps(doc, indent=2) + "\n", inputs)
+    if kalibr and yaml_text is not None:
+        from imu_tui.io.outfile import write_atomic
+
+        write_atomic(kalibr, yaml_text, inputs)
     if args.json:
         print(json.dumps(doc, indent=2))
     else:
         print(_allan_table(doc, res))
+        if kalibr:
+            print(f"written: {kalibr}")
     if args.plot:  # with --json the plot goes to stderr, keeping stdout JSON
         from imu_tui.termplot import allan_plot  # plotext only when --plot asks
 

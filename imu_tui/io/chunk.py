@@ -34,6 +34,9 @@ class TableChunk:
         accel_true_mps2: (n, 3) true specific force, m/s^2, or None.
         first_line: 1-based file line of row 0 (the header is line 1).
         lines: (n,) 1-based file line of every row.
+        temp: (n,) the temperature column as written (NaN where empty), only when
+            the reader was asked for it (``temperature=True``) and the file has one;
+            else None.
     """
 
     t_s: np.ndarray
@@ -46,6 +49,7 @@ class TableChunk:
     accel_true_mps2: np.ndarray | None
     first_line: int
     lines: np.ndarray = field(repr=False)
+    temp: np.ndarray | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -56,7 +60,7 @@ def concat_chunks(chunks: list[TableChunk]) -> TableChunk:
     the first chunk's is."""
     names = ("t_s", "accel_mps2", "gyro_radps", "lines")
     out = {k: np.concatenate([getattr(c, k) for c in chunks]) for k in names}
-    for k in ("accel_raw", "gyro_raw", "seq", "vel_true_mps", "accel_true_mps2"):
+    for k in ("accel_raw", "gyro_raw", "seq", "vel_true_mps", "accel_true_mps2", "temp"):
         parts = [getattr(c, k) for c in chunks]
         out[k] = None if parts[0] is None else np.concatenate(parts)
     return TableChunk(first_line=chunks[0].first_line, **out)

@@ -24,6 +24,8 @@ file is (a 1 GB file is never loaded whole). Accepted (interfaces.md
 - gyro (optional) in rad/s, °/s or counts; NaN cells are accepted in gyro
   columns (a profile without a gyro records NaN);
 - truth (optional): ``ax_true_mps2``..., ``vx_true_mps``...;
+- with ``temperature=True``, the first ``temp``/``temperature`` column (any unit;
+  empty cells NaN) as ``chunk.temp``, its name in ``reader.temperature_column``;
 - gzip-compressed files (``imu_tui.io.textstream``);
 - a sidecar ``FILE.meta.json`` when present (``reader.meta``).
 
@@ -58,6 +60,7 @@ from imu_tui.io.columns import (
     column_options,
     found_list,
     map_columns,
+    recognise,
 )
 from imu_tui.io.csvblocks import BlockParser
 from imu_tui.io.guess import iso_seconds
@@ -101,8 +104,11 @@ class TableReader(ChunkReader):
         columns: str | dict[str, str] | None = None,
         units: str | dict[str, str] | None = None,
         time_unit: str | None = None,
+        temperature: bool = False,
     ):
         super().__init__(path, rate_hz, chunk_rows)
+        self.temperature = bool(temperature)
+        self.temperature_column: str | None = None
         self.time_rules = TimeRules(self._where, self.warnings)
         self.extras = bool(extras)
         self._overrides, self._units = column_options(columns, units, time_unit)
@@ -273,11 +279,23 @@ class TableReader(ChunkReader):
             self.sensor = self._profile(sensor)
         elif isinstance(sensor, SensorProfile):
             self.sensor = sensor
+        if self.temperature:
+            self._add_temperature(m)
         self.columns = m.summary()
         self.mapping = m
         self._cols = m.cols
         self._t0 = self._time_origin()
         self._counts_checked = not m.need_profile
+
+    def _add_temperature(self, m: ColumnMap) -> None:
+        """The first ``temp``/``temperature`` column not otherwise used, as kind "temp"."""
+        used = {c.index for c in m.cols}
+        for i, name in enumerate(self.header):
+            r = recognise(name) if i not in used else None
+            if r is not None and r.what == "temp":
+                m.cols.append(Column(i, name, "temp", allow_nan=True))
+                self.temperature_column = name
+                return
 
     @property
     def mapping_note(self) -> str:
@@ -473,6 +491,7 @@ class TableReader(ChunkReader):
             "vtrue": None,
             "atrue": None,
             "seq": None,
+            "temp": None,
         }
         t = None
         for j, col in enumerate(self._cols):
@@ -484,6 +503,8 @@ class TableReader(ChunkReader):
                     t -= self._t0
             elif col.kind == "seq":
                 out["seq"] = v.astype(np.int64)
+            elif col.kind == "temp":
+                out["temp"] = v.copy()
             else:
                 key = {
                     "accel_raw_extra": "accel_raw",
@@ -521,4 +542,5 @@ class TableReader(ChunkReader):
             accel_true_mps2=out["atrue"],
             first_line=int(lines[0]),
             lines=lines,
+            temp=out.get("temp"),
         )

@@ -38,6 +38,7 @@ def open_table(
     columns: str | dict[str, str] | None = None,
     units: str | dict[str, str] | None = None,
     time_unit: str | None = None,
+    temperature: bool = False,
 ) -> TableReader | RawLogReader:
     """Open a CSV table (or a raw serial log) for chunked reading; DataError
     ``file:line: what`` on bad input.
@@ -60,6 +61,8 @@ def open_table(
             a header is then a table too (``imu_tui.io.columns``).
         units: ``--units`` (``"accel=g,gyro=rad/s,time=ms"``); time_unit:
             ``--time-unit`` (``s``, ``ms``, ``us``, ``ns``). Both override the header.
+        temperature: also read a CSV's ``temp``/``temperature`` column (``chunk.temp``;
+            a raw log has none).
     """
     check_reader_args(rate_hz, chunk_rows)
     named = bool(columns) and not has_device_lines(path)
@@ -81,4 +84,5 @@ def open_table(
         columns=columns,
         units=units,
         time_unit=time_unit,
+        temperature=temperature,
     )
