@@ -39,6 +39,7 @@ def open_table(
     units: str | dict[str, str] | None = None,
     time_unit: str | None = None,
     name: str | None = None,
+    temperature: bool = False,
 ) -> TableReader | RawLogReader:
     """Open a CSV table (or a raw serial log) for chunked reading; DataError
     ``file:line: what`` on bad input.
@@ -63,6 +64,8 @@ def open_table(
             ``--time-unit`` (``s``, ``ms``, ``us``, ``ns``). Both override the header.
         name: what messages call the file (default ``path``; a pipe's spool
             from ``imu_tui.io.spool`` is named ``<stdin>`` or the FIFO's path).
+        temperature: also read a CSV's ``temp``/``temperature`` column (``chunk.temp``;
+            a raw log has none).
     """
     check_reader_args(rate_hz, chunk_rows)
     named = bool(columns) and not has_device_lines(path)
@@ -86,4 +89,5 @@ def open_table(
         units=units,
         time_unit=time_unit,
         name=name,
+        temperature=temperature,
     )
