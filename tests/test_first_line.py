@@ -181,3 +181,44 @@ def test_pty_first_line_kept_over_50_opens():
             src.stop()
             os.close(master)
     assert firsts == [0] * CONNECTS, f"first data line lost on {sum(f != 0 for f in firsts)}"
+
+
+def test_connect_mid_line_of_a_streaming_csv_board_locks_the_right_layout():
+    """A TCP bridge that was streaming before the client came: the first bytes start
+    inside a line, and the cut line ``9.810,0.001,0.002,0.003`` has 4 numbers
+    (t, a) where the stream has 7 (t, a, g). The stream must lock to 7 and the cut
+    line must not become a sample."""
+    line = b"%d.00,0.100,-0.200,9.810,0.001,0.002,0.003\r\n"
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    url = f"socket://127.0.0.1:{server.getsockname()[1]}"
+
+    def serve():
+        client, _ = server.accept()
+        first = line % 0
+        cut = first[first.index(b"9.810") :]  # the bridge forwards from mid-line
+        client.sendall(cut + b"".join(line % k for k in range(1, 200)))
+        time.sleep(1.0)
+        client.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    src = SerialSource(url)
+    src.start()
+    got = []
+    try:
+        deadline = time.monotonic() + 10
+        while sum(len(b) for b in got) < 199 and time.monotonic() < deadline:
+            got.append(src.read_batch(0.05))
+        st = src.stats
+    finally:
+        src.stop()
+        server.close()
+    import numpy as np
+
+    accel = np.concatenate([b.accel_raw for b in got])
+    gyro = np.concatenate([b.gyro_raw for b in got])
+    assert accel.shape[0] == 199, st
+    np.testing.assert_allclose(accel, np.tile([0.1, -0.2, 9.81], (199, 1)))
+    np.testing.assert_allclose(gyro, np.tile([0.001, 0.002, 0.003], (199, 1)))
+    assert st.parse_errors == 1

@@ -168,3 +168,20 @@ def test_real_minimu9v5_log_gives_one_g_at_rest():
     assert np.abs(profile.gyro_to_si(gyro[:100]).mean(axis=0)).max() < 0.1  # rad/s at rest
     whole = np.linalg.norm(profile.accel_to_si(accel), axis=1)
     assert np.median(whole) == pytest.approx(9.81, rel=0.05)  # hand rotations, still ~1 g
+
+
+def test_a_cut_first_csv_line_gives_way_to_the_stream_layout():
+    parser = LineParser()
+    assert parser.parse(b"9.81,0.001,0.002,0.003").kind == "data"  # read as t, a
+    second = parser.parse(b"1.00,0.1,-0.2,9.81,0.001,0.002,0.003")
+    assert second.kind == "data" and second.gyro == (0.001, 0.002, 0.003)
+    assert parser.relocked == (4, 7) and parser.n_values == 7
+    assert parser.parse(b"9.81,0.001,0.002,0.003").kind == "error"  # only once, at the start
+    # a second line with fewer numbers, or two lines run together, is an error
+    parser = LineParser()
+    parser.parse(b"1.00,0.1,-0.2,9.81,0.001,0.002,0.003")
+    assert parser.parse(b"0.1,-0.2,9.81").kind == "error" and parser.relocked is None
+    parser = LineParser()
+    parser.parse(b"0.1,-0.2,9.81,0.001,0.002,0.003")
+    merged = b"0.1,-0.2,9.81,0.001,0.002,0.0030.1,-0.2,9.81,0.001,0.002,0.003"
+    assert parser.parse(merged).kind == "error" and parser.relocked is None

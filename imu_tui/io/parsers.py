@@ -318,7 +318,11 @@ class LineParser:
     Attributes:
         fmt: the detected (or forced) format, None until the first data line.
         n_values: for ``csv``, the number of columns of the first data line
-            (a line with another count is an error: usually a cut line).
+            (a line with another count is an error: usually a cut line), except
+            that a second data line with more numbers than the first takes over:
+            the first was cut at the start of the stream (``relocked`` says so,
+            ``(first count, stream count)``; the first stays a data line, which
+            the caller may drop).
         counts: ``{"data": n, "message": n, "error": n}`` so far.
     """
 
@@ -328,6 +332,7 @@ class LineParser:
         self.fmt = fmt
         self.n_values: int | None = None
         self.counts = {"data": 0, "message": 0, "error": 0}
+        self.relocked: tuple[int, int] | None = None  # (cut count, stream count), see parse
 
     @property
     def default_profile(self) -> str | None:
@@ -343,6 +348,16 @@ class LineParser:
             if self.fmt == "csv":
                 n = count_values(parsed.text)
                 if self.n_values is None:
+                    self.n_values = n
+                elif (
+                    n > self.n_values
+                    and n in _CSV_LAYOUT  # not 11+: two lines run together are not a layout
+                    and self.counts["data"] == 1
+                    and self.relocked is None
+                ):
+                    # the first line had fewer numbers than the second: it was cut (a
+                    # capture or a connect that began inside a line); the stream is this
+                    self.relocked = (self.n_values, n)
                     self.n_values = n
                 elif n != self.n_values:
                     parsed = ParsedLine(

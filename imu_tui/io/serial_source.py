@@ -417,6 +417,8 @@ class SerialSource:
         parse = self._parser.parse
         held = self._held
         dropped = 0
+        first_data: int | None = None  # where in held the stream's first sample went
+        unlocked = self._parser.relocked is None and self._parser.counts["data"] == 0
         for i, line in enumerate(lines):
             p = parse(line)
             if p.kind == "data":
@@ -425,11 +427,21 @@ class SerialSource:
                 if len(held) >= self.max_queue:
                     dropped += 1
                     continue
+                if unlocked and first_data is None:
+                    first_data = len(held)
                 held.append((seq0 + i, p.accel or nan3, p.gyro or nan3, self._link))
             elif p.kind == "message":
                 messages.append(p.text)
             else:
                 errors.append(p.text)
+        relocked = self._parser.relocked
+        if first_data is not None and relocked is not None:
+            # the first line was cut (the connect fell inside a line): not a sample
+            del held[first_data]
+            errors.append(
+                f"first line cut at the connect ({relocked[0]} numbers, the stream has "
+                f"{relocked[1]}): dropped"
+            )
         self._seq += k
         stamps = self._clock.stamp(len(held), now - self._t0)
         rows = [(float(t), *held.popleft()) for t in stamps]
