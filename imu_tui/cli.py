@@ -221,7 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         nargs="+",
         help="headless: filter a recording (several files or a folder: one summary row "
-        "each, --jobs N in parallel)",
+        "each, --jobs N in parallel; - or a FIFO reads a pipe). Gaps in time are "
+        "reported and predicted across in one step (no reset)",
     )
     modes.add_argument("--record", metavar="FILE", help="headless: capture from --port to FILE")
     modes.add_argument(

@@ -11,7 +11,7 @@ import threading
 import time
 
 import numpy as np
-from test_record import CMD, finish, start_emulator  # (tests/ is on sys.path)
+from test_record import CMD, record_dropped_link  # (tests/ is on sys.path)
 
 from imu_tui.io import recording
 from imu_tui.io.recording import RecordingWriter, sidecar_path
@@ -172,18 +172,7 @@ def test_gap_note_ignores_what_the_writer_does_not_write():
 
 def test_record_marks_the_reconnect_of_a_dropped_link(tmp_path):
     out = tmp_path / "dropped.csv"
-    emu, url = start_emulator(
-        "--listen", "127.0.0.1:0", "--rate", "200", "--drop-after", "0.5", "--seed", "4"
-    )
-    try:
-        rec = subprocess.run(
-            [*CMD, "--record", str(out), "--port", url, "--duration", "2"],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-    finally:
-        finish(emu)
+    rec, _ = record_dropped_link(out, rate=200.0, seed=4)
     assert rec.returncode == 0, rec.stderr
     side = json.loads(sidecar_path(out).read_text())
     marks = [g for g in side["gaps"] if g["reason"] == "reconnect"]

@@ -129,10 +129,11 @@ def test_sigterm_and_ctrl_c_stop_cleanly(tmp_path, sig):
     assert f"recorded {len(raw)} samples" in err
 
 
-def test_record_survives_a_dropped_link(tmp_path):
-    out = tmp_path / "dropped.csv"
+def record_dropped_link(out, rate: float = 400.0, seed: int = 9):
+    """``--record`` 2 s from an emulator that drops the link once after 0.5 s:
+    (the record run, the emulator's stderr)."""
     emu, url = start_emulator(
-        "--listen", "127.0.0.1:0", "--rate", "400", "--drop-after", "0.5", "--seed", "9"
+        "--listen", "127.0.0.1:0", "--rate", f"{rate:g}", "--drop-after", "0.5", "--seed", str(seed)
     )
     try:
         rec = subprocess.run(
@@ -143,6 +144,12 @@ def test_record_survives_a_dropped_link(tmp_path):
         )
     finally:
         emu_err = finish(emu)
+    return rec, emu_err
+
+
+def test_record_survives_a_dropped_link(tmp_path):
+    out = tmp_path / "dropped.csv"
+    rec, emu_err = record_dropped_link(out)
     assert rec.returncode == 0, rec.stderr
     assert "1 reconnects" in rec.stderr, (rec.stderr, emu_err)
     _, raw, t, _ = read_all(out)
