@@ -292,8 +292,9 @@ def serve_client(
     """Stream ``emu`` to one connected stream socket (TCP, or a socketpair), then close it.
 
     The first line comes ``boot_s`` s after the call (a board resets when its
-    port opens, and pyserial's ``socket://`` open discards what already
-    arrived); lines still queued when it ends count as dropped.
+    port opens and prints after booting; ``SerialSource`` keeps what arrives
+    at once too, see ``tests/test_first_line.py``); lines still queued when it
+    ends count as dropped.
 
     Args:
         emu: the emulator (its stream continues where the last client left it).
