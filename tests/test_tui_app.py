@@ -110,7 +110,7 @@ async def test_connects_over_socket_and_plots_update(server, tmp_path):
         await press(pilot, "n")  # the bottom plot shows NIS now
         assert app.lower_plot == "nis"
         await wait_for(pilot, lambda: getattr(lower, "rendered", 0) > before, "the NIS plot")
-        await press(pilot, "t")
+        await press(pilot, "x")
         assert app.window_s == 30.0 and app.query_one("#window").value == 30
         # the raw lines as the board printed them
         app.query_one("#show-raw").value = True

@@ -51,6 +51,17 @@ def test_a_problem_goes_only_with_its_cause_and_a_note_shows_only_without_proble
     assert p.row() == ("", 0)
 
 
+def test_a_hint_gives_way_to_a_newer_note_but_a_warning_does_not():
+    p = Problems(clock=Clock())
+    p.set("tare-hint", "uncalibrated: press t", HINT)
+    assert p.row() == ("» uncalibrated: press t", HINT)
+    p.note("velocities reset")
+    assert p.row() == ("velocities reset", 0)
+    p.set("parse", "NUL bytes (wrong baud rate?)", WARNING)
+    p.note("device: hello")
+    assert p.row()[1] == WARNING
+
+
 def test_the_history_keeps_every_new_text_once_with_its_time_and_is_bounded():
     p = Problems(clock=Clock())
     for _ in range(3):  # the same problem posted again and again: logged once

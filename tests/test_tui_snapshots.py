@@ -9,6 +9,8 @@ the SVGs.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -145,5 +147,67 @@ def test_send_line_sent_and_answered_80x24(snap_compare):
         await pilot.press("s")
         app.query_one("#send-line").value = "rate 400"
         await pilot.pause()
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+REFUSED = (
+    "socket://127.0.0.1:7000: connection refused (is the server or `imu-tui --emulate` running?)"
+)
+
+
+def _lost(pilot) -> None:
+    """A long status (a saved recording) and then the link lost."""
+    app = pilot.app
+    # as after a recording was stopped (the file itself is not needed here)
+    app.recorder.path, app.recorder.rows = Path("recordings/imu-20261215-101010.csv"), 123456
+    stats = Stats(
+        state="lost", retry_in_s=2.0, lines=1400, samples=1400, last_error=f"link lost: {REFUSED}"
+    )
+    app.on_source_status(SourceStatus(stats, [], [], None))
+
+
+def test_warning_row_under_a_long_status_80x24(snap_compare):
+    async def before(pilot):
+        await _fed(pilot)
+        _lost(pilot)
+        await pilot.pause()
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+def test_warning_row_under_a_long_status_40x12(snap_compare):
+    async def before(pilot):
+        await _fed(pilot)
+        _lost(pilot)
+        await pilot.pause()
+
+    assert snap_compare(_app(), terminal_size=(40, 12), run_before=before)
+
+
+def test_retry_at_start_80x24(snap_compare):
+    async def before(pilot):
+        stats = Stats(state="connecting", retry_in_s=0.8, last_error=REFUSED)
+        pilot.app.on_source_status(SourceStatus(stats, [], [], None))
+        await pilot.pause()
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+def test_stale_message_cleared_once_streaming_80x24(snap_compare):
+    async def before(pilot):
+        stats = Stats(state="connecting", retry_in_s=0.8, last_error=REFUSED)
+        pilot.app.on_source_status(SourceStatus(stats, [], [], None))
+        await _fed(pilot)  # streaming: the refusal goes
+        assert "refused" not in str(pilot.app.query_one("#status").render())
+
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+def test_tare_done_80x24(snap_compare):
+    async def before(pilot):
+        await pilot.press("t")  # then the bench: still for its first 3 s
+        await _fed(pilot)
+        assert pilot.app.engine.calibration is not None
 
     assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)

@@ -62,6 +62,7 @@ from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
 DIALOG_KEPT = 50  # sent lines and board messages kept for the Raw tab
+TARE_S = 2.0  # s of stillness a tare captures
 PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
 
@@ -100,30 +101,32 @@ class ImuApp(App[int]):
     TITLE = "imu-tui"
     HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (60, "-normal"), (110, "-wide")]
     VERTICAL_BREAKPOINTS = [(0, "-short"), (18, "-medium"), (30, "-tall")]
+    # the footer shows the first ones (what a bench session needs); ? lists them all
     BINDINGS = [
         Binding("question_mark,f1", "help", "help", key_display="?"),
         Binding("c", "connect", "connect"),
         Binding("r", "record", "rec"),
-        Binding("b", "capture", "bias"),
-        Binding("w", "wizard", "wizard"),
-        Binding("f", "filters", "filters"),
+        Binding("t", "tare", "tare"),
+        Binding("v", "view", "raw"),
         Binding("e", "model_error", "model err"),
-        Binding("a", "axis", "axis"),
-        Binding("z", "reset", "reset"),
-        Binding("p", "pause", "pause"),
+        Binding("l", "log", "log"),
         Binding("q", "quit", "quit"),
         Binding("ctrl+p", "command_palette", "palette"),
-        Binding("l", "log", "log", show=False),
-        Binding("ctrl+c", "quit", "quit", show=False, priority=True),
-        Binding("t", "window", "window", show=False),
+        Binding("b", "capture", "bias", show=False),
+        Binding("w", "wizard", "wizard", show=False),
+        Binding("f", "filters", "filters", show=False),
+        Binding("a", "axis", "axis", show=False),
+        Binding("z", "reset", "reset", show=False),
+        Binding("p", "pause", "pause", show=False),
+        Binding("s", "send_line", "send", show=False),
+        Binding("x", "window", "window", show=False),
         Binding("n", "lower_plot", "λ/NIS", show=False),
+        Binding("ctrl+c", "quit", "quit", show=False, priority=True),
         Binding("escape", "unfocus", "leave field", show=False),
         Binding("1", "tab('tab-link')", "link tab", show=False),
         Binding("2", "tab('tab-cal')", "calib tab", show=False),
         Binding("3", "tab('tab-filter')", "filter tab", show=False),
         Binding("4", "tab('tab-raw')", "raw tab", show=False),
-        Binding("v", "view", "raw/est"),
-        Binding("s", "send_line", "send", show=False),
     ]
 
     def __init__(
@@ -156,6 +159,7 @@ class ImuApp(App[int]):
         self.batches_seen = 0
         self.redraws = 0
         self.capture: StaticCapture | None = None
+        self._taring = False  # the capture running is a tare (bias, then zero velocities)
         self.stats: Any = None
         self._connect_at_start = connect
         self._dirty = False
@@ -214,6 +218,10 @@ class ImuApp(App[int]):
         self._status(link="disconnected")
         if self._connect_at_start and (a := self.args) and (a.port or a.demo or a.replay):
             self._start(make_source(a))
+            if a.demo and not a.replay and self.engine.calibration is None:
+                # the demo's bench lies still for its first 3 s: tare there, so the
+                # first screen shows no drift of an uncalibrated board
+                self.action_tare()
         self._redraw()
 
     # -- the source ----------------------------------------------------------------
@@ -229,6 +237,12 @@ class ImuApp(App[int]):
         self._last_state = ""
         self._clear("link", "device", "source", "input", "pipeline")
         self.feeder.start()
+        if self.engine.calibration is None and not (self.args.demo or self.args.replay):
+            self._problem(
+                "uncalibrated: the velocity drifts; hold the board still and press t (tare)",
+                "tare-hint",
+                HINT,
+            )
         self._main.query_one(ConnectionPanel).set_connected(True)
         self._status(link=f"connecting {getattr(source, 'label', '')}".strip())
 
@@ -509,9 +523,19 @@ class ImuApp(App[int]):
         self._note(f"recording to {path}", cause="record")
         self._status(recording=f"● REC {path.name} 0 rows")
 
-    def action_capture(self) -> None:
+    def action_tare(self) -> None:
+        """Tare: a TARE_S bias capture (board still), then the velocities from zero."""
+        self.action_capture(seconds=TARE_S)
+        if self.capture is not None:
+            self._taring = True
+            self.problems.clear("tare-hint")  # being done
+            self._note(f"tare: hold the board still for {TARE_S:g} s…", cause="capture")
+
+    def action_capture(self, seconds: float | None = None) -> None:
         """Static bias capture (board still, seconds from the Calib tab)."""
-        seconds = self._main.query_one(CalibrationPanel).seconds
+        self._taring = False
+        if seconds is None:
+            seconds = self._main.query_one(CalibrationPanel).seconds
         try:
             self.capture = StaticCapture(seconds)
         except ValueError as exc:
@@ -539,14 +563,18 @@ class ImuApp(App[int]):
 
             cal = fit_bias(cap.samples, gravity=self.args.gravity)
         except USER_ERRORS as exc:
-            self._problem(f"bias capture refused: {exc}", cause="capture")
+            what = "tare" if self._taring else "bias capture"
+            self._problem(f"{what} refused: {exc}", cause="capture")
             return
         self._clear("capture")
-        self._use_calibration(cal, f"bias from {cap.samples.shape[0]} samples")
+        how = f"bias from {cap.samples.shape[0]} samples"
+        self._use_calibration(cal, f"tared ({how}), velocities from zero" if self._taring else how)
 
     def _use_calibration(self, cal: Any, how: str) -> None:
+        """Apply ``cal`` (the pipeline restarts: the velocities start from zero)."""
         self.engine.configure(self.settings, calibration=cal, apply_calibration=True)
         self.table.clear()
+        self._clear("tare-hint")
         self._main.query_one(CalibrationPanel).show(cal)
         with self.prevent(Checkbox.Changed):
             self._main.query_one("#cal-apply", Checkbox).value = True
@@ -759,6 +787,8 @@ class ImuApp(App[int]):
             return
         self.engine.configure(self.settings, apply_calibration=event.value)
         self.table.clear()
+        if event.value:
+            self._clear("tare-hint")
 
     # -- command palette -----------------------------------------------------------
     def get_system_commands(self, screen: Screen) -> Any:
@@ -766,7 +796,11 @@ class ImuApp(App[int]):
         for name, title, help_text in (
             ("connect", "Connect / disconnect", "the port or URL of the Link tab"),
             ("record", "Record on / off", "recording CSV + .meta.json in recordings/"),
+            ("tare", "Tare", f"{TARE_S:g} s bias capture (board still), then velocities from zero"),
             ("capture", "Capture bias", "bias-only calibration, board still"),
+            ("view", "Raw / estimates view", "the plots: raw accel and gyro, or the estimates"),
+            ("send_line", "Send a line", "the Raw tab's send line (miniterm-like)"),
+            ("log", "Message log", "every problem and note, full text"),
             ("wizard", "Six-position wizard", "bias and scale from six poses"),
             ("filters", "Filter panel", "filters, model, model error, q, r, c, λ cap"),
             ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),

@@ -96,10 +96,13 @@ class Problems:
 
     def row(self) -> tuple[str, int]:
         """(text, level) for the message row: the top problem (``⚠``; ``+N`` more
-        current), else the note, else ""; level 0 for a note."""
-        top = self.top
+        current), else the note, else ""; level 0 for a note. A hint gives way to a
+        newer note (it stands until done; the note says what just happened)."""
+        top, note = self.top, self._note
+        if note is not None and (top is None or (top.level < WARNING and note.when >= top.when)):
+            return note.text, 0
         if top is None:
-            return (self._note.text, 0) if self._note is not None else ("", 0)
+            return "", 0
         more = f" (+{self.count - 1}, l: log)" if self.count > 1 else ""
         mark = "⚠ " if top.level >= WARNING else "» "
         return mark + top.text + more, top.level

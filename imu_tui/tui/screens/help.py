@@ -13,24 +13,34 @@ HELP = """\
 
 | key | what it does |
 | --- | --- |
-| `c` | connect / disconnect (port, URL, baud and sensor in the Link tab) |
+| `c` | connect / disconnect (Link tab); a refused or missing port is retried, `c` cancels |
 | `r` | start / stop a recording (CSV + .meta.json in `recordings/`, or `--out DIR`) |
+| `t` | tare: board still, a 2 s bias capture, then the velocities from zero |
 | `b` | capture the bias with the board still (seconds in the Calib tab) |
 | `w` | six-position calibration wizard |
 | `f` | go to the filter panel |
 | `e` | model error: none → wrong Φ = 0.9 → Q too small ×1e-4 |
 | `a` | axis shown |
-| `t` | plot window: 10 / 30 / 120 s |
+| `x` | plot window: 10 / 30 / 120 s |
+| `v` | plots: the estimates ↔ the raw samples (accel, norm m/s², gyro rad/s) |
+| `s` | send a line to the board (Raw tab, ending LF / CRLF / CR / none) |
+| `l` | message log: every problem and note with its time, full text |
 | `n` | bottom plot: (ins) x-y track → log10 λ (adaptive filters) → log10 NIS → (zupt, ins) bias |
 | `z` | reset: zero the velocities |
 | `p` | pause / resume (replay: the clock; live: the plots — data keeps flowing) |
 | `?` `F1` | this help |
 | `ctrl+p` | command palette (every action by name) |
-| `q` | quit (an open recording is closed first) |
+| `q` `ctrl+c` | quit (an open recording is closed first, and kept) |
 
 `tab` / `shift+tab` move between fields, `space` ticks a box, `enter` opens a
 list or applies a number (q, r, c, λ cap), `escape` leaves a field so the keys
-above work again, `1` `2` `3` switch the Link / Calib / Filter tabs.
+above work again, `1` `2` `3` `4` switch the Link / Calib / Filter / Raw tabs;
+`enter` in the URL field connects there. The Raw tab shows the lines sent (`→`)
+and the board's text lines (`←`); the demo tares itself on its first rest.
+
+The row under the status is the message row: the most important current
+problem (`⚠`), else the latest note; it clears when its cause does (the link
+streams again, a capture succeeds, a field holds a valid value). `l` shows them all.
 
 The plots show the measured velocity (integrated acceleration) and each
 running filter for the selected axis, and below it log10 λ of the adaptive
