@@ -145,7 +145,11 @@ def test_send_line_sent_and_answered_80x24(snap_compare):
         app.dialog.extend(["← IMU ready", "→ rate 200⏎", "← ok rate 200"])
         app.query_one("#rawpanel").show_dialog(list(app.dialog))
         await pilot.press("s")
-        app.query_one("#send-line").value = "rate 400"
+        line = app.query_one("#send-line")
+        line.cursor_blink = False  # the same frame on every run
+        line.value = "rate 400"
+        await pilot.pause()
+        app._redraw()  # the raw view's first frame, not left to the timer
         await pilot.pause()
 
     assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
