@@ -41,7 +41,9 @@ class BlockParser:
         self.usecols = tuple(c.index for c in cols)
         self.mode = "lean"  # "counted" once a block's last column is not numeric
         self.padding = 0  # lines of NUL bytes only, skipped
-        self.lean_cols = self.usecols + (ncells - 1,)
+        # the last column makes loadtxt refuse a short line (when it is not used anyway)
+        last = () if ncells - 1 in self.usecols else (ncells - 1,)
+        self.lean_cols = self.usecols + last
         # ISO 8601 time cells: converted per cell (their column index in the file)
         self.converters = {c.index: iso_seconds for c in cols if c.iso} or None
         if self.converters and ncells - 1 in self.converters:
