@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -195,29 +196,7 @@ def velocity_loop(
     return skipped
 
 
-def velocity_loop_plain(
-    dt: np.ndarray,
-    y: np.ndarray,
-    has_meas: np.ndarray,
-    a0: int,
-    m: int,
-    phi: float,
-    q: float,
-    r: float,
-    beta: float,
-    policy: int,
-    fading: float,
-    lambda_max: float,
-    c0_kind: int,
-    c0_b: float,
-    warmup: int,
-    st: np.ndarray,
-    wbuf: np.ndarray,
-    x_out: np.ndarray,
-    lam_out: np.ndarray,
-    gain_out: np.ndarray,
-    nis_out: np.ndarray,
-) -> int:
+def velocity_loop_plain(*args: Any) -> int:
     """``velocity_loop`` for plain Python (no numba): the same arguments, the same numbers.
 
     For one axis (m = 1, the ``velocity`` model) the per-sample loop runs on Python
@@ -228,11 +207,10 @@ def velocity_loop_plain(
     are bit for bit those of the numpy loop and of its compiled form. m > 1
     (``joint``) runs ``velocity_loop`` itself.
     """
+    (dt, y, has_meas, a0, m, phi, q, r, beta, policy, fading, lambda_max, c0_kind, c0_b,
+     warmup, st, wbuf, x_out, lam_out, gain_out, nis_out) = args  # fmt: skip
     if m != 1:
-        return velocity_loop(
-            dt, y, has_meas, a0, m, phi, q, r, beta, policy, fading, lambda_max,
-            c0_kind, c0_b, warmup, st, wbuf, x_out, lam_out, gain_out, nis_out,
-        )  # fmt: skip
+        return velocity_loop(*args)
     nan = math.nan
     dts = dt.tolist()
     ys = y[:, a0].tolist()
