@@ -1,26 +1,32 @@
-"""Throughput and memory of ``imu-tui --batch`` on large generated recordings.
+"""Throughput and memory of ``imu-tui --batch`` beside ``numpy.loadtxt`` and FilterPy.
 
-Prints, for a 1,000,000-row and a 4,000,000-row recording (100 Hz, the contract's
-14 columns, board flat with strokes on x and y, seeded):
+On recordings shaped like real ones (``shapes.py``: 7 columns ``t_s``, accel,
+gyro, 100 Hz with host-clock Δt jitter; 1M and 4M rows by default), prints for
+both installs -- numba (the default install) and ``IMU_TUI_NO_NUMBA=1`` (the
+uncompiled loops, what a platform without numba wheels runs) -- measured in one
+run:
 
-- the wall time of ``imu-tui --batch FILE -q`` (default filters kf,afkf1,afkf2,
-  axes x,y) run as a subprocess, and its peak RSS (the child's VmHWM);
-- the same with ``--out`` (estimates CSV written);
-- the time ``numpy.loadtxt`` takes just to read the same file (the I/O floor), and
-  the time the project's table reader takes alone (to show where the time goes);
-- FilterPy's ``KalmanFilter`` doing the same filtering (3 filters × 2 axes, one
-  predict+update per sample), timed on a subset and scaled to the full length,
-  against the run's wall time and against our filter bank alone.
+- ``numpy.loadtxt`` of the file (the I/O floor) and ``imu-tui --batch FILE -q``
+  (default filters kf,afkf1,afkf2 on x,y) as subprocesses, wall time and the
+  child's peak RSS (VmHWM), as the ratio ours / loadtxt;
+- the same with ``--out`` (estimates CSV written) as the ratio to the run without;
+- FilterPy's ``KalmanFilter`` (one predict + update per sample per filter-axis,
+  timed on a subset and scaled to 6 filter-axes × rows) beside our FilterBank
+  doing the same and beside the whole ``--batch``.
 
-Targets (issue 3): end-to-end ≤ 2 × loadtxt; ≥ 30 × faster than FilterPy;
-peak RSS of the 4M run ≤ 1.2 × that of the 1M run and < 300 MB.
+Every figure is the median of ``--repeat`` alternating runs (ours, then the peer,
+in turn), so a load change on a shared machine hits both. The uncompiled install
+is timed on files up to ``--plain-rows`` rows (it runs about 1 µs per filter
+step). Figures only: nothing is asserted.
 
-    python benchmarks/batch_throughput.py [--rows 1000000 4000000] [--dir /tmp/bench]
+    python benchmarks/batch_throughput.py [--rows 1000000 4000000] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -29,36 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-HEADER = (
-    "t_s,seq,ax_raw,ay_raw,az_raw,gx_raw,gy_raw,gz_raw,"
-    "ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps"
-)
-G0 = 9.80665
-RATE_HZ = 100.0
-ACCEL_SCALE = 0.061e-3 * G0  # m/s^2 per count, minimu9v5 ±2 g
-GYRO_SCALE = 8.75e-3 * np.pi / 180  # rad/s per count, ±245 °/s
-
-
-def generate(path: Path, rows: int, seed: int = 0, chunk: int = 200_000) -> None:
-    """Write a recording in the contract's columns, chunk by chunk (bounded memory)."""
-    rng = np.random.default_rng(seed)
-    fmt = "%.4f,%d,%d,%d,%d,%d,%d,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n"
-    with open(path, "w") as fh:
-        fh.write(HEADER + "\n")
-        for start in range(0, rows, chunk):
-            n = min(chunk, rows - start)
-            k = np.arange(start, start + n)
-            t = k / RATE_HZ
-            a = rng.normal(0, 0.05, (n, 3))
-            a[:, 0] += 0.8 * np.sin(2 * np.pi * 0.2 * t)
-            a[:, 1] += 0.5 * np.sin(2 * np.pi * 0.13 * t)
-            a[:, 2] += G0
-            raw = np.rint(a / ACCEL_SCALE)
-            a = raw * ACCEL_SCALE
-            graw = np.rint(rng.normal(0, 0.01, (n, 3)) / GYRO_SCALE)
-            table = np.column_stack([t, k, raw, graw, a, graw * GYRO_SCALE])
-            fh.write((fmt * n) % tuple(table.ravel().tolist()))
-
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from shapes import write_recording  # noqa: E402
 
 # Runs imu-tui's main in the child and reports the child's own peak RSS (VmHWM of
 # its address space). getrusage's ru_maxrss would also count the image of this
@@ -71,56 +49,37 @@ _CHILD = (
     "sys.stderr.write(f'VmHWM {hwm}\\n')\n"
     "sys.exit(rc)\n"
 )
-
-_READ_ONLY = (
-    "import sys, time\n"
-    "from imu_tui.io.table import open_table\n"
-    "s = time.perf_counter()\n"
-    "n = sum(len(c.t_s) for c in open_table(sys.argv[1]))\n"
-    "print(time.perf_counter() - s)\n"
+_LOADTXT = (
+    "import sys, numpy as np\n"
+    "np.loadtxt(sys.argv[1], delimiter=',', skiprows=1)\n"
+    "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
+    "sys.stderr.write(f'VmHWM {hwm}\\n')\n"
 )
+INSTALLS = {"numba": {}, "plain": {"IMU_TUI_NO_NUMBA": "1"}}
 
 
-def run_child(args: list[str]) -> tuple[float, float, int]:
-    """(wall s, peak RSS MB, exit code) of ``imu-tui ARGS`` in a fresh interpreter."""
+def child(code: str, args: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """(wall s, peak RSS MB) of ``python -c code ARGS`` in a fresh interpreter."""
     start = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-c", _CHILD, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        [sys.executable, "-c", code, *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env={**os.environ, **env},
     )
     wall = time.perf_counter() - start
     err = proc.stderr.decode()
-    lines = [x for x in err.splitlines() if x.startswith("VmHWM")]
-    peak = float(lines[-1].split()[1]) / 1024.0 if lines else float("nan")
     if proc.returncode != 0:
-        print(f"  imu-tui {' '.join(args)} failed ({proc.returncode}):\n{err}", file=sys.stderr)
-    return wall, peak, proc.returncode
+        raise SystemExit(f"failed ({proc.returncode}): {' '.join(args)}\n{err}")
+    hwm = [x for x in err.splitlines() if x.startswith("VmHWM")]
+    return wall, float(hwm[-1].split()[1]) / 1024.0
 
 
-def time_reader(path: Path) -> float:
-    """Seconds the project's table reader takes to read the file (no filtering)."""
-    out = subprocess.run(
-        [sys.executable, "-c", _READ_ONLY, str(path)], capture_output=True, text=True, check=True
-    )
-    return float(out.stdout.strip())
-
-
-def time_loadtxt(path: Path) -> float:
-    """Seconds numpy.loadtxt takes to read the file (in a child, so RSS stays ours)."""
-    code = (
-        "import time, numpy as np, sys; s = time.perf_counter(); "
-        f"np.loadtxt({str(path)!r}, delimiter=',', skiprows=1); "
-        "print(time.perf_counter() - s)"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip())
-
-
-def filterpy_seconds_per_step(steps: int = 20_000, seed: int = 1) -> float:
-    """FilterPy KalmanFilter predict+update, seconds per sample per filter-axis."""
+def filterpy_step_seconds(steps: int, seed: int = 1) -> float:
+    """FilterPy KalmanFilter predict+update on one axis: seconds per step."""
     from filterpy.kalman import KalmanFilter
 
-    rng = np.random.default_rng(seed)
-    y = np.cumsum(rng.normal(0, 0.01, steps))
+    y = np.cumsum(np.random.default_rng(seed).normal(0, 0.01, steps))
     kf = KalmanFilter(dim_x=1, dim_z=1)
     kf.F[:] = 1.0
     kf.H[:] = 1.0
@@ -133,87 +92,83 @@ def filterpy_seconds_per_step(steps: int = 20_000, seed: int = 1) -> float:
     return (time.perf_counter() - start) / steps
 
 
-def ours_filter_seconds(rows: int, seed: int = 2) -> float:
-    """Our FilterBank alone (default filters, 2 axes) on ``rows`` samples, in 65536 chunks."""
+def bank_step_seconds(steps: int, seed: int = 2) -> float:
+    """Our FilterBank (velocity, 2 axes, kf,afkf1,afkf2, host-clock Δt) per filter
+    step, in 65536-row chunks as --batch feeds it."""
     from imu_tui.estimation import FilterBank, FilterConfig, ModelSpec
 
     rng = np.random.default_rng(seed)
-    bank = FilterBank(
-        ModelSpec(name="velocity", n_axes=2), FilterConfig.parse_list("kf,afkf1,afkf2")
-    )
-    dt = np.full(65536, 0.01)
+    bank = FilterBank(ModelSpec("velocity", n_axes=2), FilterConfig.parse_list("kf,afkf1,afkf2"))
+    dt = 0.01 + np.abs(rng.normal(0, 3e-4, 65536))
     y = np.cumsum(rng.normal(0, 0.01, (65536, 2)), axis=0)
     bank.process(dt[:100], y[:100])  # compile / warm up
     bank.reset()
+    rows = max(1, steps // 6)
     start = time.perf_counter()
-    done = 0
-    while done < rows:
-        n = min(65536, rows - done)
+    for lo in range(0, rows, 65536):
+        n = min(65536, rows - lo)
         bank.process(dt[:n], y[:n])
-        done += n
-    return time.perf_counter() - start
+    return (time.perf_counter() - start) / (rows * 6)
+
+
+def median(values: list[float]) -> float:
+    return statistics.median(values)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, nargs="+", default=[1_000_000, 4_000_000])
+    ap.add_argument("--repeat", type=int, default=3, help="alternating runs; medians shown")
+    ap.add_argument("--plain-rows", type=int, default=1_000_000, help="largest file timed plain")
     ap.add_argument("--dir", type=Path, default=None, help="where to put the recordings")
-    ap.add_argument("--keep", action="store_true", help="keep the generated files")
-    ap.add_argument(
-        "--repeat", type=int, default=1, help="runs of each timing; the fastest is shown"
-    )
     opts = ap.parse_args()
     workdir = opts.dir or Path(tempfile.mkdtemp(prefix="imu-bench-"))
     workdir.mkdir(parents=True, exist_ok=True)
-    per_step_fp = filterpy_seconds_per_step()
-    print(f"FilterPy KalmanFilter: {per_step_fp * 1e6:.1f} µs per predict+update")
-    rss = {}
+    reps = max(1, opts.repeat)
+    print(f"python {sys.version.split()[0]}, numpy {np.__version__}, {os.cpu_count()} cores")
+    fp, ours = [], []
+    for _ in range(reps):  # alternating: ours, then FilterPy
+        ours.append(bank_step_seconds(600_000))
+        fp.append(filterpy_step_seconds(20_000))
+    t_fp, t_bank = median(fp), median(ours)
+    print(
+        f"filter step (velocity, kf/afkf1/afkf2, numba): ours {t_bank * 1e9:.0f} ns, FilterPy "
+        f"KalmanFilter {t_fp * 1e6:.1f} µs = {t_fp / t_bank:.0f}× ours"
+    )
     for rows in opts.rows:
-        path = workdir / f"rec_{rows}.csv"
+        path = workdir / f"rec7_{rows}.csv"
         if not path.exists():
-            t0 = time.perf_counter()
-            generate(path, rows)
-            print(
-                f"generated {path} ({path.stat().st_size / 1e6:.0f} MB) in "
-                f"{time.perf_counter() - t0:.1f} s"
-            )
-        print(f"\n== {rows:,} rows ==")
-        reps = range(max(1, opts.repeat))
-        t_load = min(time_loadtxt(path) for _ in reps)
-        t_reader = min(time_reader(path) for _ in reps)
-        wall, peak, rc = min(run_child(["--batch", str(path), "-q"]) for _ in reps)
+            write_recording(path, rows)
         out = workdir / f"est_{rows}.csv"
-        wall_out, peak_out, rc_out = run_child(["--batch", str(path), "-q", "--out", str(out)])
-        t_filter = ours_filter_seconds(rows)
-        t_fp = per_step_fp * rows * 6  # 3 filters × 2 axes
-        rss[rows] = peak
-        print(f"numpy.loadtxt (read only)      {t_load:8.2f} s")
-        print(
-            f"table reader alone             {t_reader:8.2f} s  = "
-            f"{t_reader / t_load:5.2f} × loadtxt"
-        )
-        print(
-            f"imu-tui --batch                {wall:8.2f} s  = {wall / t_load:5.2f} × loadtxt "
-            f"(target ≤ 2)  peak RSS {peak:6.0f} MB  rc={rc}"
-        )
-        print(
-            f"imu-tui --batch --out          {wall_out:8.2f} s  = {wall_out / t_load:5.2f} × "
-            f"loadtxt  peak RSS {peak_out:6.0f} MB  rc={rc_out}"
-        )
-        print(f"our FilterBank alone (3 × 2)   {t_filter:8.2f} s")
-        print(
-            f"FilterPy same filtering (est.) {t_fp:8.2f} s  = {t_fp / wall:6.1f} × our --batch "
-            f"(target ≥ 30), {t_fp / t_filter:7.1f} × our FilterBank"
-        )
-        if not opts.keep:
-            out.unlink(missing_ok=True)
-    if len(rss) >= 2:
-        small, big = min(rss), max(rss)
-        print(
-            f"\npeak RSS {big:,} rows / {small:,} rows = {rss[big] / rss[small]:.2f} "
-            f"(target ≤ 1.2), {rss[big]:.0f} MB (target < 300 MB)"
-        )
-    if not opts.keep and opts.dir is None:
+        size = path.stat().st_size / 1e6
+        print(f"\n== {rows:,} rows ({size:.0f} MB, 7 columns, host-clock Δt), medians of {reps} ==")
+        installs = [k for k in INSTALLS if k == "numba" or rows <= opts.plain_rows]
+        times: dict[str, list[tuple[float, float]]] = {"loadtxt": []}
+        for _ in range(reps):
+            for name in installs:  # ours, then the peer, in turn
+                env = INSTALLS[name]
+                times.setdefault(name, []).append(child(_CHILD, ["--batch", str(path), "-q"], env))
+                times["loadtxt"].append(child(_LOADTXT, [str(path)], {}))
+                args = ["--batch", str(path), "-q", "--out", str(out)]
+                times.setdefault(name + " --out", []).append(child(_CHILD, args, env))
+                out.unlink(missing_ok=True)
+        wall = {k: median([w for w, _ in v]) for k, v in times.items()}
+        rss = {k: median([r for _, r in v]) for k, v in times.items()}
+        load = wall["loadtxt"]
+        print(f"numpy.loadtxt (read only)          {load:7.2f} s  RSS {rss['loadtxt']:5.0f} MB")
+        for name in installs:
+            w, wo = wall[name], wall[name + " --out"]
+            fp_total = t_fp * rows * 6
+            print(
+                f"imu-tui --batch ({name:5})          {w:7.2f} s = {w / load:5.2f}× loadtxt  "
+                f"RSS {rss[name]:5.0f} MB; FilterPy's filtering alone {fp_total:.0f} s = "
+                f"{fp_total / w:.1f}× ours"
+            )
+            print(
+                f"imu-tui --batch --out ({name:5})    {wo:7.2f} s = {wo / w:5.2f}× without --out "
+                f"({wo / load:.2f}× loadtxt)  RSS {rss[name + ' --out']:5.0f} MB"
+            )
+    if opts.dir is None:
         for p in workdir.iterdir():
             p.unlink()
         workdir.rmdir()

@@ -3,8 +3,9 @@
 Prints, for the per-axis ``velocity`` model (1 state, 1 measurement):
 
 - ``kf`` and ``afkf1`` on the fast path (the numba-compiled kernel) over
-  1,000,000 samples, and on the plain path (the same Python function, not
-  compiled) over a subset, scaled;
+  1,000,000 samples, and on the plain path (``kernels.velocity_loop_plain``, what
+  the install without numba or ``IMU_TUI_NO_NUMBA=1`` runs: Python floats, the
+  same numbers) over a subset, scaled;
 - the generic matrix ``step()`` (the reference loop) on a subset, scaled;
 - FilterPy's ``KalmanFilter`` doing one ``predict()`` + ``update()`` per sample on
   a subset (default 20,000), scaled; FilterPy has no adaptive fading filter, so
@@ -130,7 +131,7 @@ def main() -> None:
             (
                 "plain",
                 n_plain,
-                kernel_runner(kernels.velocity_loop, cfg, dt[:n_plain], y[:n_plain]),
+                kernel_runner(kernels.velocity_loop_plain, cfg, dt[:n_plain], y[:n_plain]),
                 1,
             ),
             ("step()", n_sub, generic_runner(cfg, dt[:n_sub], y[:n_sub]), 1),
