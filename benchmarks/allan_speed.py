@@ -14,7 +14,9 @@ Two measurements, figures only (nothing is asserted):
 
    Printed: the median wall time of each, their ratio (target <= 1.2), and each
    process's peak RSS (``os.wait4``) beside the size of the data itself
-   (rows × 7 columns × 8 bytes; target <= 2×).
+   (rows × 7 columns × 8 bytes; target <= 2×). Also ``--calibrate FILE --out``
+   on the same file (one pose: read, still test, bias-only fit) beside
+   ``numpy.loadtxt`` alone, the same way.
 
 2. **The maths alone**, in this process: our ``allan_deviation`` of one axis and
    of three beside allantools' ``oadev`` (median of ``--runs``), and the largest
@@ -41,6 +43,10 @@ import numpy as np
 from imu_tui.calibration.allan import allan_deviation
 
 G0 = 9.80665
+LOADTXT = """
+import sys, numpy as np
+np.loadtxt(sys.argv[1], delimiter=",", skiprows=1)
+"""
 PEER = """
 import sys, numpy as np, allantools
 d = np.loadtxt(sys.argv[1], delimiter=",", skiprows=1)
@@ -68,17 +74,40 @@ def write_csv(path: Path, data: np.ndarray) -> None:
     np.savetxt(path, data, fmt=["%.6f"] + ["%.7g"] * 6, delimiter=",", header=header, comments="")
 
 
-def run(cmd: list[str]) -> tuple[float, float]:
-    """(wall s, peak RSS MiB) of one child process (its stdout discarded)."""
+# Each child reports its own peak RSS (VmHWM of /proc/self/status, which exec resets;
+# getrusage's ru_maxrss would include the forked copy of this process) at exit.
+HWM = """
+import atexit, os, runpy, sys
+def _hwm():
+    with open("/proc/self/status") as f:
+        kib = next(line.split()[1] for line in f if line.startswith("VmHWM"))
+    os.write(2, f"\\nVmHWM {kib}\\n".encode())
+atexit.register(_hwm)
+what, sys.argv = sys.argv[1], sys.argv[1:]
+if what == "-m":
+    sys.argv = sys.argv[1:]
+    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+else:
+    exec(compile(what, "<peer>", "exec"))
+"""
+
+
+def run(args: list[str]) -> tuple[float, float]:
+    """(wall s, peak RSS MiB) of one child ``python`` with ``args`` (``["-m", module,
+    ...]`` or ``[code, ...]``), its stdout discarded."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run([sys.executable, "-c", HWM, *args], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)  # fmt: skip
     wall = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    err = proc.stderr.read().decode() if proc.stderr else ""
     if proc.returncode != 0:
-        raise SystemExit(f"{cmd[:4]} failed ({proc.returncode}): {err[-500:]}")
-    return wall, usage.ru_maxrss / 1024.0  # Linux: KiB
+        raise SystemExit(f"{args[:3]} failed ({proc.returncode}): {proc.stderr[-500:]}")
+    kib = [line.split()[1] for line in proc.stderr.splitlines() if line.startswith("VmHWM")]
+    return wall, float(kib[-1]) / 1024.0
+
+
+def summary(runs: list[tuple[float, float]]) -> tuple[float, float]:
+    """(median wall s, largest peak RSS MiB) of a list of runs."""
+    return statistics.median(w for w, _ in runs), max(r for _, r in runs)
 
 
 def median_time(runs: int, fn) -> tuple[float, object]:
@@ -96,16 +125,21 @@ def whole_process(rows: int, rate: float, runs: int) -> None:
         write_csv(path, simulate(rows, rate))
         size = path.stat().st_size / 2**20
         data_mib = rows * 7 * 8 / 2**20
-        ours_cmd = [sys.executable, "-m", "imu_tui", "--allan", str(path), "--json", "--quiet"]
-        peer_cmd = [sys.executable, "-c", PEER, str(path)]
-        ours, peer = [], []
+        ours_cmd = ["-m", "imu_tui", "--allan", str(path), "--json", "--quiet"]
+        peer_cmd = [PEER, str(path)]
+        cal_cmd = ["-m", "imu_tui", "--calibrate", str(path), "--quiet",
+                   "--out", str(Path(tmp) / "cal.json")]  # fmt: skip
+        load_cmd = [LOADTXT, str(path)]
+        ours, peer, cal, load = [], [], [], []
         for _ in range(runs):  # alternating: ours, then the peer, in turn
             ours.append(run(ours_cmd))
             peer.append(run(peer_cmd))
-    t_ours = statistics.median(w for w, _ in ours)
-    t_peer = statistics.median(w for w, _ in peer)
-    rss_ours = max(r for _, r in ours)
-    rss_peer = max(r for _, r in peer)
+            cal.append(run(cal_cmd))
+            load.append(run(load_cmd))
+    t_ours, rss_ours = summary(ours)
+    t_peer, rss_peer = summary(peer)
+    t_cal, rss_cal = summary(cal)
+    t_load, rss_load = summary(load)
     print(f"whole process, {rows:,} rows x 7 columns at {rate:g} Hz, median of {runs} alternating")
     print(f"  data itself: {data_mib:.0f} MiB as float64 ({size:.0f} MiB of text)")
     print(f"{'':40} {'wall s':>8} {'peak RSS MiB':>13} {'RSS / data':>11}")
@@ -113,7 +147,11 @@ def whole_process(rows: int, rate: float, runs: int) -> None:
           f"{rss_ours / data_mib:11.2f}")  # fmt: skip
     print(f"{'loadtxt + allantools oadev x 6':40} {t_peer:8.2f} {rss_peer:13.0f} "
           f"{rss_peer / data_mib:11.2f}")  # fmt: skip
-    print(f"  ratio ours / peer: {t_ours / t_peer:.2f} (target <= 1.2)")
+    print(f"{'imu-tui --calibrate FILE --out CAL.json':40} {t_cal:8.2f} {rss_cal:13.0f} "
+          f"{rss_cal / data_mib:11.2f}")  # fmt: skip
+    print(f"{'numpy.loadtxt':40} {t_load:8.2f} {rss_load:13.0f} {rss_load / data_mib:11.2f}")
+    print(f"  --allan / (loadtxt + allantools): {t_ours / t_peer:.2f} (target <= 1.2)")
+    print(f"  --calibrate / loadtxt: {t_cal / t_load:.2f}")
 
 
 def maths_only(rows: int, rate: float, runs: int) -> None:

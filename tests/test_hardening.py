@@ -158,7 +158,7 @@ def test_a_capture_too_long_to_hold_is_refused_before_it_is_read(tmp_path, mode)
     )
     line = one_error_line(proc)
     assert line.startswith(f"imu-tui: {rec}:")
-    assert "capture too long: more than 2000 samples (held in memory, about 250 bytes each)" in line
+    assert "capture too long: more than 2000 samples (held in memory, about 100 bytes each)" in line
     assert snapshot(tmp_path) == before
 
 

@@ -134,11 +134,14 @@ def auto_threshold(wstd: np.ndarray) -> float:
 
 
 def _rate(t_s: np.ndarray) -> float:
-    """1 / median Δt of the stamps (Hz)."""
+    """1 / median Δt of the stamps (Hz); the Δt are partitioned in place (no copy)."""
     dt = np.diff(t_s)
-    if len(dt) == 0 or not np.median(dt) > 0:
+    if len(dt) == 0:
         raise ValueError("t_s must hold at least 2 increasing times")
-    return 1.0 / float(np.median(dt))
+    median = float(np.median(dt, overwrite_input=True))
+    if not median > 0:
+        raise ValueError("t_s must hold at least 2 increasing times")
+    return 1.0 / median
 
 
 def window_samples(window_s: float, rate_hz: float, n: int) -> int:
@@ -221,18 +224,30 @@ def detect_static_segments(
         seg = a[s0:s1]
         half = (s1 - s0) // 2
         drift = float(np.max(np.abs(seg[:half].mean(axis=0) - seg[half:].mean(axis=0))))
+        mean = seg.mean(axis=0)
         out.append(
             StaticSegment(
                 start=int(s0),
                 stop=int(s1),
                 t_start_s=float(t[s0]),
                 t_stop_s=float(t[s1 - 1]),
-                mean_mps2=tuple(float(v) for v in seg.mean(axis=0)),
-                std_mps2=tuple(float(v) for v in seg.std(axis=0)),
+                mean_mps2=tuple(float(v) for v in mean),
+                std_mps2=_axis_std(seg, mean),
                 drift_mps2=drift,
             )
         )
     return out
+
+
+def _axis_std(seg: np.ndarray, mean: np.ndarray) -> tuple[float, float, float]:
+    """Population standard deviation per column of ``seg`` (m, 3) about ``mean`` (3,),
+    one column at a time (one (m,) temporary, not an (m, 3) one)."""
+    out = []
+    for j in range(seg.shape[1]):
+        d = seg[:, j] - mean[j]
+        np.multiply(d, d, out=d)
+        out.append(float(np.sqrt(d.mean())))
+    return (out[0], out[1], out[2])
 
 
 @dataclass(frozen=True)

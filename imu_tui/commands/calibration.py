@@ -49,11 +49,14 @@ RATE_TOLERANCE = 0.02  # files whose rates differ by more than 2 % are refused
 ALLAN_MIN_DURATION_S = 10.0
 ALLAN_MIN_SAMPLES = 100
 DRIFT_WARN_MPS2 = 0.05  # a pose whose half-means differ by more: "not still"
-#: --calibrate and --allan hold the whole capture (time, acceleration, line numbers)
-#: and the still test's windows: about BYTES_PER_SAMPLE at peak. Past MAX_SAMPLES
-#: (about 1.2 GB) they stop with one line instead of exhausting memory.
-BYTES_PER_SAMPLE = 250
+#: --calibrate and --allan hold the whole capture once (time, acceleration, gyro, line
+#: numbers: 64 bytes a sample) and the still test's window statistics and the Allan
+#: running sum (8 bytes each): about BYTES_PER_SAMPLE at peak (85 measured on 2M rows,
+#: benchmarks/allan_speed.py). Past MAX_SAMPLES (about 0.5 GB) they stop with one line
+#: instead of exhausting memory.
+BYTES_PER_SAMPLE = 100
 MAX_SAMPLES = 5_000_000  # 14 h at 100 Hz, 83 min at 1 kHz
+READ_CHUNK_ROWS = 16384  # smaller chunks than the reader's default: less held while reading
 GAP_WARN_S = 1.0  # a time step longer than this (and 100 intervals) is named in a warning
 
 
@@ -134,7 +137,13 @@ def read_capture(
     from imu_tui.io.table import open_table  # lazy: keeps `import imu_tui.calibration` light
 
     try:
-        reader = open_table(path, rate_hz=rate_hz, sensor=sensor, temperature=temperature)
+        reader = open_table(
+            path,
+            rate_hz=rate_hz,
+            sensor=sensor,
+            chunk_rows=READ_CHUNK_ROWS,
+            temperature=temperature,
+        )
     except ValueError as exc:  # a bad --sensor spec
         raise UsageError(f"--sensor: {exc}") from None
     buf = _Buffers(temperature)
@@ -161,7 +170,7 @@ def read_capture(
         raise DataError.at(
             path, None, f"no a{missing[0]} column: --calibrate and --allan need all three axes"
         )
-    rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    rate = 1.0 / _median_inplace(np.diff(t)) if len(t) > 1 else float("nan")
     _warn_gap(path, t, lines)
     gyro = buf.g[:n] if buf.g is not None else np.full((n, 3), np.nan)
     rules = getattr(reader, "time_rules", None)
@@ -179,6 +188,17 @@ def read_capture(
         mean_rate_hz=(n - 1) / float(t[-1] - t[0]) if n > 1 and t[-1] > t[0] else None,
         bursty_rate_hz=None if bursty is None else float(bursty),
     )
+
+
+def _median_inplace(d: np.ndarray) -> float:
+    """``numpy.median`` of ``d`` (n >= 1,), partitioning ``d`` itself (no copy: the
+    Δt of a long capture are as large as its time column)."""
+    k = (len(d) - 1) // 2
+    if len(d) % 2:
+        d.partition(k)
+        return float(d[k])
+    d.partition([k, k + 1])
+    return float((d[k] + d[k + 1]) / 2.0)
 
 
 def _check_cells(path: str, accel: np.ndarray, lines: np.ndarray) -> None:
@@ -201,9 +221,10 @@ def _warn_gap(path: str, t: np.ndarray, lines: np.ndarray) -> None:
         return
     dt = np.diff(t)
     j = int(np.argmax(dt))
-    if dt[j] > max(GAP_WARN_S, 100.0 * float(np.median(dt))):
+    longest = float(dt[j])
+    if longest > max(GAP_WARN_S, 100.0 * _median_inplace(dt)):
         _warn(
-            f"{path}:{int(lines[j + 1])}: time jumps {dt[j]:.6g} s (a paused or joined "
+            f"{path}:{int(lines[j + 1])}: time jumps {longest:.6g} s (a paused or joined "
             "recording?); the samples on both sides are used as one capture"
         )
 
@@ -439,7 +460,7 @@ def _allan_capture(args: argparse.Namespace) -> Capture:
     del still
     if not irregular:
         dt = np.diff(cap.t_s)
-        gaps = int(np.count_nonzero(dt > 1.5 * np.median(dt)))
+        gaps = int(np.count_nonzero(dt > 1.5 * _median_inplace(dt)))
         if gaps:
             _warn(f"{cap.path}: {gaps} gap(s) in time (lost samples?); treated as evenly spaced")
     return cap
