@@ -5,6 +5,7 @@ from a serial source; both carry ``t_s`` (n,) and ``accel_mps2`` (n, 3))::
 
     a_si          = the chunk's accel_mps2 (the reader / source applied the sensor profile)
     a_cal         = calibration.apply(a_si)                    (when --calibration is given)
+    ω_cal         = calibration.apply_gyro(ω_si)               (its gyro block, format 2)
     a             = a_cal - s g e_up                           (gravity off the vertical axis)
     a_err         = a + bias                                   (--model-error bias=..., m/s^2)
     Δt[k]         = t[k] - t[k-1],   Δt[0] = 0 for the integral (t[1] - t[0] for the filters)
@@ -241,6 +242,17 @@ def _parse_filters(args: argparse.Namespace, FilterConfig: Any) -> tuple[Any, ..
         )
     except ValueError as exc:
         raise UsageError(f"--filter: {exc}") from None
+
+
+def _complete_rows(fn: Any, x: np.ndarray) -> np.ndarray:
+    """``fn`` (a 3-axis calibration) on the rows of x (n, 3) that have all three axes;
+    the others stay NaN."""
+    bad = np.isnan(x).any(axis=1)
+    if not bad.any():
+        return np.asarray(fn(x), dtype=float)
+    out = np.full(x.shape, np.nan)
+    out[~bad] = np.asarray(fn(x[~bad]), dtype=float)
+    return out
 
 
 def load_calibration(path: str) -> Any:
@@ -602,6 +614,8 @@ class Pipeline:
             a = self._calibrate(a)
         v_true = getattr(chunk, "vel_true_mps", None)
         gyro = getattr(chunk, "gyro_radps", None)
+        if gyro is not None and len(t) and getattr(self.config.calibration, "gyro", None):
+            gyro = self._calibrate_gyro(np.asarray(gyro, dtype=float))
         if self.navigator is not None:
             return self._navigate(t, a, v_true, gyro)
         if self._decided:
@@ -687,12 +701,12 @@ class Pipeline:
         if gone.any():
             missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
             raise DataError(f"--calibration needs x, y and z acceleration; missing: {missing}")
-        bad = np.isnan(a).any(axis=1)
-        if not bad.any():
-            return np.asarray(self.config.calibration.apply(a), dtype=float)
-        out = np.full(a.shape, np.nan)
-        out[~bad] = np.asarray(self.config.calibration.apply(a[~bad]), dtype=float)
-        return out
+        return _complete_rows(self.config.calibration.apply, a)
+
+    def _calibrate_gyro(self, w: np.ndarray) -> np.ndarray:
+        """The calibration's gyro block, ``ω = M_g (ω_raw − b_g)``, on the complete rows;
+        a row missing an axis stays NaN (the matrix mixes the axes)."""
+        return _complete_rows(self.config.calibration.apply_gyro, w)
 
     def _release(self) -> EstimateChunk:
         t, a, v_true, gyro = self._held.take()

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.io.profiles import STANDARD_GRAVITY, SensorProfile
-from imu_tui.io.sidecar import load_sidecar
+from imu_tui.io.sidecar import gap_note, load_sidecar
 
 PLAUSIBLE_G = (0.5, 2.0)  # median |a| of the first rows outside this (g): warn of the profile
 
@@ -78,7 +78,8 @@ class ChunkReader:
     """A file read in chunks: the state both readers share (subclasses iterate).
 
     Attributes:
-        path: the file.
+        path: the file read (for a pipe, its spool: ``imu_tui.io.spool``); messages
+            name ``name`` when given, else ``path``.
         meta: the sidecar dict (``FILE.meta.json``), or {}.
         rate_hz: the given rate, Hz (used only without a time column).
         chunk_rows: about this many rows per chunk.
@@ -87,15 +88,24 @@ class ChunkReader:
         bytes_total: size of the file on disk; ``bytes_read``: position in it.
     """
 
-    def __init__(self, path: str | os.PathLike, rate_hz: float | None, chunk_rows: int):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        rate_hz: float | None,
+        chunk_rows: int,
+        name: str | None = None,
+    ):
         self.path = Path(path)
-        self._where = str(path)
+        self._where = name or str(path)  # messages name this (a pipe's spool: "<stdin>")
         check_reader_args(rate_hz, chunk_rows)
         self.rate_hz = rate_hz
         self.chunk_rows = int(chunk_rows)
         self.warnings: list[str] = []
         self.rows = 0
         self.meta: dict[str, Any] = load_sidecar(self.path, self.warnings)
+        note = gap_note(self.meta, self._where)  # gaps the recorder marked (reconnects)
+        if note:
+            self.warnings.append(note)
         self.bytes_total = self.path.stat().st_size if self.path.is_file() else 0
         self.bytes_read = 0
         self.sensor: SensorProfile | None = None
@@ -113,7 +123,8 @@ class ChunkReader:
         a = a[np.isfinite(a).all(axis=1)]
         if not a.size:
             return
-        med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
+        with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
+            med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
         if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
             self.warnings.append(
                 f"{self._where}:{line_no}: median |a| = {med * STANDARD_GRAVITY:.3g} m/s^2 "
@@ -139,7 +150,8 @@ class ChunkReader:
         a = prof.accel_to_si(accel_raw)
         a = a[np.isfinite(a).all(axis=1)]
         if a.size:
-            med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
+            with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
+                med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
             if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
                 self.warnings.append(
                     f"{self._where}:{line_no}: median |a| = {med:.3g} g with profile {prof.name} "

@@ -67,7 +67,7 @@ from imu_tui.io.guess import iso_seconds
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
 from imu_tui.io.sniff import looks_like_raw_log, looks_numeric, metadata_rate
-from imu_tui.io.textstream import HEADER_MAX, LineStream, is_binary, split_header
+from imu_tui.io.textstream import LINE_MAX, LineStream, is_binary, split_cells, split_header
 from imu_tui.io.timeline import TimeRules
 
 PEEK_ROWS = 200  # rows read at opening to settle units the header does not state
@@ -81,6 +81,17 @@ PHYSICAL_LIMITS: dict[str, tuple[float, str]] = {
     "atrue": (1e4, "m/s^2"),
     "gyro": (1e3, "rad/s"),
 }
+
+
+def _groups(line: str, delimiter: str, ncells: int) -> list[str] | None:
+    """The upper row of a two-row header (gaitmap's ``sensor,left_sensor,right_sensor,
+    …`` over ``axis,acc_x,acc_x,…``): as many cells as the header, none a number,
+    a name repeated (it groups the columns below), or None."""
+    cells = [c.strip().strip('"') for c in split_cells(line, delimiter)]
+    named = [c for c in cells[1:] if c]
+    if len(cells) != ncells or not named or any(looks_numeric(c) for c in named):
+        return None
+    return cells if len(set(named)) < len(named) else None
 
 
 class TableReader(ChunkReader):
@@ -104,21 +115,22 @@ class TableReader(ChunkReader):
         columns: str | dict[str, str] | None = None,
         units: str | dict[str, str] | None = None,
         time_unit: str | None = None,
+        name: str | None = None,
         temperature: bool = False,
     ):
-        super().__init__(path, rate_hz, chunk_rows)
+        super().__init__(path, rate_hz, chunk_rows, name)
         self.temperature = bool(temperature)
         self.temperature_column: str | None = None
         self.time_rules = TimeRules(self._where, self.warnings)
         self.extras = bool(extras)
         self._overrides, self._units = column_options(columns, units, time_unit)
         self._header_lines = 1
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         try:
             self._read_header(stream)
         finally:
             stream.close()
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         try:
             self._skip_header(stream)
             self._first_len, self._peek = self._peek_rows(stream)
@@ -128,15 +140,24 @@ class TableReader(ChunkReader):
 
     # -- opening ------------------------------------------------------------
     def _read_header(self, stream: LineStream) -> None:
-        line = stream.readline(HEADER_MAX)
+        line = stream.readline(LINE_MAX)
         while line and not line.strip():  # leading blank lines are not a header
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
         if not line:
             raise DataError.at(self._where, None, "empty file (no header row)")
-        if is_binary(line) or (len(line) >= HEADER_MAX and not line.endswith(b"\n")):
+        if is_binary(line):
             raise DataError.at(self._where, 1, "binary data, not a CSV text file")
+        if len(line) >= LINE_MAX and not line.endswith(b"\n"):
+            raise DataError.at(
+                self._where,
+                1,
+                f"the first line is longer than {LINE_MAX >> 20} MiB without a line end: "
+                "not a CSV header",
+            )
         text = line.decode("utf-8").lstrip("\ufeff").strip()
         self.delimiter, self.header = split_header(text)
+        if self._overrides and len(self.header) == 1 and len(text.split()) >= 2:
+            self.delimiter, self.header = " ", text.split()  # blank-separated: --columns
         text = self._skip_preamble(stream, text)
         if self._overrides and all(looks_numeric(c) for c in self.header if c):
             # no header, but --columns names the columns by position
@@ -159,13 +180,14 @@ class TableReader(ChunkReader):
         ``PREAMBLE_LINES`` non-blank lines does, that line is the header. A rate
         line in the preamble is kept (``file_rate_hz``). Returns the header's text."""
         self.file_rate_hz: float | None = metadata_rate(text)
-        if self._overrides or map_columns(self.header).accel is not None:
+        self.groups: list[str] | None = None  # a two-row header's upper row (gaitmap)
+        if map_columns(self.header).accel is not None:
             return text
         if all(looks_numeric(c) for c in self.header if c):
             return text
         seen: list[str] = [text]
         for _ in range(PREAMBLE_LINES * 4):
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
             if not line or len(seen) > PREAMBLE_LINES or is_binary(line):
                 break
             cand = line.decode("utf-8").strip()
@@ -179,10 +201,12 @@ class TableReader(ChunkReader):
                 self.file_rate_hz = rates.pop() if len(rates) == 1 else None
                 self.delimiter, self.header = delimiter, cells
                 self._header_lines = len(seen) + 1
-                self.warnings.append(
-                    f"{self._where}: {len(seen)} line(s) before the header skipped "
-                    f"(first: {seen[0][:40]!r})"
-                )
+                self.groups = _groups(seen[-1], delimiter, len(cells))
+                if self.groups is None or len(seen) > 1:
+                    self.warnings.append(
+                        f"{self._where}: {len(seen)} line(s) before the header skipped "
+                        f"(first: {seen[0][:40]!r})"
+                    )
                 return cand
             seen.append(cand)
         return text
@@ -204,7 +228,7 @@ class TableReader(ChunkReader):
         number of lines read."""
         line_no = skipped = 0
         while skipped < self._header_lines:
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
             if not line:
                 break
             line_no += 1
@@ -216,13 +240,13 @@ class TableReader(ChunkReader):
         rows: list[list[str]] = []
         first = 0
         for _ in range(PEEK_ROWS + 1000):
-            line = stream.readline(HEADER_MAX)
+            line = stream.readline(LINE_MAX)
             if not line or len(rows) >= PEEK_ROWS:
                 break
             if line.strip():
                 first = first or len(line)
                 text = line.decode("utf-8", errors="replace").strip()
-                rows.append([c.strip().strip('"') for c in text.split(self.delimiter)])
+                rows.append([c.strip().strip('"') for c in split_cells(text, self.delimiter)])
         if not rows:
             raise DataError.at(self._where, 1, "header only: no data rows")
         return first, rows
@@ -238,9 +262,33 @@ class TableReader(ChunkReader):
                     pass
         return out
 
+    def _grouped_overrides(self) -> dict[str, str]:
+        """``--columns ax=right_sensor/acc_x`` on a two-row header: ``GROUP/NAME`` as
+        the column's 1-based position (other values as given)."""
+        if not self.groups:
+            return self._overrides
+        out = dict(self._overrides)
+        for key, value in self._overrides.items():
+            group, sep, name = value.partition("/")
+            if not sep:
+                continue
+            hits = [
+                i
+                for i, (g, h) in enumerate(zip(self.groups, self.header, strict=True))
+                if g.lower() == group.strip().lower() and h.lower() == name.strip().lower()
+            ]
+            if len(hits) != 1:
+                raise UsageError(
+                    f"--columns {key}={value}: {len(hits)} columns are {name.strip()!r} under "
+                    f"{group.strip()!r} (groups: {', '.join(dict.fromkeys(self.groups[1:]))})"
+                )
+            out[key] = str(hits[0] + 1)
+        return out
+
     def _map_columns(self, sensor: str | SensorProfile | None) -> None:
         try:
-            m = map_columns(self.header, self.extras, self._overrides, self._units)
+            overrides = self._grouped_overrides()
+            m = map_columns(self.header, self.extras, overrides, self._units)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
         found = found_list(self.header)
@@ -257,11 +305,14 @@ class TableReader(ChunkReader):
                 f"{self._where}: rate {self.rate_hz:g} Hz from the file's own rate line"
             )
         if m.time is None and self.rate_hz is None:
+            first = self._peek_values([Column(0, self.header[0], "index")])[:, 0]
+            counts = len(first) > 1 and bool(np.all(np.diff(first) == 1))
+            hint = f"; its first column {self.header[0]!r} counts samples" if counts else ""
             raise DataError.at(
                 self._where,
                 1,
                 f"no time column (t_s, time, timestamp, ...): give --rate HZ or --columns t=NAME "
-                f"(found {found})",
+                f"(found {found}){hint}",
             )
         if m.time is not None and self.rate_hz is not None:
             self.warnings.append(
@@ -304,6 +355,9 @@ class TableReader(ChunkReader):
         note = self.mapping.note
         if self.mapping.time is None and self.rate_hz is not None:
             note = f"t=k/{self.rate_hz:g} Hz" + (", " + note if note else "")
+        if self.groups:  # a two-row header: which group the used columns are under
+            used = dict.fromkeys(self.groups[c.index] for c in self._cols if c.kind != "time")
+            note += f" under {', '.join(used)} (two-row header)"
         return note + "".join(f" ({g})" for g in self._guessed)
 
     def _settle_units(self, m: ColumnMap, sensor: str | SensorProfile | None) -> None:
@@ -389,7 +443,7 @@ class TableReader(ChunkReader):
     def __iter__(self) -> Iterator[TableChunk]:
         """Chunks from the start of the file (each iteration reads the file anew)."""
         self.rows = 0
-        stream = LineStream(self.path, self.warnings)
+        stream = LineStream(self.path, self.warnings, self._where)
         try:
             yield from self.time_rules.run(self._chunks(stream))
         finally:

@@ -18,10 +18,17 @@ clock, through pauses (SIGSTOP), floods and bursts. ``seq`` counts every line
 received (data, messages and errors), so a gap in the samples' ``seq`` shows
 a line that was not a sample.
 
+Connect: pyserial's ``open()`` flushes the input; ``SerialSource`` opens
+without that flush (``_open_keeping_input``), so the first line a device sends
+after the connect (a banner, the first data line) is kept, at the first open
+and at every reconnect.
+
 Loss: any ``OSError`` (pyserial's ``SerialException`` is one; a plain
 ``OSError`` can come from ``in_waiting`` on unplug) sets ``stats.state`` to
 ``"lost"``; the thread retries with backoff (0.1 s doubling to 2 s) and goes
 on streaming when the device returns. Samples already received stay queued.
+``SampleBatch.breaks`` names the rows that are the first sample after a
+reconnect (a recorder marks the gap there: ``RecordingWriter.write(breaks=...)``).
 """
 
 from __future__ import annotations
@@ -104,6 +111,8 @@ class SampleBatch:
         raw_lines: the last few lines received in this interval, as text.
         errors: the last few parse errors in this interval, in words.
         sensor: profile name used for the SI columns (None when unknown yet).
+        breaks: indices of the rows that are the first sample after a reconnect
+            (the link was lost between the row before and this one), maybe none.
     """
 
     t_s: np.ndarray
@@ -116,6 +125,7 @@ class SampleBatch:
     raw_lines: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)
     sensor: str | None = None
+    breaks: list[int] = field(default_factory=list)
 
     @classmethod
     def empty(cls) -> SampleBatch:
@@ -144,6 +154,27 @@ def describe_open_error(url: str, exc: BaseException) -> str:
     if "connection refused" in low or code == errno.ECONNREFUSED:
         return f"{url}: connection refused (is the server or `imu-tui --emulate` running?)"
     return f"{url}: cannot open: {text}"
+
+
+def _open_keeping_input(ser: serial.SerialBase) -> None:
+    """``ser.open()`` without the input flush pyserial does at the end of it.
+
+    pyserial's ``open`` empties the input (``reset_input_buffer`` for socket://,
+    ``tcflush`` for a tty): a board that prints the moment it is connected (a TCP
+    bridge, a board that boots on the port's open) loses its banner and first
+    data lines to it. Whatever arrives after the connect is the device's and is
+    kept; the first line may still be cut when the connect fell mid-line (the
+    parser counts it as an error, the next line is whole).
+    """
+    keep = lambda *args: None  # noqa: E731
+    names = ("reset_input_buffer", "_reset_input_buffer")
+    for name in names:
+        setattr(ser, name, keep)  # this instance only, during open
+    try:
+        ser.open()
+    finally:
+        for name in names:
+            ser.__dict__.pop(name, None)
 
 
 class SerialSource:
@@ -195,6 +226,8 @@ class SerialSource:
         self._clock = ReceiveClock(MIN_STEP_S)
         self._held: collections.deque[tuple] = collections.deque()  # samples not yet stamped
         self._seq = 0
+        self._link = 0  # connections made since start(): a sample carries its link's number
+        self._link_read = 1  # the link of the last sample read_batch handed out
         self._last_byte = 0.0
         self._last_data = 0.0
         self._rate_mark = (0.0, 0)
@@ -268,19 +301,26 @@ class SerialSource:
                 self._ready.wait(timeout)
             n = len(self._queue) if max_samples is None else min(max_samples, len(self._queue))
             rows = [self._queue.popleft() for _ in range(n)]
+            breaks = []
+            for i, row in enumerate(rows):  # a new link number: a reconnect before this row
+                if row[4] != self._link_read:
+                    breaks.append(i)
+                    self._link_read = row[4]
             messages, errors, raw = list(self._messages), list(self._errors), list(self._raw)
             self._messages.clear()
             self._errors.clear()
             self._raw.clear()
             profile = self.profile
-        return self._make_batch(rows, messages, errors, raw, profile)
+        batch = self._make_batch(rows, messages, errors, raw, profile)
+        batch.breaks = breaks
+        return batch
 
     # ---- reader thread ----------------------------------------------------------
     def _open(self) -> None:
         ser = serial.serial_for_url(self.url, baudrate=self.baud, timeout=0, do_not_open=True)
         if isinstance(ser, serial.Serial):  # a local device: keep other programs out
             ser.exclusive = True
-        ser.open()
+        _open_keeping_input(ser)
         try:
             fd: int | None = ser.fileno()
         except (AttributeError, OSError, NotImplementedError):
@@ -293,6 +333,7 @@ class SerialSource:
             if self._opened_once:
                 self._stats.reconnects += 1
             self._opened_once = True
+            self._link += 1
             self._stats.state = "streaming"
             self._stats.retry_in_s = None
             self._last_byte = time.monotonic()
@@ -384,7 +425,7 @@ class SerialSource:
                 if len(held) >= self.max_queue:
                     dropped += 1
                     continue
-                held.append((seq0 + i, p.accel or nan3, p.gyro or nan3))
+                held.append((seq0 + i, p.accel or nan3, p.gyro or nan3, self._link))
             elif p.kind == "message":
                 messages.append(p.text)
             else:

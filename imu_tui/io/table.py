@@ -38,6 +38,7 @@ def open_table(
     columns: str | dict[str, str] | None = None,
     units: str | dict[str, str] | None = None,
     time_unit: str | None = None,
+    name: str | None = None,
     temperature: bool = False,
 ) -> TableReader | RawLogReader:
     """Open a CSV table (or a raw serial log) for chunked reading; DataError
@@ -61,6 +62,8 @@ def open_table(
             a header is then a table too (``imu_tui.io.columns``).
         units: ``--units`` (``"accel=g,gyro=rad/s,time=ms"``); time_unit:
             ``--time-unit`` (``s``, ``ms``, ``us``, ``ns``). Both override the header.
+        name: what messages call the file (default ``path``; a pipe's spool
+            from ``imu_tui.io.spool`` is named ``<stdin>`` or the FIFO's path).
         temperature: also read a CSV's ``temp``/``temperature`` column (``chunk.temp``;
             a raw log has none).
     """
@@ -74,6 +77,7 @@ def open_table(
             chunk_rows=chunk_rows,
             units=units,
             time_unit=time_unit,
+            name=name,
         )
     return TableReader(
         path,
@@ -84,5 +88,6 @@ def open_table(
         columns=columns,
         units=units,
         time_unit=time_unit,
+        name=name,
         temperature=temperature,
     )

@@ -7,8 +7,9 @@ A reader hands :class:`TimeRules` its chunks with non-decreasing times (s);
 - **repeated stamps** (a quantised clock, e.g. 2.5 ms ticks at 204.8 Hz): a run
   of k equal stamps t followed by the next distinct stamp t' is spread evenly,
   t + j (t' − t) / k for j = 0..k−1; a run at the very end of the file is placed
-  one median Δt apart. The rows of a run at the end of a chunk wait for the next
-  chunk (so chunks may shift by a few rows).
+  one median Δt apart (when no two stamps differ at all, "time does not advance"
+  is an error). The rows of a run at the end of a chunk wait for the next chunk
+  (so chunks may shift by a few rows).
 - **bursty stamps** (a host stamping lines as they arrive in bursts): over the
   first ``WINDOW_ROWS`` rows (at least 200), median Δt below half of
   duration / (N − 1), and the Δt above twice that mean (the host's reads) are
@@ -89,8 +90,9 @@ class TimeRules:
 
     Attributes:
         stats: ``repeats`` (rows moved), ``gaps``, ``longest_gap_s``,
-            ``longest_gap_line``, ``median_dt_s``, ``bursty_rate_hz`` (None
-            unless bursty) after the pass.
+            ``longest_gap_line``, ``gaps_s`` (their Δt summed), ``span_s`` (last −
+            first time), ``rate_hz`` (``rate_without_gaps``, None without gaps),
+            ``median_dt_s``, ``bursty_rate_hz`` (None unless bursty) after the pass.
     """
 
     def __init__(self, where: str, warnings: list[str]):
@@ -105,12 +107,16 @@ class TimeRules:
             "gaps": 0,
             "longest_gap_s": 0.0,
             "longest_gap_line": None,
+            "gaps_s": 0.0,
+            "span_s": 0.0,
+            "rate_hz": None,
             "median_dt_s": None,
             "bursty_rate_hz": None,
         }
         self.stats = st
         held: TableChunk | None = None
         rows = 0  # rows yielded so far
+        t_first = 0.0
         t_last: float | None = None
         burst: tuple[float, float] | None = None  # (t0, dt) once bursty
         window, error = self._window(chunks)
@@ -144,20 +150,34 @@ class TimeRules:
                     held = slice_chunk(c, settled, len(c))
                     c = slice_chunk(c, 0, settled)
             if len(c):
+                t_first = float(c.t_s[0]) if t_last is None else t_first
                 t_last = self._gaps(c, t_last)
                 rows += len(c)
                 yield c
+        if held is not None and not st["median_dt_s"]:
+            # a last run of equal stamps and no step anywhere to spread it by (an
+            # error the reader raised, if any, is the one reported)
+            error = error or DataError.at(
+                self.where,
+                held.first_line,
+                f"time does not advance: {len(held)} rows from here all have "
+                f"t = {float(held.t_s[0]):.6g} s; give --rate HZ",
+            )
+            held = None
         if held is not None:
             dt = float(st["median_dt_s"] or 0.0)
             lead = np.empty(0) if t_last is None else np.array([t_last])
             t, moved, _ = spread_repeats(np.concatenate([lead, held.t_s]), dt)
             st["repeats"] += moved  # type: ignore[operator]
             held.t_s = t[lead.size :]
-            self._gaps(held, t_last)
+            t_first = float(held.t_s[0]) if t_last is None else t_first
+            t_last = self._gaps(held, t_last)
             rows += len(held)
             yield held
         if error is not None:
             raise error
+        if t_last is not None:
+            st["span_s"] = t_last - t_first
         self._report(rows)
 
     @staticmethod
@@ -212,6 +232,7 @@ class TimeRules:
             big = np.flatnonzero(d > GAP_FACTOR * med)
             if big.size:
                 st["gaps"] += int(big.size)  # type: ignore[operator]
+                st["gaps_s"] += float(d[big].sum())  # type: ignore[operator]
                 j = int(big[np.argmax(d[big])])
                 if d[j] > st["longest_gap_s"]:  # type: ignore[operator]
                     st["longest_gap_s"] = float(d[j])
@@ -232,8 +253,28 @@ class TimeRules:
                 f"{self.where}:{st['longest_gap_line']}: {st['gaps']} gap(s) in time "
                 f"(Δt > {GAP_FACTOR:g} × the median {med * 1e3:.3g} ms: lost lines or "
                 f"reconnects), longest {float(st['longest_gap_s']):.6g} s ending here; "  # type: ignore[arg-type]
-                "the filters predict across them"
+                "the filters predict across each in one step"
             )
+            honest = rate_without_gaps(rows, st)
+            span = float(st["span_s"])  # type: ignore[arg-type]
+            if honest is not None and span > 0:
+                st["rate_hz"] = honest
+                self.warnings.append(
+                    f"{self.where}: rate {honest:.6g} Hz without the gaps' "
+                    f"{float(st['gaps_s']):.6g} s ({(rows - 1) / span:.4g} Hz over the whole "  # type: ignore[arg-type]
+                    "span, gaps included)"
+                )
+
+
+def rate_without_gaps(rows: int, stats: dict) -> float | None:
+    """The sample rate, Hz, of rows whose span includes gaps: each gap is one Δt
+    that is no sample interval, so rate = (N − 1 − gaps) / (span − Σ gap Δt);
+    None when nothing is left to measure."""
+    intervals = rows - 1 - int(stats.get("gaps") or 0)
+    time_s = float(stats.get("span_s") or 0.0) - float(stats.get("gaps_s") or 0.0)
+    if intervals < 1 or not time_s > 0:
+        return None
+    return intervals / time_s
 
 
 JUMP_FACTOR = 100.0  # a device stamp this many typical Δt away from the last is held

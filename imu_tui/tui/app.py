@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import time
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -25,7 +27,16 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
 from textual.screen import Screen
-from textual.widgets import Button, Checkbox, Footer, Input, Select, TabbedContent, TabPane
+from textual.widgets import (
+    Button,
+    Checkbox,
+    ContentSwitcher,
+    Footer,
+    Input,
+    Select,
+    TabbedContent,
+    TabPane,
+)
 
 from imu_tui.errors import DataError, UsageError
 from imu_tui.tui.buffers import RingTable
@@ -33,8 +44,10 @@ from imu_tui.tui.capture import StaticCapture
 from imu_tui.tui.engine import FILTERS, MODEL_ERRORS, Engine, FilterSettings, series_names
 from imu_tui.tui.insview import ins_view
 from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
+from imu_tui.tui.problems import ERROR, HINT, WARNING, Problems
 from imu_tui.tui.recorder import Recorder
 from imu_tui.tui.screens.help import HelpScreen
+from imu_tui.tui.screens.log import LogScreen
 from imu_tui.tui.screens.wizard import WizardScreen
 from imu_tui.tui.session import Feeder
 from imu_tui.tui.sources import make_source
@@ -42,10 +55,14 @@ from imu_tui.tui.widgets.calibration import CalibrationPanel
 from imu_tui.tui.widgets.connection import ConnectionPanel
 from imu_tui.tui.widgets.filters import WINDOWS_S, FilterPanel
 from imu_tui.tui.widgets.plots import LivePlots
+from imu_tui.tui.widgets.rawpanel import RawPanel, encode_line
+from imu_tui.tui.widgets.rawplots import RAW_COLUMNS, RawPlots, raw_series
 from imu_tui.tui.widgets.status import StatusBar, link_text
 from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
+DIALOG_KEPT = 50  # sent lines and board messages kept for the Raw tab
+PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
 
 def _while_mounted(method: Any) -> Any:
@@ -88,6 +105,7 @@ class ImuApp(App[int]):
         Binding("c", "connect", "connect"),
         Binding("r", "record", "rec"),
         Binding("b", "capture", "bias"),
+        Binding("g", "capture_gyro", "gyro bias", show=False),
         Binding("w", "wizard", "wizard"),
         Binding("f", "filters", "filters"),
         Binding("e", "model_error", "model err"),
@@ -95,12 +113,18 @@ class ImuApp(App[int]):
         Binding("z", "reset", "reset"),
         Binding("p", "pause", "pause"),
         Binding("q", "quit", "quit"),
+        Binding("ctrl+p", "command_palette", "palette"),
+        Binding("l", "log", "log", show=False),
+        Binding("ctrl+c", "quit", "quit", show=False, priority=True),
         Binding("t", "window", "window", show=False),
         Binding("n", "lower_plot", "λ/NIS", show=False),
         Binding("escape", "unfocus", "leave field", show=False),
         Binding("1", "tab('tab-link')", "link tab", show=False),
         Binding("2", "tab('tab-cal')", "calib tab", show=False),
         Binding("3", "tab('tab-filter')", "filter tab", show=False),
+        Binding("4", "tab('tab-raw')", "raw tab", show=False),
+        Binding("v", "view", "raw/est"),
+        Binding("s", "send_line", "send", show=False),
     ]
 
     def __init__(
@@ -119,6 +143,9 @@ class ImuApp(App[int]):
         self.settings = self.engine.settings
         self.recorder = Recorder(recordings)
         self.table = self._new_table()
+        self.raw = RingTable(RAW_COLUMNS)  # the raw view's samples, SI
+        self.view = "raw" if getattr(args, "raw", False) else "estimates"
+        self.dialog: deque[str] = deque(maxlen=DIALOG_KEPT)  # sent lines, board messages
         self.feeder: Feeder | None = None
         self.source: Any = None
         self.redraw_hz = redraw_hz
@@ -137,7 +164,8 @@ class ImuApp(App[int]):
         self._wizard: WizardScreen | None = None
         self._main: Any = self
         self._last_state = ""
-        self._problem_kind = ""
+        self.problems = Problems()
+        self._parse_errors, self._parse_at = 0, 0.0  # parse errors seen, when they last grew
         self.wizard_capture_s = 2.0  # s per pose in the six-position wizard
         self.zupt: Any = None  # the last ZuptView shown (zupt model), else None
         self.ins: Any = None  # the last InsView shown (ins model), else None
@@ -152,7 +180,8 @@ class ImuApp(App[int]):
         a = self.args
         with Horizontal(id="main"):
             with Vertical(id="side"):
-                with TabbedContent(id="tabs", initial="tab-link"):
+                first = "tab-raw" if self.view == "raw" else "tab-link"
+                with TabbedContent(id="tabs", initial=first):
                     with TabPane("Link", id="tab-link"):
                         yield ConnectionPanel(
                             url=a.port or "", baud=a.baud, sensor=a.sensor, id="connection"
@@ -165,9 +194,16 @@ class ImuApp(App[int]):
                         yield FilterPanel(
                             self.settings, self.engine.axes, a.model_error, id="filters"
                         )
-            yield LivePlots(id="plots")
+                    with TabPane("Raw", id="tab-raw"):
+                        yield RawPanel(id="rawpanel")
+            initial = "raw-plots" if self.view == "raw" else "plots"
+            with ContentSwitcher(initial=initial, id="views"):
+                yield LivePlots(id="plots")
+                yield RawPlots(id="raw-plots")
         yield StatusBar(id="status")
-        yield Footer(compact=True)
+        # the palette key as a plain footer key: docked right, it let one character
+        # of the clipped keys show beside it
+        yield Footer(compact=True, show_command_palette=False)
 
     def on_mount(self) -> None:
         self._main = self.screen  # the panels live here, under any modal screen
@@ -188,8 +224,11 @@ class ImuApp(App[int]):
         self._stop()
         self.source = source
         self.table.clear()
+        self.raw.clear()
         self.engine.configure(self.settings)
         self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
+        self._last_state = ""
+        self._clear("link", "device", "source", "input", "pipeline")
         self.feeder.start()
         self._main.query_one(ConnectionPanel).set_connected(True)
         self._status(link=f"connecting {getattr(source, 'label', '')}".strip())
@@ -199,6 +238,12 @@ class ImuApp(App[int]):
             self.feeder.stop(timeout=1.0)
             self.feeder = None
         self._set_connected(False)
+        if self.capture is not None:  # no more samples will come for it
+            self.capture = None
+            self.problems.set("capture", "bias capture cancelled: the link closed")
+        self.problems.clear("link", "device", "capture-wait")
+        if self.is_running:
+            self._show_messages()
 
     def _set_connected(self, connected: bool) -> None:
         try:
@@ -215,14 +260,22 @@ class ImuApp(App[int]):
         n = int(msg.batch.t_s.shape[0])
         self.samples_seen += n
         self.batches_seen += 1
+        if n:
+            self.raw.append(msg.batch.t_s, raw_series(msg.batch))
+            if self.view == "raw":
+                self._dirty = True
         est = msg.estimates
         if est is not None and msg.generation == self.engine.generation and len(est.t_s):
             self.table.append(est.t_s, est.series)
             self._dirty = True
+            if self.problems.has("pipeline"):  # this batch went through
+                self._clear("pipeline")
         if self.capture is not None:
             self._feed_capture(msg.batch)
         if self._wizard is not None:
-            self._wizard.feed(msg.batch.t_s, msg.batch.accel_mps2)
+            self._wizard.feed(
+                msg.batch.t_s, msg.batch.accel_mps2, getattr(msg.batch, "gyro_radps", None)
+            )
 
     @_while_mounted
     def on_source_status(self, msg: SourceStatus) -> None:
@@ -233,21 +286,31 @@ class ImuApp(App[int]):
         panel = self._main.query_one(ConnectionPanel)
         panel.show_state(f"{label}\n{text}".strip())
         panel.show_raw(msg.raw_lines)
+        raw_panel = self._main.query_one(RawPanel)
+        raw_panel.show_raw(msg.raw_lines)
+        if msg.messages:
+            self.dialog.extend(f"← {m}" for m in msg.messages)
+            raw_panel.show_dialog(list(self.dialog))
+        err = getattr(msg.stats, "last_error", None)
         if state == "lost":
-            err = getattr(msg.stats, "last_error", None) or "no data"
-            self._problem(f"link lost: {err}", kind="link")
-        elif self._problem_kind == "link" and state == "streaming":
-            self._problem("", kind="")
+            err = err or "no data"
+            self._problem(err if "link lost" in err else f"link lost: {err}", cause="link")
+        elif state == "connecting" and err:  # refused or missing at start: retrying
+            self._problem(err, cause="link")
+        elif state == "streaming" and self.problems.has("link"):
+            self.problems.clear("link")
             n = getattr(msg.stats, "reconnects", 0)
-            self._status(extra=f"link back (reconnects: {n})")
+            self._note(f"link back (reconnects: {n})" if n else "connected")
         warning = getattr(msg.stats, "warning", None)
-        if warning and state != "lost":
-            self._problem(warning, kind="warning")
-        elif not warning and self._problem_kind == "warning":
-            self._problem("", kind="")
+        self._problem(warning if warning and state == "streaming" else "", "device", WARNING)
+        errors, now = getattr(msg.stats, "parse_errors", 0), time.monotonic()
+        if errors != self._parse_errors:
+            self._parse_errors, self._parse_at = errors, now
+        elif self.problems.has("parse") and now - self._parse_at > PARSE_QUIET_S:
+            self._clear("parse")  # no unreadable line for a while
         self._last_state = state
         for m in msg.messages[-1:]:
-            self._status(extra=f"device: {m}")
+            self._note(f"device: {m}")
         rec = msg.recording
         rec_text = f"● REC {Path(rec[0]).name} {rec[1]} rows" if rec else self._saved_text()
         self._status(link=text, recording=rec_text)
@@ -256,7 +319,9 @@ class ImuApp(App[int]):
 
     @_while_mounted
     def on_source_problem(self, msg: SourceProblem) -> None:
-        self._problem(msg.text)
+        if msg.cause == "link" and self._last_state == "streaming":
+            return  # an old open error that arrives after the link came up
+        self._problem(msg.text, msg.cause, WARNING if msg.cause == "parse" else ERROR)
         if msg.fatal:
             self._set_connected(False)
 
@@ -272,6 +337,10 @@ class ImuApp(App[int]):
         self._dirty = False
         self.redraws += 1
         s = self.settings
+        if self.view == "raw":
+            self._main.query_one(RawPlots).redraw(self.raw, self.window_s)
+            self._show_model_view()
+            return
         spec = MODEL_ERRORS.get(s.error) or (self.args.model_error if s.error == "custom" else None)
         note = f"[{spec}]" if spec else ""
         self._main.query_one(LivePlots).redraw(
@@ -307,15 +376,33 @@ class ImuApp(App[int]):
     def _status(self, **parts: str) -> None:
         self._main.query_one(StatusBar).set(**parts)
 
-    def _problem(self, text: str, kind: str = "error") -> None:
-        """Show (or with "" clear) the problem line; ``kind`` says who may clear it."""
-        self._problem_kind = kind if text else ""
-        self._status(problem=text)
+    def _problem(self, text: str, cause: str = "input", level: int = ERROR) -> None:
+        """Make ``text`` the current problem of ``cause`` ("" clears it): the message
+        row shows the most important current one (``problems.Problems``)."""
+        self.problems.set(cause, text, level)
+        self._show_messages()
+
+    def _note(self, text: str, cause: str = "note") -> None:
+        """A passing note for the message row (shown while no problem is current)."""
+        self.problems.note(text, cause)
+        self._show_messages()
+
+    def _clear(self, *causes: str) -> None:
+        """Their causes went away: forget those problems."""
+        self.problems.clear(*causes)
+        self._show_messages()
+
+    def _show_messages(self) -> None:
+        text, level = self.problems.row()
+        try:
+            self._status(message=text, level=level)
+        except NoMatches:  # shutting down
+            pass
 
     def _saved_text(self) -> str:
         if self.recorder.path is None:
             return ""
-        return f"saved {self.recorder.path} ({self.recorder.rows} rows)"
+        return f"saved {self.recorder.path.name} ({self.recorder.rows} rows)"
 
     # -- settings ------------------------------------------------------------------
     def apply_settings(self, new: FilterSettings) -> bool:
@@ -325,9 +412,10 @@ class ImuApp(App[int]):
         panel = self._main.query_one(FilterPanel)
         if new.model == "ins" and new.error != "none":
             new = replace(new, error="none")
-            self._status(extra="model error: none with ins")
+            self._note("model error: none with ins")
         if new == old:
             panel.show(old, self.engine.axes)  # undo what the panel shows, if it differs
+            self._clear("input")  # the fields hold valid values again
             return True
         if replace(new, axis=old.axis) != old:
             try:
@@ -336,6 +424,7 @@ class ImuApp(App[int]):
                 self._problem(str(exc))
                 panel.show(old, self.engine.axes)
                 return False
+        self._clear("input", "pipeline")
         if new.axis not in self.engine.axes:  # z of the nav frame, back on x,y
             new = replace(new, axis=self.engine.axes[0])
         self.settings = new
@@ -397,7 +486,8 @@ class ImuApp(App[int]):
         """Start or stop writing a recording."""
         if self.recorder.active:
             path, rows = self.recorder.stop()
-            self._status(recording=f"saved {path} ({rows} rows)")
+            self._status(recording=f"saved {path.name} ({rows} rows)")
+            self._note(f"saved {path} ({rows} rows)", cause="record")
             return
         if self.args.replay:
             self._problem("recording is for live sources; this is a replay")
@@ -416,8 +506,10 @@ class ImuApp(App[int]):
         try:
             path = self.recorder.start(meta)
         except USER_ERRORS as exc:
-            self._problem(f"cannot record: {exc}")
+            self._problem(f"cannot record: {exc}", cause="record")
             return
+        self._clear("record")
+        self._note(f"recording to {path}", cause="record")
         self._status(recording=f"● REC {path.name} 0 rows")
 
     def action_capture(self) -> None:
@@ -426,28 +518,52 @@ class ImuApp(App[int]):
         try:
             self.capture = StaticCapture(seconds)
         except ValueError as exc:
-            self._problem(str(exc))
+            self._problem(str(exc), cause="capture")
             return
+        self._clear("capture")
         self._main.query_one(CalibrationPanel).set_progress(0.0)
-        self._status(extra=f"capturing {seconds:g} s for the bias…")
+        if not self.connected:
+            self._problem("the capture waits for samples: connect (c)", "capture-wait", HINT)
+        self._note(f"capturing {seconds:g} s for the bias… (board still)", cause="capture")
+
+    def action_capture_gyro(self) -> None:
+        """Gyro bias capture (board still): kept with the calibration in use."""
+        seconds = self._main.query_one(CalibrationPanel).seconds
+        try:
+            self.capture = StaticCapture(seconds, kind="gyro")
+        except ValueError as exc:
+            self._problem(str(exc), cause="capture")
+            return
+        self._clear("capture")
+        self._main.query_one(CalibrationPanel).set_progress(0.0)
+        if not self.connected:
+            self._problem("the capture waits for samples: connect (c)", "capture-wait", HINT)
+        self._note(f"capturing {seconds:g} s for the gyro bias… (board still)", cause="capture")
 
     def _feed_capture(self, batch: Any) -> None:
         cap = self.capture
         assert cap is not None
-        cap.feed(batch.t_s, batch.accel_mps2)
+        if self.problems.has("capture-wait"):
+            self._clear("capture-wait")
+        cap.feed(batch.t_s, batch.accel_mps2, getattr(batch, "gyro_radps", None))
         panel = self._main.query_one(CalibrationPanel)
         panel.set_progress(cap.progress)
         if not cap.done:
             return
         self.capture = None
         try:
-            from imu_tui.tui.calfit import fit_bias
+            from imu_tui.tui.calfit import fit_bias, fit_gyro_bias
 
-            cal = fit_bias(cap.samples, gravity=self.args.gravity)
+            if cap.kind == "gyro":
+                cal = fit_gyro_bias(cap, self.engine.calibration)
+            else:
+                cal = fit_bias(cap.samples, gravity=self.args.gravity, gyro=cap.gyro_samples)
         except USER_ERRORS as exc:
-            self._problem(str(exc))
+            self._problem(f"bias capture refused: {exc}", cause="capture")
             return
-        self._use_calibration(cal, f"bias from {cap.samples.shape[0]} samples")
+        self._clear("capture")
+        what = "gyro bias" if cap.kind == "gyro" else "bias"
+        self._use_calibration(cal, f"{what} from {cap.samples.shape[0]} samples")
 
     def _use_calibration(self, cal: Any, how: str) -> None:
         self.engine.configure(self.settings, calibration=cal, apply_calibration=True)
@@ -455,7 +571,7 @@ class ImuApp(App[int]):
         self._main.query_one(CalibrationPanel).show(cal)
         with self.prevent(Checkbox.Changed):
             self._main.query_one("#cal-apply", Checkbox).value = True
-        self._status(extra=f"calibration: {how}")
+        self._note(f"calibration: {how}")
 
     def action_wizard(self) -> None:
         """Open the six-position wizard."""
@@ -477,6 +593,44 @@ class ImuApp(App[int]):
 
     def action_tab(self, tab: str) -> None:
         self._main.query_one(TabbedContent).active = tab
+
+    @on(TabbedContent.TabActivated, "#tabs")
+    def _tab_shown(self, event: TabbedContent.TabActivated) -> None:
+        if event.pane.id == "tab-raw" and self.view != "raw":  # the Raw tab: the raw view
+            self.action_view()
+
+    def action_view(self) -> None:
+        """Plots: the estimates (velocity, λ ...) <-> the raw samples (accel, gyro)."""
+        self.view = "estimates" if self.view == "raw" else "raw"
+        switcher = self._main.query_one("#views", ContentSwitcher)
+        switcher.current = "raw-plots" if self.view == "raw" else "plots"
+        self.call_after_refresh(self._redraw)  # once the shown plots have their size
+
+    def action_send_line(self) -> None:
+        """Go to the send line of the Raw tab."""
+        self.action_tab("tab-raw")
+        self._main.query_one("#send-line", Input).focus()
+
+    @on(Input.Submitted, "#send-line")
+    def _send(self, event: Input.Submitted) -> None:
+        """Send the line with the chosen ending; it shows among the raw lines."""
+        panel = self._main.query_one(RawPanel)
+        text = event.value
+        data = encode_line(text, panel.ending)
+        if self.feeder is None or not self.feeder.alive:
+            self._problem("not connected: nothing to send to (c connects)", cause="send")
+            return
+        shown = text + {"LF": "⏎", "CRLF": "␍⏎", "CR": "␍"}.get(panel.ending, "")
+        try:
+            self.feeder.send(data, shown)
+        except (OSError, ValueError, TypeError, AttributeError) as exc:
+            self._problem(f"send failed: {exc}", cause="send")
+            return
+        self.dialog.append(f"→ {shown}")
+        panel.show_dialog(list(self.dialog))
+        self._clear("send")
+        self._note(f"sent {len(data)} bytes: {data!r}")
+        event.input.value = ""
 
     def action_model_error(self) -> None:
         """Cycle the model error: none -> wrong Φ -> Q too small."""
@@ -515,20 +669,25 @@ class ImuApp(App[int]):
         self.engine.reset()
         self.table.clear()
         self._redraw()
-        self._status(extra="velocities reset")
+        self._note("velocities reset")
 
     def action_pause(self) -> None:
         """Pause/resume: the replay clock, or (live) the plots; data keeps flowing."""
         self.paused = not self.paused
         if self.source is not None and getattr(self.source, "can_pause", False):
             self.source.set_paused(self.paused)
-        self._status(extra="paused" if self.paused else "")
+        self._note("paused (p: resume)" if self.paused else "resumed")
         if not self.paused:
             self._redraw()
 
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
             self.push_screen(HelpScreen())
+
+    def action_log(self) -> None:
+        """The message history (full text) and the current problems."""
+        if not isinstance(self.screen, LogScreen):
+            self.push_screen(LogScreen(self.problems.lines(), self.problems.current()))
 
     def action_unfocus(self) -> None:
         self.set_focus(None)
@@ -550,6 +709,14 @@ class ImuApp(App[int]):
     def _b_connect(self) -> None:
         self.action_connect()
 
+    @on(Input.Submitted, "#url")
+    def _url_entered(self) -> None:
+        """Enter in the URL field connects there (from any other link first)."""
+        if self.connected:
+            self._stop()
+        self.action_connect()
+        self.set_focus(None)  # the single-letter keys work again
+
     @on(Button.Pressed, "#refresh-ports")
     def _refresh_ports(self) -> None:
         try:
@@ -560,13 +727,17 @@ class ImuApp(App[int]):
 
                 ports = list_ports()
         except (ImportError, OSError) as exc:
-            self._problem(f"cannot list ports: {exc}")
+            self._problem(f"cannot list ports: {exc}", cause="ports", level=WARNING)
             return
         self._main.query_one(ConnectionPanel).set_ports(list(ports))
 
     @on(Button.Pressed, "#capture")
     def _b_capture(self) -> None:
         self.action_capture()
+
+    @on(Button.Pressed, "#capture-gyro")
+    def _b_capture_gyro(self) -> None:
+        self.action_capture_gyro()
 
     @on(Button.Pressed, "#wizard")
     def _b_wizard(self) -> None:
@@ -588,7 +759,8 @@ class ImuApp(App[int]):
         except USER_ERRORS as exc:
             self._problem(f"cannot save {path}: {exc}")
             return
-        self._status(extra=f"saved {path}")
+        self._clear("input")
+        self._note(f"saved {path}")
 
     @on(Button.Pressed, "#cal-load")
     def _b_load(self) -> None:
@@ -620,6 +792,7 @@ class ImuApp(App[int]):
             ("connect", "Connect / disconnect", "the port or URL of the Link tab"),
             ("record", "Record on / off", "recording CSV + .meta.json in recordings/"),
             ("capture", "Capture bias", "bias-only calibration, board still"),
+            ("capture_gyro", "Capture gyro bias", "gyro bias, board still; keeps the rest"),
             ("wizard", "Six-position wizard", "bias and scale from six poses"),
             ("filters", "Filter panel", "filters, model, model error, q, r, c, λ cap"),
             ("model_error", "Cycle model error", "none, wrong Φ = 0.9, Q too small ×1e-4"),
@@ -650,5 +823,8 @@ def run(args: argparse.Namespace) -> int:
     if not math.isfinite(args.speed):
         raise UsageError(f"--speed must be finite, got {args.speed}")
     app = ImuApp(args, recordings=args.out or "recordings")
-    code = app.run()
+    try:
+        code = app.run()
+    finally:  # a SIGINT outside the app's key handling still closes the recording
+        app._release_resources()
     return int(code or 0)
