@@ -59,6 +59,12 @@ def test_ins_takes_the_gyro_noise_from_the_summary(summary, tmp_path):
     assert proc.returncode == 0, proc.stderr
     line = next(x for x in proc.stdout.splitlines() if x.startswith("ins noise:"))
     assert f"N_g {np.sqrt(ng2):.3g} rad/s" in line, line
+    assert f"K_g {np.sqrt(kg2):.3g} rad/s^2" in line, line
+    # and the accelerometer's N and K from the same summary
+    na2, ka2, _ = noise_from_allan(path, ("x", "y", "z"))
+    assert na2 == max(doc["axes"][a]["white_noise_density"] ** 2 for a in "xyz")
+    assert f"N_a {np.sqrt(na2):.3g} m/s^2" in line, line
+    assert f"K_a {np.sqrt(ka2):.3g} m/s^3" in line, line
     # a summary without the gyro block sets only the accelerometer's noise
     doc2 = {k: v for k, v in doc.items() if not k.startswith("gyro")}
     p2 = tmp_path / "accel_only.json"

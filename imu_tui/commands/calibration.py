@@ -11,9 +11,13 @@ have gyro columns, prints the result with each pose's held-out residual, writes
 CAL.json (through ``imu_tui.io.outfile``: never over an input; nothing is
 written on any error).
 
-``imu-tui --allan FILE [--json] [--plot]``: overlapping Allan deviation of a
-static capture per axis, the noise terms read off it, and the filter settings
-they imply.
+``imu-tui --allan FILE [--json] [--plot] [--out JSON] [--kalibr YAML]``: overlapping
+Allan deviation of a static capture per axis (accelerometer and gyro), the noise
+terms fitted to it with their errors (``imu_tui.calibration.allan``), the filter
+settings they imply, with a temperature column the bias slope per axis and the
+deviation of the corrected signal, and with ``--kalibr`` an ``imu.yaml`` for Kalibr /
+OpenVINS / VINS-Fusion. The capture is read once into reserved arrays and the still
+test and Allan sums run per axis in blocks: about ``BYTES_PER_SAMPLE`` at peak.
 """
 
 from __future__ import annotations
