@@ -24,9 +24,12 @@ CMD = [sys.executable, "-m", "imu_tui"]
 
 
 def check_stamps(stamps: np.ndarray, clock_end: float) -> None:
-    """Strictly increasing by MIN_STEP_S (to rounding) and none past the clock."""
+    """Strictly increasing by MIN_STEP_S (to rounding: stamps are reckoned back from the
+    clock reading, so a few ulps of the clock, which at 64 s is already 1e-9 of a 10 µs
+    step) and none past the clock."""
     assert np.all(stamps <= clock_end)
-    assert np.all(np.diff(stamps) >= MIN_STEP_S * (1 - 1e-9))
+    rounding = MIN_STEP_S * 1e-9 + 8 * np.spacing(max(clock_end, 1.0))
+    assert np.all(np.diff(stamps) >= MIN_STEP_S - rounding)
     assert np.all(stamps > 0)
 
 
