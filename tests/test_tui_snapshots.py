@@ -215,3 +215,18 @@ def test_tare_done_80x24(snap_compare):
         assert pilot.app.engine.calibration is not None
 
     assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
+
+
+async def _what_if(pilot) -> None:
+    """The bench, then the wrong model: the filters re-run over the same samples."""
+    await _fed(pilot)
+    await pilot.press("e")
+    assert len(pilot.app.table) > 1000
+
+
+def test_what_if_wrong_model_80x24(snap_compare):
+    assert snap_compare(_app(), terminal_size=(80, 24), run_before=_what_if)
+
+
+def test_what_if_wrong_model_40x12(snap_compare):
+    assert snap_compare(_app(), terminal_size=(40, 12), run_before=_what_if)

@@ -62,6 +62,9 @@ from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
 DIALOG_KEPT = 50  # sent lines and board messages kept for the Raw tab
+START_ROWS = 1 << 14  # plot-buffer rows at start: 164 s at 100 Hz
+BUFFER_MARGIN = 1.1  # the buffers hold the longest window plus 10 %
+MAX_ROWS = int(1666 * 120 * BUFFER_MARGIN)  # the longest window at the fastest rate
 TARE_S = 2.0  # s of stillness a tare captures
 PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
@@ -144,8 +147,13 @@ class ImuApp(App[int]):
         self.engine = Engine(args)
         self.settings = self.engine.settings
         self.recorder = Recorder(recordings)
+        # rows of the plot buffers and the what-if input: grown to the rate seen
+        self.buffer_rows = START_ROWS
+        self.engine.history_rows = START_ROWS
+        self._t_first: float | None = None
+        self._rows_since_first = 0
         self.table = self._new_table()
-        self.raw = RingTable(RAW_COLUMNS)  # the raw view's samples, SI
+        self.raw = RingTable(RAW_COLUMNS, START_ROWS)  # the raw view's samples, SI
         self.view = "raw" if getattr(args, "raw", False) else "estimates"
         self.dialog: deque[str] = deque(maxlen=DIALOG_KEPT)  # sent lines, board messages
         self.feeder: Feeder | None = None
@@ -176,7 +184,23 @@ class ImuApp(App[int]):
     def _new_table(self) -> RingTable:
         """An empty plot buffer with the columns of the running filters and model."""
         s = self.settings
-        return RingTable(series_names(s.filters, self.engine.axes, s.model))
+        return RingTable(series_names(s.filters, self.engine.axes, s.model), self.buffer_rows)
+
+    def _size_buffers(self, t_s: Any) -> None:
+        """Rows for the longest window at the rate seen (times ``BUFFER_MARGIN``,
+        at most ``MAX_ROWS``): the plot buffers and the what-if input grow to it."""
+        if self._t_first is None:
+            self._t_first = float(t_s[0])
+        span = float(t_s[-1]) - self._t_first
+        if span < 1.0:
+            return
+        rate = self._rows_since_first / span
+        rows = min(MAX_ROWS, int(math.ceil(rate * max(WINDOWS_S) * BUFFER_MARGIN)))
+        if rows > self.buffer_rows:
+            self.buffer_rows = rows
+            self.table.resize(rows)
+            self.raw.resize(rows)
+            self.engine.history_rows = rows
 
     # -- layout --------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -232,6 +256,7 @@ class ImuApp(App[int]):
         self.source = source
         self.table.clear()
         self.raw.clear()
+        self._t_first, self._rows_since_first = None, 0
         self.engine.configure(self.settings)
         self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
         self._last_state = ""
@@ -274,6 +299,8 @@ class ImuApp(App[int]):
         self.samples_seen += n
         self.batches_seen += 1
         if n:
+            self._rows_since_first += n
+            self._size_buffers(msg.batch.t_s)
             self.raw.append(msg.batch.t_s, raw_series(msg.batch))
             if self.view == "raw":
                 self._dirty = True
@@ -428,9 +455,11 @@ class ImuApp(App[int]):
             panel.show(old, self.engine.axes)  # undo what the panel shows, if it differs
             self._clear("input")  # the fields hold valid values again
             return True
-        if replace(new, axis=old.axis) != old:
-            try:
-                self.engine.configure(new)
+        rerun: Any = None
+        changed = replace(new, axis=old.axis) != old
+        if changed:
+            try:  # a what-if: the new filters over the buffered input, then live
+                rerun, _ = self.engine.rerun(new)
             except USER_ERRORS as exc:
                 self._problem(str(exc))
                 panel.show(old, self.engine.axes)
@@ -439,10 +468,11 @@ class ImuApp(App[int]):
         if new.axis not in self.engine.axes:  # z of the nav frame, back on x,y
             new = replace(new, axis=self.engine.axes[0])
         self.settings = new
-        if new.model != old.model or new.filters != old.filters:
-            self.table = self._new_table()  # the columns differ
-        elif new != replace(old, axis=new.axis):
-            self.table.clear()
+        if changed:
+            self.table = self._new_table()  # (the columns may differ)
+            if rerun is not None and len(rerun.t_s):
+                self.table.append(rerun.t_s, rerun.series)
+                self._note(f"what-if: re-ran {len(rerun.t_s)} samples with the new settings")
         if new.model == "ins" and old.model != "ins":
             self.lower_plot = "track"
         elif self.lower_plot not in self._lower_plots():

@@ -41,6 +41,23 @@ class RingTable:
     def __len__(self) -> int:
         return self._end - self._start
 
+    def resize(self, capacity: int) -> None:
+        """Keep up to ``capacity`` rows from now on (the newest rows stay)."""
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        keep = min(len(self), int(capacity))
+        t, v = self._t[self._end - keep : self._end], self._v[self._end - keep : self._end]
+        new_t = np.empty(2 * int(capacity), dtype=np.float64)
+        new_v = np.full((2 * int(capacity), len(self.columns)), np.nan, dtype=np.float32)
+        new_t[:keep], new_v[:keep] = t, v
+        self._t, self._v, self.capacity = new_t, new_v, int(capacity)
+        self._start, self._end = 0, keep
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the storage, bytes (2 × capacity rows)."""
+        return int(self._t.nbytes + self._v.nbytes)
+
     def clear(self) -> None:
         """Forget every row (``total`` is kept)."""
         self._start = self._end = 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import copy
 import threading
+from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -23,6 +24,8 @@ import numpy as np
 FILTERS = ("kf", "ffkf", "afkf1", "afkf2")
 ADAPTIVE = ("ffkf", "afkf1", "afkf2")
 MODELS = ("velocity", "joint", "zupt", "ins")
+#: input rows kept for a what-if until the app sizes it from the rate
+DEFAULT_HISTORY_ROWS = 1 << 14
 #: the axes of the strapdown model's nav frame (level, z up, x the initial heading)
 NAV_AXES = ("x", "y", "z")
 #: the strapdown model's attitude angles, as the ``--batch --out`` columns name them
@@ -96,6 +99,13 @@ class FilterSettings:
         return args
 
 
+def _merge(batches: list[Any]) -> Any:
+    """One batch of several (rows in order)."""
+    from imu_tui.tui.session import merge_batches
+
+    return merge_batches(batches)
+
+
 def axes_of(args: argparse.Namespace) -> tuple[str, ...]:
     """The filtered axes from ``--axes`` (default x,y)."""
     return tuple(a.strip() for a in str(getattr(args, "axes", "x,y")).split(",") if a.strip())
@@ -156,6 +166,11 @@ class Engine:
         self.apply_calibration = False
         self.generation = 0
         self._pipe: Any = None
+        # the input batches the running pipeline has seen, newest last, at most
+        # history_rows rows (a what-if re-runs new settings over them)
+        self.history_rows = DEFAULT_HISTORY_ROWS
+        self._history: deque[Any] = deque()
+        self._history_n = 0
         self.configure(self.settings)
 
     def configure(
@@ -179,12 +194,43 @@ class Engine:
             self._pipe = pipe
             self.axes = tuple(pipe.config.axes)  # ins: the nav frame's x, y, z
             self.generation += 1
+            self._forget()
+
+    def rerun(self, settings: FilterSettings) -> tuple[Estimates | None, int]:
+        """What-if: a pipeline with new settings, run over the buffered input (the
+        last ``history_rows`` rows the old one saw), that then goes on with the live
+        data; returns (estimates of the buffered rows or None if none, generation).
+        Atomic with ``process``: every row is in exactly one of the re-run or a
+        later batch of the new generation.
+
+        Raises:
+            ValueError: settings the pipeline refuses (nothing changes then).
+        """
+        pipe = self._build(settings)
+        with self._lock:
+            rows = [b for _, b in self._history]
+            est = pipe.process(_merge(rows)) if rows else None
+            self.settings = settings
+            self._pipe = pipe
+            self.axes = tuple(pipe.config.axes)
+            self.generation += 1
+            return (self._flatten(est) if est is not None else None), self.generation
 
     def reset(self) -> None:
         """Zero the velocities (the filter panel's reset)."""
         with self._lock:
             self._pipe.reset()
             self.generation += 1
+            self._forget()
+
+    def _forget(self) -> None:
+        self._history.clear()
+        self._history_n = 0
+
+    @property
+    def history_len(self) -> int:
+        """Rows buffered for a what-if."""
+        return self._history_n
 
     def process(self, batch: Any) -> tuple[Estimates, int]:
         """Run one batch through the pipeline; returns (estimates, generation).
@@ -194,6 +240,13 @@ class Engine:
         """
         with self._lock:
             est = self._pipe.process(batch)
+            n = int(np.asarray(batch.t_s).shape[0])
+            if n:
+                self._history.append((n, batch))
+                self._history_n += n
+                # whole batches go; the rows kept stay >= history_rows - one batch
+                while self._history_n - self._history[0][0] >= self.history_rows:
+                    self._history_n -= self._history.popleft()[0]
             return self._flatten(est), self.generation
 
     def _build(self, settings: FilterSettings) -> Any:
