@@ -340,7 +340,7 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path, monkeypatch):
     from imu_tui.io.recording import RecordingWriter
     from imu_tui.simulation import simulate
 
-    rec = simulate("bench", duration_s=6.0, rate_hz=100.0, seed=5)
+    rec = simulate("bench", duration_s=20.0, rate_hz=100.0, seed=5)
     path = tmp_path / "bench.csv"
     with RecordingWriter(path, {"sensor": "minimu9v5"}) as w:
         w.write(rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps)
@@ -370,12 +370,12 @@ async def test_replay_with_pause_and_a_malformed_file(tmp_path, monkeypatch):
         await press(pilot, "p")
         await settled(pilot, lambda: app.samples_seen, "the paused replay")
         n = app.samples_seen
-        assert n < 600  # stopped before the end of the file
+        assert n < 2000  # stopped before the end of the file (5 s at ×4)
         clock.offset += 100.0  # 100 s pass while paused: the replay clock must stand
         await settled(pilot, lambda: app.samples_seen, "the paused replay, 100 s later")
         assert app.samples_seen == n
         await press(pilot, "p")
-        await wait_for(pilot, lambda: app.samples_seen == 600, "the whole file")
+        await wait_for(pilot, lambda: app.samples_seen == 2000, "the whole file")
         await wait_for(pilot, lambda: "finished" in status_text(app), "the end")
 
     monkeypatch.undo()

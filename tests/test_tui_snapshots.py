@@ -230,3 +230,56 @@ def test_what_if_wrong_model_80x24(snap_compare):
 
 def test_what_if_wrong_model_40x12(snap_compare):
     assert snap_compare(_app(), terminal_size=(40, 12), run_before=_what_if)
+
+
+def _replay_sought_back(tmp_path):
+    """A replay (a fake wall clock) 12 s in, sought back 5 s, then 1 s on; fed
+    through the app's own handlers as the reader thread would."""
+    from imu_tui.io.recording import RecordingWriter
+    from imu_tui.tui.messages import Seeked
+    from imu_tui.tui.sources import ReplaySource
+
+    rec = simulate("bench", duration_s=30.0, rate_hz=100.0, seed=0)
+    path = tmp_path / "bench.csv"
+    with RecordingWriter(path, {"sensor": "minimu9v5"}) as w:
+        w.write(rec.t_s, rec.seq, rec.accel_raw, rec.gyro_raw, rec.accel_mps2, rec.gyro_radps)
+    clock = [100.0]
+    src = ReplaySource(str(path), speed=2.0, clock=lambda: clock[0])
+    src.label = "replay bench.csv"  # (not the temporary folder: the same on every run)
+
+    async def before(pilot):
+        app = pilot.app
+        src.start()
+        app.source = src
+
+        def release(seconds: float) -> None:
+            for _ in range(int(seconds * 10)):
+                clock[0] += 0.1
+                b = src.read_batch(timeout=0.0)
+                if len(b):
+                    est, gen = app.engine.process(b)
+                    app.on_data_batch(DataBatch(b, est, gen))
+
+        release(6.0)  # 12 s of the file at ×2
+        assert src.seek(-5.0)
+        app.engine.configure(app.engine.settings)
+        app.on_seeked(Seeked(src.position_s))
+        release(3.0)
+        stats = Stats(state="streaming", lines=1800, samples=1800, line_rate_hz=200.0)
+        app.on_source_status(SourceStatus(stats, [], [], None))
+        app._redraw()
+        await pilot.pause()
+
+    return before
+
+
+def test_replay_sought_back_80x24(snap_compare, tmp_path):
+    assert snap_compare(
+        _app("--replay", "x.csv"), terminal_size=(80, 24), run_before=_replay_sought_back(tmp_path)
+    )
+
+
+def test_replay_sought_back_40x12(snap_compare, tmp_path):
+    assert snap_compare(
+        _app("--replay", "x.csv"), terminal_size=(40, 12), run_before=_replay_sought_back(tmp_path)
+    )

@@ -43,7 +43,7 @@ from imu_tui.tui.buffers import RingTable
 from imu_tui.tui.capture import StaticCapture
 from imu_tui.tui.engine import FILTERS, MODEL_ERRORS, Engine, FilterSettings, series_names
 from imu_tui.tui.insview import ins_view
-from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
+from imu_tui.tui.messages import DataBatch, Seeked, SourceProblem, SourceStatus
 from imu_tui.tui.problems import ERROR, HINT, WARNING, Problems
 from imu_tui.tui.recorder import Recorder
 from imu_tui.tui.screens.help import HelpScreen
@@ -65,6 +65,7 @@ DIALOG_KEPT = 50  # sent lines and board messages kept for the Raw tab
 START_ROWS = 1 << 14  # plot-buffer rows at start: 164 s at 100 Hz
 BUFFER_MARGIN = 1.1  # the buffers hold the longest window plus 10 %
 MAX_ROWS = int(1666 * 120 * BUFFER_MARGIN)  # the longest window at the fastest rate
+STEP_S = 0.1  # s of a replay the step key releases
 TARE_S = 2.0  # s of stillness a tare captures
 PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
@@ -124,6 +125,11 @@ class ImuApp(App[int]):
         Binding("s", "send_line", "send", show=False),
         Binding("x", "window", "window", show=False),
         Binding("n", "lower_plot", "λ/NIS", show=False),
+        Binding("left", "seek(-10)", "-10 s", show=False),
+        Binding("right", "seek(10)", "+10 s", show=False),
+        Binding("full_stop", "step", "step", show=False, key_display="."),
+        Binding("left_square_bracket", "speed(0.5)", "slower", show=False, key_display="["),
+        Binding("right_square_bracket", "speed(2)", "faster", show=False, key_display="]"),
         Binding("ctrl+c", "quit", "quit", show=False, priority=True),
         Binding("escape", "unfocus", "leave field", show=False),
         Binding("1", "tab('tab-link')", "link tab", show=False),
@@ -167,6 +173,7 @@ class ImuApp(App[int]):
         self.batches_seen = 0
         self.redraws = 0
         self.capture: StaticCapture | None = None
+        self._stepped = False  # a replay step waits to be drawn
         self._taring = False  # the capture running is a tare (bias, then zero velocities)
         self.stats: Any = None
         self._connect_at_start = connect
@@ -349,11 +356,70 @@ class ImuApp(App[int]):
         self._last_state = state
         for m in msg.messages[-1:]:
             self._note(f"device: {m}")
+        self._status(replay=self._replay_text())
         rec = msg.recording
         rec_text = f"● REC {Path(rec[0]).name} {rec[1]} rows" if rec else self._saved_text()
         self._status(link=text, recording=rec_text)
         if self.feeder is not None and not self.feeder.alive:
             self._set_connected(False)
+
+    def _replay_text(self) -> str:
+        """Replay: position / total, speed, the file's own rate (else "")."""
+        src = self.source
+        if not hasattr(src, "seek"):
+            return ""
+        mark = "⏸" if src.paused else "▶"
+        return (
+            f"{mark} {src.position_s:.1f} / {src.total_s:.1f} s ×{src.speed:g}"
+            f" · file {src.file_rate_hz:.0f} Hz"
+        )
+
+    @_while_mounted
+    def on_seeked(self, msg: Seeked) -> None:
+        """A replay went back: the filters restarted there; so do the plots."""
+        self.table.clear()
+        self.raw.clear()
+        self._t_first, self._rows_since_first = None, 0
+        self._note(f"replay at {msg.position_s:.1f} s: the filters restart there")
+        self._status(replay=self._replay_text())
+        self._redraw()
+
+    def _replay(self) -> Any:
+        """The running replay source, or None (with a message)."""
+        src = self.source
+        if hasattr(src, "seek") and self.feeder is not None and self.feeder.alive:
+            return src
+        self._problem("seek, step and speed are for a replay (--replay FILE)", "replay", HINT)
+        return None
+
+    def action_seek(self, seconds: float) -> None:
+        """Replay: ±seconds (forward: the rows between go through the filters at once;
+        back: the filters restart there)."""
+        src = self._replay()
+        if src is None:
+            return
+        if seconds >= 0:
+            src.seek(seconds)
+        else:
+            self.feeder.seek_back(-seconds)
+        self._status(replay=self._replay_text())
+
+    def action_step(self) -> None:
+        """Replay: the next 0.1 s (use it paused)."""
+        src = self._replay()
+        if src is not None:
+            src.step(STEP_S)
+            self._stepped = True  # draw the step even while paused
+
+    def action_speed(self, factor: float) -> None:
+        """Replay: speed × factor, live (1/64 to 64)."""
+        src = self._replay()
+        if src is None:
+            return
+        speed = min(64.0, max(1.0 / 64, src.speed * factor))
+        src.set_speed(speed)
+        self._note(f"replay speed ×{speed:g}")
+        self._status(replay=self._replay_text())
 
     @_while_mounted
     def on_source_problem(self, msg: SourceProblem) -> None:
@@ -366,7 +432,8 @@ class ImuApp(App[int]):
     # -- drawing -------------------------------------------------------------------
     @_while_mounted
     def _tick(self) -> None:
-        if self._dirty and not self.paused:
+        if self._dirty and (not self.paused or self._stepped):
+            self._stepped = False
             self._redraw(full=False)
 
     def _redraw(self, full: bool = True) -> None:
@@ -714,6 +781,7 @@ class ImuApp(App[int]):
         if self.source is not None and getattr(self.source, "can_pause", False):
             self.source.set_paused(self.paused)
         self._note("paused (p: resume)" if self.paused else "resumed")
+        self._status(replay=self._replay_text())
         if not self.paused:
             self._redraw()
 

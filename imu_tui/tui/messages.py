@@ -75,3 +75,12 @@ class SourceProblem(Message):
         self.text = text
         self.fatal = fatal
         self.cause = cause
+
+
+class Seeked(Message):
+    """A replay moved back (the reader thread restarted the filters there; the
+    batches after this message are of the new position)."""
+
+    def __init__(self, position_s: float) -> None:
+        super().__init__()
+        self.position_s = position_s

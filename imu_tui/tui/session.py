@@ -22,7 +22,7 @@ import numpy as np
 
 from imu_tui.errors import DataError
 from imu_tui.tui.engine import Engine
-from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
+from imu_tui.tui.messages import DataBatch, Seeked, SourceProblem, SourceStatus
 from imu_tui.tui.recorder import Recorder
 
 RAW_KEPT = 16  # raw lines kept for the status (received and sent)
@@ -62,6 +62,7 @@ class Feeder:
         self._raw: deque[str] = deque(maxlen=RAW_KEPT)
         self._raw_lock = threading.Lock()  # the UI thread adds the lines it sends
         self._thread = threading.Thread(target=self._run, name="imu-tui-reader", daemon=True)
+        self._seeks: deque[float] = deque()  # replay seeks back, for the reader thread
         self._last_error: str | None = None
 
     def start(self) -> None:
@@ -88,6 +89,22 @@ class Feeder:
             self._raw.append(f"→ {shown}")
         return n
 
+    def seek_back(self, seconds: float) -> None:
+        """Move a replay back ``seconds`` (> 0): the reader thread drops what it holds,
+        restarts the filters and posts ``Seeked`` before the rows from there."""
+        self._seeks.append(float(seconds))
+
+    def _do_seeks(self) -> bool:
+        """The seeks asked for since the last read; True if the filters restarted."""
+        restarted = False
+        while self._seeks:
+            if self.source.seek(-self._seeks.popleft()):
+                restarted = True
+        if restarted:
+            self.engine.configure(self.engine.settings)  # state from zero, at the new row
+            self.post(Seeked(float(getattr(self.source, "position_s", 0.0))))
+        return restarted
+
     def _run(self) -> None:
         try:
             self.source.start()
@@ -100,6 +117,8 @@ class Feeder:
         last_post = time.monotonic()
         try:
             while not self._stop.is_set():
+                if self._seeks and self._do_seeks():
+                    pending = []  # rows of before the seek: the new filters must not see them
                 wait = max(0.005, self.period_s - (time.monotonic() - last_post))
                 try:
                     batch = self.source.read_batch(timeout=wait)
@@ -119,6 +138,8 @@ class Feeder:
                     self._handle(merge_batches(pending))
                     pending = []
                     last_post = now
+                if state == "finished" and hasattr(self.source, "seek"):
+                    ending = False  # a replay at its end can still be sought back
                 if now - last_status >= self.status_period_s:
                     last_status = now
                     self._post_status()

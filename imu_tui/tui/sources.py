@@ -49,13 +49,20 @@ REPLAY_CHUNK_ROWS = 256  # a bad line loses at most the rows of its chunk before
 
 
 class ReplaySource:
-    """A recording released in (scaled) real time.
+    """A recording released in (scaled) real time, with seek, step and live speed.
 
-    Sample i is released when ``(t_s[i] − t_s[0]) / speed`` seconds of
-    un-paused wall time have passed. A malformed file releases every row
-    before the bad line (``open_table`` delivers them before it raises), then sets
-    ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
+    The file is read once at ``start()`` (``open_table``, in the reader thread)
+    into memory (about 112 bytes a row: 10 min at 1666 Hz is 110 MB). A file
+    clock runs at ``speed`` × wall time while not paused; row i is released once
+    ``t_s[i] − t_s[0]`` ≤ the file clock. A malformed file keeps every chunk read
+    before the bad line (``REPLAY_CHUNK_ROWS`` rows each), releases them, then
+    sets ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
     the end of the file sets ``state = "finished"``.
+
+    Seeking forward (``seek(+s)``, ``step``) moves the file clock on: the rows in
+    between are released at once (the filters see every row). Seeking back
+    restarts the release at the earlier row: the caller restarts its filters
+    (``seek`` returns True then; the Feeder does it in its own thread).
 
     Args:
         path: recording CSV (anything ``open_table`` reads).
@@ -79,16 +86,16 @@ class ReplaySource:
             raise ValueError(f"speed must be > 0, got {speed}")
         self._now = clock
         self.path, self.speed, self.rate_hz, self.sensor = path, float(speed), rate_hz, sensor
-        self.label = f"replay {path} ×{speed:g}"
+        self.label = f"replay {path}"
         self._stats = Stats()
-        self._chunks: Any = None
-        self._pending: list[Any] = []  # Batch rows not yet released
-        self._t0: float | None = None  # file time of the first row, s
-        self._wall0 = 0.0
+        self._data: Batch | None = None  # the whole file, t_s from 0
+        self._pos = 0  # next row to release
+        self._file_at = 0.0  # the file clock at wall time _wall_at, s
+        self._wall_at = 0.0
         self._paused_at: float | None = None
-        self._seq = 0
         self._lock = threading.Lock()
-        self._exhausted = False
+        self._error: str | None = None
+        self.file_rate_hz = 0.0  # the file's own rate (median interval), Hz
         self.meta: dict = {}
         self.warnings: list[str] = []
 
@@ -101,17 +108,58 @@ class ReplaySource:
         return self._paused_at is not None
 
     def start(self) -> None:
-        """Open the file (DataError for a missing or unreadable one)."""
+        """Read the file (DataError for a missing or unreadable one)."""
         from imu_tui.io.table import open_table
 
         reader = open_table(
             self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=REPLAY_CHUNK_ROWS
         )
         self.meta = dict(getattr(reader, "meta", {}) or {})
-        self._reader = reader
-        self._chunks = iter(reader)
-        self._wall0 = self._now()
-        self._stats.state = "streaming"
+        parts = []
+        try:
+            for chunk in reader:
+                if int(np.asarray(chunk.t_s).shape[0]):
+                    parts.append(_as_batch(chunk))
+        except DataError as exc:
+            self._error = str(exc)
+        self.warnings = list(getattr(reader, "warnings", []) or [])
+        data = merge_rows(parts) if parts else Batch.empty()
+        if data.t_s.shape[0]:
+            data = _with(data, t_s=data.t_s - data.t_s[0], seq=np.arange(data.t_s.shape[0]))
+        self._data = data
+        if data.t_s.shape[0] > 1:
+            self.file_rate_hz = 1.0 / float(np.median(np.diff(data.t_s)))
+        with self._lock:
+            self._wall_at, self._file_at = self._now(), 0.0
+            self._stats.state = "streaming"
+            self._stats.line_rate_hz = self.file_rate_hz * self.speed
+
+    # -- position ---------------------------------------------------------------
+    def _clock(self) -> float:
+        """The file clock: file seconds that should have been released by now."""
+        now = self._paused_at if self._paused_at is not None else self._now()
+        return self._file_at + (now - self._wall_at) * self.speed
+
+    def _anchor(self, file_s: float) -> None:
+        """The file clock is ``file_s`` now (paused: it stays there)."""
+        now = self._now()
+        self._file_at, self._wall_at = file_s, now
+        if self._paused_at is not None:
+            self._paused_at = now
+
+    @property
+    def total_s(self) -> float:
+        """Length of the file, s (0 before ``start``)."""
+        d = self._data
+        return float(d.t_s[-1]) if d is not None and d.t_s.shape[0] else 0.0
+
+    @property
+    def position_s(self) -> float:
+        """Where the replay is: the file time of the last row released, s."""
+        d = self._data
+        if d is None or self._pos == 0:
+            return 0.0
+        return float(d.t_s[self._pos - 1])
 
     def set_paused(self, paused: bool) -> None:
         """Pause or resume the replay clock."""
@@ -120,68 +168,67 @@ class ReplaySource:
             if paused and self._paused_at is None:
                 self._paused_at = now
             elif not paused and self._paused_at is not None:
-                self._wall0 += now - self._paused_at
+                self._wall_at += now - self._paused_at
                 self._paused_at = None
+            rate = 0.0 if self.paused else self.file_rate_hz * self.speed
+            self._stats.line_rate_hz = rate
 
-    def _clock(self) -> float:
-        """File seconds since the first row that should have been released by now."""
-        now = self._paused_at if self._paused_at is not None else self._now()
-        return (now - self._wall0) * self.speed
+    def set_speed(self, speed: float) -> None:
+        """Change the speed from now on (the file clock carries on from where it is)."""
+        if not (speed > 0 and np.isfinite(speed)):
+            raise ValueError(f"speed must be > 0, got {speed}")
+        with self._lock:
+            self._anchor(self._clock())
+            self.speed = float(speed)
+            if not self.paused:
+                self._stats.line_rate_hz = self.file_rate_hz * self.speed
 
-    def _fill(self) -> bool:
-        """Read one more chunk into the pending queue; False at the end or on an error."""
-        if self._exhausted:
-            return False
-        try:
-            chunk = next(self._chunks)
-        except StopIteration:
-            self._exhausted = True
-            self.warnings = list(getattr(self._reader, "warnings", []) or [])
-            return False
-        except DataError as exc:
-            self._exhausted = True
-            self._stats.last_error = str(exc)
-            return False
-        n = int(np.asarray(chunk.t_s).shape[0])
-        if n == 0:
+    def seek(self, delta_s: float) -> bool:
+        """Move the replay by ``delta_s`` file seconds (clamped to the file). Forward:
+        the rows in between are released at once. Back: the release restarts at the
+        row there; returns True then (the filters must restart)."""
+        with self._lock:
+            here = max(self.position_s, min(self._clock(), self.total_s))
+            target = min(max(0.0, here + delta_s), self.total_s)
+            if delta_s >= 0:
+                self._anchor(target)
+                return False
+            d = self._data
+            self._pos = int(np.searchsorted(d.t_s, target, side="left")) if d is not None else 0
+            self._anchor(target)
+            if self._stats.state == "finished":
+                self._stats.state = "streaming"
             return True
-        t = np.asarray(chunk.t_s, dtype=np.float64)
-        if self._t0 is None:
-            self._t0 = float(t[0])
-        nan3 = np.full((n, 3), np.nan)
-        raw = getattr(chunk, "accel_raw", None)
-        graw = getattr(chunk, "gyro_raw", None)
-        gyro = getattr(chunk, "gyro_radps", None)
-        self._pending.append(
-            Batch(
-                t_s=t - self._t0,
-                seq=np.arange(self._seq, self._seq + n),
-                accel_raw=nan3 if raw is None else np.asarray(raw),
-                gyro_raw=nan3 if graw is None else np.asarray(graw),
-                accel_mps2=np.asarray(chunk.accel_mps2, dtype=np.float64),
-                gyro_radps=nan3 if gyro is None else np.asarray(gyro, dtype=np.float64),
-            )
-        )
-        self._seq += n
-        return True
 
+    def step(self, seconds: float = 0.1) -> None:
+        """Release the next ``seconds`` of the file (meant while paused)."""
+        self.seek(seconds)
+
+    # -- reading -----------------------------------------------------------------
     def read_batch(self, timeout: float = 0.05) -> Batch:
         """The rows due by now (waits up to ``timeout`` s when none are due)."""
         deadline = time.monotonic() + timeout
         while True:
             with self._lock:
+                d = self._data
+                n_rows = 0 if d is None else int(d.t_s.shape[0])
                 clock = self._clock()
-                while not self._pending and self._fill():
-                    pass
-                out = self._take(clock)
-                if len(out):
+                end = self._pos
+                if d is not None:
+                    end = int(np.searchsorted(d.t_s, clock, side="right"))
+                if end > self._pos and d is not None:
+                    out = _rows(d, slice(self._pos, end))
+                    self._pos = end
                     self._stats.samples += len(out)
                     self._stats.lines += len(out)
                     return out
-                if not self._pending and self._exhausted:
-                    self._stats.state = "error" if self._stats.last_error else "finished"
-                if self._pending and not self.paused:
-                    wait = (float(self._pending[0].t_s[0]) - clock) / self.speed
+                if d is not None and self._pos >= n_rows and self._stats.state == "streaming":
+                    if self._error:
+                        self._stats.state, self._stats.last_error = "error", self._error
+                    else:
+                        self._stats.state = "finished"
+                if d is not None and self._pos < n_rows and not self.paused:
+                    wait = (float(d.t_s[self._pos]) - clock) / self.speed
                 else:
                     wait = timeout
             left = deadline - time.monotonic()
@@ -189,35 +236,42 @@ class ReplaySource:
                 return Batch.empty()
             time.sleep(max(0.0, min(left, wait)))
 
-    def _take(self, clock: float) -> Batch:
-        parts = []
-        while self._pending:
-            head = self._pending[0]
-            k = int(np.searchsorted(head.t_s, clock, side="right"))
-            if k == 0:
-                break
-            if k >= len(head):
-                parts.append(self._pending.pop(0))
-                if not self._pending:
-                    self._fill()
-                continue
-            parts.append(_rows(head, slice(0, k)))
-            self._pending[0] = _rows(head, slice(k, None))
-            break
-        if not parts:
-            return Batch.empty()
-        if len(parts) == 1:
-            return parts[0]
-        return Batch(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS),
-        )
-
     def stop(self) -> None:
         with self._lock:
-            self._pending.clear()
-            self._exhausted = True
+            if self._data is not None:
+                self._pos = int(self._data.t_s.shape[0])
             if self._stats.state == "streaming":
                 self._stats.state = "closed"
+
+
+def _as_batch(chunk: Any) -> Batch:
+    """A table chunk as a Batch (NaN for the columns the file lacks)."""
+    n = int(np.asarray(chunk.t_s).shape[0])
+    nan3 = np.full((n, 3), np.nan)
+    raw = getattr(chunk, "accel_raw", None)
+    graw = getattr(chunk, "gyro_raw", None)
+    gyro = getattr(chunk, "gyro_radps", None)
+    return Batch(
+        t_s=np.asarray(chunk.t_s, dtype=np.float64),
+        seq=np.zeros(n, dtype=np.int64),
+        accel_raw=nan3 if raw is None else np.asarray(raw),
+        gyro_raw=nan3 if graw is None else np.asarray(graw),
+        accel_mps2=np.asarray(chunk.accel_mps2, dtype=np.float64),
+        gyro_radps=nan3 if gyro is None else np.asarray(gyro, dtype=np.float64),
+    )
+
+
+def merge_rows(parts: list[Batch]) -> Batch:
+    """Batches joined row-wise (the array fields)."""
+    if len(parts) == 1:
+        return parts[0]
+    return Batch(*(np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS))
+
+
+def _with(b: Batch, **fields: Any) -> Batch:
+    cols = {f: getattr(b, f) for f in _ARRAY_FIELDS}
+    cols.update(fields)
+    return Batch(**cols)
 
 
 _ARRAY_FIELDS = ("t_s", "seq", "accel_raw", "gyro_raw", "accel_mps2", "gyro_radps")
