@@ -1,10 +1,11 @@
 """TUI under load: the emulator at 1000 Hz into the real TUI for 60 s.
 
-    python benchmarks/tui_load.py [--seconds 60] [--rate 1000] [--headless]
+    python benchmarks/tui_load.py [--seconds 60] [--rate 1000] [--headless] [--raw] [--window 120]
 
 Starts ``imu-tui --emulate --listen 127.0.0.1:0 --rate 1000``, then the TUI
 (``ImuApp`` on ``--port socket://...``) in a 120x40 tmux terminal (or headless
-with ``--headless`` or without tmux), and prints:
+with ``--headless`` or without tmux), in the estimate view or (``--raw``) the raw
+view, with a plot window of ``--window`` s (10), and prints:
 
 - CPU of the TUI process over the run (all its threads: serial reader,
   pipeline thread, UI), % of one core (target < 30 %);
@@ -48,14 +49,23 @@ def cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def child(url: str, seconds: float, out: Path, headless: bool, redraw_hz: float) -> None:
+def child(
+    url: str,
+    seconds: float,
+    out: Path,
+    headless: bool,
+    redraw_hz: float,
+    raw: bool = False,
+    window_s: float = 10.0,
+) -> None:
     """Run the TUI on ``url``; write phase1 (the measured run) and final (drained) JSON."""
     from imu_tui.cli import build_parser
     from imu_tui.tui.app import ImuApp
     from imu_tui.tui.widgets.plots import CountingPlot
 
-    args = build_parser().parse_args(["--port", url])
+    args = build_parser().parse_args(["--port", url] + (["--raw"] if raw else []))
     app = ImuApp(args, recordings=out.parent, redraw_hz=redraw_hz)
+    app.window_s = window_s
     marks: dict = {}
 
     def poll() -> None:
@@ -103,6 +113,9 @@ def child(url: str, seconds: float, out: Path, headless: bool, redraw_hz: float)
                         received=src.stats.samples,
                         source_dropped=src.stats.dropped,
                         parse_errors=src.stats.parse_errors,
+                        buffer_rows=app.buffer_rows,
+                        buffer_mb=(app.table.nbytes + app.raw.nbytes) / 1e6,
+                        history_rows=app.engine.history_len,
                     )
                     out.write_text(json.dumps(final))
                     app.exit(0)
@@ -144,11 +157,13 @@ def main() -> int:
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--headless", action="store_true", help="no tmux terminal")
     ap.add_argument("--redraw-hz", type=float, default=3.0, help="plot redraw rate (default 3)")
+    ap.add_argument("--raw", action="store_true", help="the raw view (default: estimates)")
+    ap.add_argument("--window", type=float, default=10.0, help="plot window, s (10, 30, 120)")
     ap.add_argument("--child", metavar="URL", help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
-        child(a.child, a.seconds, Path(a.out), a.headless, a.redraw_hz)
+        child(a.child, a.seconds, Path(a.out), a.headless, a.redraw_hz, a.raw, a.window)
         return 0
 
     tmux = shutil.which("tmux")
@@ -173,18 +188,24 @@ def main() -> int:
         text=True,
     )
     url = emu.stdout.readline().strip()
-    cmd = [
-        sys.executable,
-        os.path.abspath(__file__),
-        "--child",
-        url,
-        "--seconds",
-        f"{a.seconds:g}",
-        "--out",
-        str(out),
-        "--redraw-hz",
-        f"{a.redraw_hz:g}",
-    ] + (["--headless"] if headless else [])
+    cmd = (
+        [
+            sys.executable,
+            os.path.abspath(__file__),
+            "--child",
+            url,
+            "--seconds",
+            f"{a.seconds:g}",
+            "--out",
+            str(out),
+            "--redraw-hz",
+            f"{a.redraw_hz:g}",
+            "--window",
+            f"{a.window:g}",
+        ]
+        + (["--headless"] if headless else [])
+        + (["--raw"] if a.raw else [])
+    )
     sock = f"tui-load-{os.getpid()}"
     try:
         if headless:
@@ -221,7 +242,8 @@ def main() -> int:
     secs = r["seconds"]
     print(
         f"TUI load: emulator {a.rate:g} Hz -> imu-tui --port {url} "
-        f"({'headless' if headless else 'tmux 120x40'}, plots at {a.redraw_hz:g} Hz), "
+        f"({'headless' if headless else 'tmux 120x40'}, {'raw' if a.raw else 'estimate'} view, "
+        f"{a.window:g} s window, plots at {a.redraw_hz:g} Hz), "
         f"{secs:.1f} s measured; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
     )
     print(f"  CPU of the TUI process: {100 * r['cpu_s'] / secs:.1f} % of one core (target < 30 %)")
@@ -237,6 +259,10 @@ def main() -> int:
     )
     print(f"  RSS: {r['rss10_mb']:.1f} MB at 10 s, {r['rss_end_mb']:.1f} MB at {secs:.0f} s")
     print(f"  RSS every 10 s (MB): {r['rss_series_mb']}")
+    print(
+        f"  plot buffers: {r['buffer_rows']} rows ({r['buffer_mb']:.1f} MB, estimates + raw); "
+        f"what-if input: {r['history_rows']} rows"
+    )
     n = int(10 * a.rate)
     dec, k = plot_build_ms(n, decimate_to=(110 - 10) // 2)
     raw, _ = plot_build_ms(n)

@@ -171,22 +171,14 @@ def _lost(pilot) -> None:
     app.on_source_status(SourceStatus(stats, [], [], None))
 
 
-def test_warning_row_under_a_long_status_80x24(snap_compare):
+@pytest.mark.parametrize("size", [(80, 24), (40, 12)], ids=["80x24", "40x12"])
+def test_warning_row_under_a_long_status(snap_compare, size):
     async def before(pilot):
         await _fed(pilot)
         _lost(pilot)
         await pilot.pause()
 
-    assert snap_compare(_app(), terminal_size=(80, 24), run_before=before)
-
-
-def test_warning_row_under_a_long_status_40x12(snap_compare):
-    async def before(pilot):
-        await _fed(pilot)
-        _lost(pilot)
-        await pilot.pause()
-
-    assert snap_compare(_app(), terminal_size=(40, 12), run_before=before)
+    assert snap_compare(_app(), terminal_size=size, run_before=before)
 
 
 def test_retry_at_start_80x24(snap_compare):
@@ -224,12 +216,9 @@ async def _what_if(pilot) -> None:
     assert len(pilot.app.table) > 1000
 
 
-def test_what_if_wrong_model_80x24(snap_compare):
-    assert snap_compare(_app(), terminal_size=(80, 24), run_before=_what_if)
-
-
-def test_what_if_wrong_model_40x12(snap_compare):
-    assert snap_compare(_app(), terminal_size=(40, 12), run_before=_what_if)
+@pytest.mark.parametrize("size", [(80, 24), (40, 12)], ids=["80x24", "40x12"])
+def test_what_if_wrong_model(snap_compare, size):
+    assert snap_compare(_app(), terminal_size=size, run_before=_what_if)
 
 
 def _replay_sought_back(tmp_path):
@@ -273,13 +262,8 @@ def _replay_sought_back(tmp_path):
     return before
 
 
-def test_replay_sought_back_80x24(snap_compare, tmp_path):
+@pytest.mark.parametrize("size", [(80, 24), (40, 12)], ids=["80x24", "40x12"])
+def test_replay_sought_back(snap_compare, tmp_path, size):
     assert snap_compare(
-        _app("--replay", "x.csv"), terminal_size=(80, 24), run_before=_replay_sought_back(tmp_path)
-    )
-
-
-def test_replay_sought_back_40x12(snap_compare, tmp_path):
-    assert snap_compare(
-        _app("--replay", "x.csv"), terminal_size=(40, 12), run_before=_replay_sought_back(tmp_path)
+        _app("--replay", "x.csv"), terminal_size=size, run_before=_replay_sought_back(tmp_path)
     )

@@ -443,7 +443,8 @@ class ImuApp(App[int]):
         self.redraws += 1
         s = self.settings
         if self.view == "raw":
-            self._main.query_one(RawPlots).redraw(self.raw, self.window_s)
+            lower = full or self.redraws % 2 == 0  # as the estimate view's bottom plot
+            self._main.query_one(RawPlots).redraw(self.raw, self.window_s, draw_lower=lower)
             self._show_model_view()
             return
         spec = MODEL_ERRORS.get(s.error) or (self.args.model_error if s.error == "custom" else None)

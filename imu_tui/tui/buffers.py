@@ -144,22 +144,29 @@ def decimate(t: np.ndarray, y: np.ndarray, n_columns: int) -> tuple[np.ndarray, 
     edges = np.linspace(0, n, n_columns + 1).astype(np.int64)
     starts = edges[:-1]
     lengths = np.diff(edges)
-    starts = starts[lengths > 0]
-    i_min = _arg_reduce(y, starts, np.minimum)
-    i_max = _arg_reduce(y, starts, np.maximum)
-    idx = np.sort(np.unique(np.concatenate([i_min, i_max])))
+    keep = lengths > 0
+    starts, lengths = starts[keep], lengths[keep]
+    i_min, i_max = _first_arg_min_max(y, starts, lengths)
+    idx = np.unique(np.concatenate([i_min, i_max]))  # sorted
     return t[idx], y[idx]
 
 
-def _arg_reduce(y: np.ndarray, starts: np.ndarray, op: np.ufunc) -> np.ndarray:
-    """Index of the first row in each group [starts[i], starts[i+1]) that equals op over it."""
-    best = op.reduceat(y, starts)
-    group = np.repeat(np.arange(starts.shape[0]), np.diff(np.append(starts, y.shape[0])))
-    hit = y == best[group]
-    # first hit per group: positions of hits, then the first per group id
-    pos = np.flatnonzero(hit)
-    first = np.unique(group[pos], return_index=True)[1]
-    return pos[first]
+def _first_arg_min_max(
+    y: np.ndarray, starts: np.ndarray, lengths: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the first minimum and of the first maximum of each group of rows
+    [starts[i], starts[i] + lengths[i]) (the groups are contiguous and differ in
+    length by one at most): the groups as the rows of one (groups, longest) array,
+    the short ones padded with +inf for the minimum and -inf for the maximum, so
+    argmin / argmax along the rows (which return the first) are vectorised."""
+    width = int(lengths.max())
+    cols = np.arange(width)
+    pos = starts[:, None] + cols[None, :]
+    pad = cols[None, :] >= lengths[:, None]
+    block = y[np.minimum(pos, y.shape[0] - 1)]
+    lo = np.where(pad, np.inf, block).argmin(axis=1)
+    hi = np.where(pad, -np.inf, block).argmax(axis=1)
+    return starts + lo, starts + hi
 
 
 def decimate_path(xy: np.ndarray, n_points: int) -> np.ndarray:

@@ -19,7 +19,7 @@ HELP = """\
 | `b` | capture the bias with the board still (seconds in the Calib tab) |
 | `w` | six-position calibration wizard |
 | `f` | go to the filter panel |
-| `e` | model error: none → wrong Φ = 0.9 → Q too small ×1e-4 |
+| `e` | model error: none → wrong Φ = 0.9 → Q ×1e-4 (re-runs the buffered data) |
 | `a` | axis shown |
 | `x` | plot window: 10 / 30 / 120 s |
 | `v` | plots: the estimates ↔ the raw samples (accel, norm m/s², gyro rad/s) |
@@ -28,6 +28,9 @@ HELP = """\
 | `n` | bottom plot: (ins) x-y track → log10 λ (adaptive filters) → log10 NIS → (zupt, ins) bias |
 | `z` | reset: zero the velocities |
 | `p` | pause / resume (replay: the clock; live: the plots — data keeps flowing) |
+| `→` `←` | replay: seek 10 s forward / back (back: the filters restart there) |
+| `.` | replay: step 0.1 s (paused) |
+| `[` `]` | replay: speed ÷2 / ×2, live |
 | `?` `F1` | this help |
 | `ctrl+p` | command palette (every action by name) |
 | `q` `ctrl+c` | quit (an open recording is closed first, and kept) |

@@ -48,18 +48,26 @@ class CountingPlot(PlotextPlot):
         return super().render()
 
 
-class LivePlots(Vertical):
-    """Velocity plot above; λ (or NIS, bias, the ins trajectory) plot below."""
+class PlotPair(Vertical):
+    """Two plots on one time axis, each under its legend row; ``PLOTS`` names them
+    (``legend-<name>``, ``plot-<name>``)."""
+
+    PLOTS: tuple[str, str] = ("upper", "lower")
 
     def compose(self) -> ComposeResult:
-        yield Static("", id="legend-velocity", classes="legend")
-        yield CountingPlot(id="plot-velocity")
-        yield Static("", id="legend-lambda", classes="legend")
-        yield CountingPlot(id="plot-lambda")
+        for name in self.PLOTS:
+            yield Static("", id=f"legend-{name}", classes="legend")
+            yield CountingPlot(id=f"plot-{name}")
 
     def on_mount(self) -> None:
         for plot in self.query(CountingPlot):
             plot.theme = "clear"
+
+
+class LivePlots(PlotPair):
+    """Velocity plot above; λ (or NIS, bias, the ins trajectory) plot below."""
+
+    PLOTS = ("velocity", "lambda")
 
     @staticmethod
     def _shade_still(p: Any, t: np.ndarray, still: np.ndarray, y: float, n_bins: int) -> bool:

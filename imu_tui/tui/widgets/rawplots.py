@@ -8,12 +8,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from textual.app import ComposeResult
-from textual.containers import Vertical
 from textual.widgets import Static
 
 from imu_tui.tui.buffers import RingTable, decimate
-from imu_tui.tui.widgets.plots import CountingPlot, legend_text, time_axes
+from imu_tui.tui.widgets.plots import CountingPlot, PlotPair, legend_text, time_axes
 
 #: the raw view's buffer columns (SI, as the sensor profile converts the counts)
 RAW_COLUMNS = ("ax", "ay", "az", "a_norm", "gx", "gy", "gz")
@@ -39,22 +37,16 @@ def raw_series(batch: Any) -> dict[str, np.ndarray]:
     return out
 
 
-class RawPlots(Vertical):
+class RawPlots(PlotPair):
     """Accelerometer plot above, gyro plot below (one shared time axis)."""
 
-    def compose(self) -> ComposeResult:
-        yield Static("", id="legend-accel", classes="legend")
-        yield CountingPlot(id="plot-accel")
-        yield Static("", id="legend-gyro", classes="legend")
-        yield CountingPlot(id="plot-gyro")
+    PLOTS = ("accel", "gyro")
 
-    def on_mount(self) -> None:
-        for plot in self.query(CountingPlot):
-            plot.theme = "clear"
-
-    def redraw(self, table: RingTable, window_s: float, note: str = "") -> None:
+    def redraw(
+        self, table: RingTable, window_s: float, note: str = "", draw_lower: bool = True
+    ) -> None:
         """Rebuild both figures from the last ``window_s`` seconds of ``table``
-        (columns ``RAW_COLUMNS``)."""
+        (columns ``RAW_COLUMNS``; ``draw_lower`` False leaves the gyro plot as it is)."""
         sl = table.window(window_s)
         t = table.t[sl]
         t_end = float(t[-1]) if t.shape[0] else 0.0
@@ -63,6 +55,8 @@ class RawPlots(Vertical):
             ("#plot-accel", "#legend-accel", "accel [m/s²]", ("ax", "ay", "az", "a_norm")),
             ("#plot-gyro", "#legend-gyro", "gyro [rad/s]", ("gx", "gy", "gz")),
         ):
+            if plot_id == "#plot-gyro" and not draw_lower:
+                break
             plot = self.query_one(plot_id, CountingPlot)
             width = max(5, (plot.size.width - 10) // 2)
             q = plot.plt
