@@ -43,7 +43,7 @@ from imu_tui.tui.buffers import RingTable
 from imu_tui.tui.capture import StaticCapture
 from imu_tui.tui.engine import FILTERS, MODEL_ERRORS, Engine, FilterSettings, series_names
 from imu_tui.tui.insview import ins_view
-from imu_tui.tui.messages import DataBatch, SourceProblem, SourceStatus
+from imu_tui.tui.messages import DataBatch, Seeked, SourceProblem, SourceStatus
 from imu_tui.tui.problems import ERROR, HINT, WARNING, Problems
 from imu_tui.tui.recorder import Recorder
 from imu_tui.tui.screens.help import HelpScreen
@@ -62,6 +62,10 @@ from imu_tui.tui.zuptview import zupt_view
 
 USER_ERRORS = (DataError, UsageError, ValueError, OSError)
 DIALOG_KEPT = 50  # sent lines and board messages kept for the Raw tab
+START_ROWS = 1 << 14  # plot-buffer rows at start: 164 s at 100 Hz
+BUFFER_MARGIN = 1.1  # the buffers hold the longest window plus 10 %
+MAX_ROWS = int(1666 * 120 * BUFFER_MARGIN)  # the longest window at the fastest rate
+STEP_S = 0.1  # s of a replay the step key releases
 TARE_S = 2.0  # s of stillness a tare captures
 PARSE_QUIET_S = 5.0  # a parse-error message goes after this long without a new one, s
 
@@ -122,6 +126,11 @@ class ImuApp(App[int]):
         Binding("s", "send_line", "send", show=False),
         Binding("x", "window", "window", show=False),
         Binding("n", "lower_plot", "λ/NIS", show=False),
+        Binding("left", "seek(-10)", "-10 s", show=False),
+        Binding("right", "seek(10)", "+10 s", show=False),
+        Binding("full_stop", "step", "step", show=False, key_display="."),
+        Binding("left_square_bracket", "speed(0.5)", "slower", show=False, key_display="["),
+        Binding("right_square_bracket", "speed(2)", "faster", show=False, key_display="]"),
         Binding("ctrl+c", "quit", "quit", show=False, priority=True),
         Binding("escape", "unfocus", "leave field", show=False),
         Binding("1", "tab('tab-link')", "link tab", show=False),
@@ -145,8 +154,13 @@ class ImuApp(App[int]):
         self.engine = Engine(args)
         self.settings = self.engine.settings
         self.recorder = Recorder(recordings)
+        # rows of the plot buffers and the what-if input: grown to the rate seen
+        self.buffer_rows = START_ROWS
+        self.engine.history_rows = START_ROWS
+        self._t_first: float | None = None
+        self._rows_since_first = 0
         self.table = self._new_table()
-        self.raw = RingTable(RAW_COLUMNS)  # the raw view's samples, SI
+        self.raw = RingTable(RAW_COLUMNS, START_ROWS)  # the raw view's samples, SI
         self.view = "raw" if getattr(args, "raw", False) else "estimates"
         self.dialog: deque[str] = deque(maxlen=DIALOG_KEPT)  # sent lines, board messages
         self.feeder: Feeder | None = None
@@ -160,6 +174,7 @@ class ImuApp(App[int]):
         self.batches_seen = 0
         self.redraws = 0
         self.capture: StaticCapture | None = None
+        self._stepped = False  # a replay step waits to be drawn
         self._taring = False  # the capture running is a tare (bias, then zero velocities)
         self.stats: Any = None
         self._connect_at_start = connect
@@ -177,7 +192,23 @@ class ImuApp(App[int]):
     def _new_table(self) -> RingTable:
         """An empty plot buffer with the columns of the running filters and model."""
         s = self.settings
-        return RingTable(series_names(s.filters, self.engine.axes, s.model))
+        return RingTable(series_names(s.filters, self.engine.axes, s.model), self.buffer_rows)
+
+    def _size_buffers(self, t_s: Any) -> None:
+        """Rows for the longest window at the rate seen (times ``BUFFER_MARGIN``,
+        at most ``MAX_ROWS``): the plot buffers and the what-if input grow to it."""
+        if self._t_first is None:
+            self._t_first = float(t_s[0])
+        span = float(t_s[-1]) - self._t_first
+        if span < 1.0:
+            return
+        rate = self._rows_since_first / span
+        rows = min(MAX_ROWS, int(math.ceil(rate * max(WINDOWS_S) * BUFFER_MARGIN)))
+        if rows > self.buffer_rows:
+            self.buffer_rows = rows
+            self.table.resize(rows)
+            self.raw.resize(rows)
+            self.engine.history_rows = rows
 
     # -- layout --------------------------------------------------------------------
     def compose(self) -> ComposeResult:
@@ -233,6 +264,7 @@ class ImuApp(App[int]):
         self.source = source
         self.table.clear()
         self.raw.clear()
+        self._t_first, self._rows_since_first = None, 0
         self.engine.configure(self.settings)
         self.feeder = Feeder(source, self.engine, self.post_message, self.recorder)
         self._last_state = ""
@@ -275,6 +307,8 @@ class ImuApp(App[int]):
         self.samples_seen += n
         self.batches_seen += 1
         if n:
+            self._rows_since_first += n
+            self._size_buffers(msg.batch.t_s)
             self.raw.append(msg.batch.t_s, raw_series(msg.batch))
             if self.view == "raw":
                 self._dirty = True
@@ -325,11 +359,70 @@ class ImuApp(App[int]):
         self._last_state = state
         for m in msg.messages[-1:]:
             self._note(f"device: {m}")
+        self._status(replay=self._replay_text())
         rec = msg.recording
         rec_text = f"● REC {Path(rec[0]).name} {rec[1]} rows" if rec else self._saved_text()
         self._status(link=text, recording=rec_text)
         if self.feeder is not None and not self.feeder.alive:
             self._set_connected(False)
+
+    def _replay_text(self) -> str:
+        """Replay: position / total, speed, the file's own rate (else "")."""
+        src = self.source
+        if not hasattr(src, "seek"):
+            return ""
+        mark = "⏸" if src.paused else "▶"
+        return (
+            f"{mark} {src.position_s:.1f} / {src.total_s:.1f} s ×{src.speed:g}"
+            f" · file {src.file_rate_hz:.0f} Hz"
+        )
+
+    @_while_mounted
+    def on_seeked(self, msg: Seeked) -> None:
+        """A replay went back: the filters restarted there; so do the plots."""
+        self.table.clear()
+        self.raw.clear()
+        self._t_first, self._rows_since_first = None, 0
+        self._note(f"replay at {msg.position_s:.1f} s: the filters restart there")
+        self._status(replay=self._replay_text())
+        self._redraw()
+
+    def _replay(self) -> Any:
+        """The running replay source, or None (with a message)."""
+        src = self.source
+        if hasattr(src, "seek") and self.feeder is not None and self.feeder.alive:
+            return src
+        self._problem("seek, step and speed are for a replay (--replay FILE)", "replay", HINT)
+        return None
+
+    def action_seek(self, seconds: float) -> None:
+        """Replay: ±seconds (forward: the rows between go through the filters at once;
+        back: the filters restart there)."""
+        src = self._replay()
+        if src is None:
+            return
+        if seconds >= 0:
+            src.seek(seconds)
+        else:
+            self.feeder.seek_back(-seconds)
+        self._status(replay=self._replay_text())
+
+    def action_step(self) -> None:
+        """Replay: the next 0.1 s (use it paused)."""
+        src = self._replay()
+        if src is not None:
+            src.step(STEP_S)
+            self._stepped = True  # draw the step even while paused
+
+    def action_speed(self, factor: float) -> None:
+        """Replay: speed × factor, live (1/64 to 64)."""
+        src = self._replay()
+        if src is None:
+            return
+        speed = min(64.0, max(1.0 / 64, src.speed * factor))
+        src.set_speed(speed)
+        self._note(f"replay speed ×{speed:g}")
+        self._status(replay=self._replay_text())
 
     @_while_mounted
     def on_source_problem(self, msg: SourceProblem) -> None:
@@ -342,7 +435,8 @@ class ImuApp(App[int]):
     # -- drawing -------------------------------------------------------------------
     @_while_mounted
     def _tick(self) -> None:
-        if self._dirty and not self.paused:
+        if self._dirty and (not self.paused or self._stepped):
+            self._stepped = False
             self._redraw(full=False)
 
     def _redraw(self, full: bool = True) -> None:
@@ -352,7 +446,8 @@ class ImuApp(App[int]):
         self.redraws += 1
         s = self.settings
         if self.view == "raw":
-            self._main.query_one(RawPlots).redraw(self.raw, self.window_s)
+            lower = full or self.redraws % 2 == 0  # as the estimate view's bottom plot
+            self._main.query_one(RawPlots).redraw(self.raw, self.window_s, draw_lower=lower)
             self._show_model_view()
             return
         spec = MODEL_ERRORS.get(s.error) or (self.args.model_error if s.error == "custom" else None)
@@ -431,9 +526,11 @@ class ImuApp(App[int]):
             panel.show(old, self.engine.axes)  # undo what the panel shows, if it differs
             self._clear("input")  # the fields hold valid values again
             return True
-        if replace(new, axis=old.axis) != old:
-            try:
-                self.engine.configure(new)
+        rerun: Any = None
+        changed = replace(new, axis=old.axis) != old
+        if changed:
+            try:  # a what-if: the new filters over the buffered input, then live
+                rerun, _ = self.engine.rerun(new)
             except USER_ERRORS as exc:
                 self._problem(str(exc))
                 panel.show(old, self.engine.axes)
@@ -442,10 +539,11 @@ class ImuApp(App[int]):
         if new.axis not in self.engine.axes:  # z of the nav frame, back on x,y
             new = replace(new, axis=self.engine.axes[0])
         self.settings = new
-        if new.model != old.model or new.filters != old.filters:
-            self.table = self._new_table()  # the columns differ
-        elif new != replace(old, axis=new.axis):
-            self.table.clear()
+        if changed:
+            self.table = self._new_table()  # (the columns may differ)
+            if rerun is not None and len(rerun.t_s):
+                self.table.append(rerun.t_s, rerun.series)
+                self._note(f"what-if: re-ran {len(rerun.t_s)} samples with the new settings")
         if new.model == "ins" and old.model != "ins":
             self.lower_plot = "track"
         elif self.lower_plot not in self._lower_plots():
@@ -697,6 +795,7 @@ class ImuApp(App[int]):
         if self.source is not None and getattr(self.source, "can_pause", False):
             self.source.set_paused(self.paused)
         self._note("paused (p: resume)" if self.paused else "resumed")
+        self._status(replay=self._replay_text())
         if not self.paused:
             self._redraw()
 

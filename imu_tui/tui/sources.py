@@ -50,20 +50,28 @@ REPLAY_GAP_HOLD_S = 1.0  # a gap the recording marks is replayed as this many fi
 
 
 class ReplaySource:
-    """A recording released in (scaled) real time.
+    """A recording released in (scaled) real time, with seek, step and live speed.
 
-    Sample i is released when ``(t_s[i] − t_s[0]) / speed`` seconds of
-    un-paused wall time have passed. A malformed file releases every row
-    before the bad line (``open_table`` delivers them before it raises), then sets
-    ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
+    The file is read once at ``start()`` (``open_table``, in the reader thread)
+    into memory (about 112 bytes a row: 10 min at 1666 Hz is 110 MB). A file
+    clock runs at ``speed`` × wall time while not paused; row i is released once
+    ``t_s[i] − t_s[0]`` ≤ the file clock. A malformed file keeps every chunk read
+    before the bad line (``REPLAY_CHUNK_ROWS`` rows each), releases them, then
+    sets ``stats.state = "error"`` and ``stats.last_error`` to ``file:line: what``;
     the end of the file sets ``state = "finished"``.
 
     Gaps the recording's sidecar marks (``gaps``: a reconnect, lost lines; see
-    ``imu_tui.io.recording``) are not waited out: the replay clock holds for
-    ``REPLAY_GAP_HOLD_S`` file seconds, then jumps to the row after the gap, and
-    the batch with that row carries the message ``gap of 11 s in the recording
-    (reconnect) before t=… s: replayed as 1 s``. The rows' ``t_s`` are the file's,
-    so the filters see the real Δt.
+    ``imu_tui.io.recording``) are not waited out: the file clock runs in replay
+    time, where each marked gap longer than ``REPLAY_GAP_HOLD_S`` lasts only that
+    long, and the batch with the row after it carries the message ``gap of 11 s in
+    the recording (reconnect) before t=… s: replayed as 1 s``. The rows' ``t_s``
+    are the file's, so the filters see the real Δt; positions and seeks are in
+    file time.
+
+    Seeking forward (``seek(+s)``, ``step``) moves the file clock on: the rows in
+    between are released at once (the filters see every row). Seeking back
+    restarts the release at the earlier row: the caller restarts its filters
+    (``seek`` returns True then; the Feeder does it in its own thread).
 
     Args:
         path: recording CSV (anything ``open_table`` reads).
@@ -87,23 +95,20 @@ class ReplaySource:
             raise ValueError(f"speed must be > 0, got {speed}")
         self._now = clock
         self.path, self.speed, self.rate_hz, self.sensor = path, float(speed), rate_hz, sensor
-        self.label = f"replay {path} ×{speed:g}"
+        self.label = f"replay {path}"
         self._stats = Stats()
-        self._chunks: Any = None
-        self._pending: list[Any] = []  # Batch rows not yet released
-        self._t0: float | None = None  # file time of the first row, s
-        self._wall0 = 0.0
+        self._data: Batch | None = None  # the whole file, t_s from 0
+        self._pos = 0  # next row to release
+        self._file_at = 0.0  # the file clock at wall time _wall_at, s
+        self._wall_at = 0.0
         self._paused_at: float | None = None
-        self._seq = 0
         self._lock = threading.Lock()
-        self._exhausted = False
+        self._error: str | None = None
+        self.file_rate_hz = 0.0  # the file's own rate (median interval), Hz
         self.meta: dict = {}
+        self._replay_t: np.ndarray = np.zeros(0)  # row times with marked gaps held, s
+        self._gap_notes: dict[int, str] = {}  # row after a held gap -> its message
         self.warnings: list[str] = []
-        self._gap_rows: dict[int, str] = {}  # row -> reason, from the sidecar's gaps
-        self._jumps: list[tuple[float, float, str]] = []  # (file t to jump at, by, message)
-        self._jumped = 0.0  # file seconds of gaps skipped so far
-        self._gap_messages: list[str] = []
-        self._t_prev: float | None = None  # file time of the last row filled
 
     @property
     def stats(self) -> Stats:
@@ -114,21 +119,94 @@ class ReplaySource:
         return self._paused_at is not None
 
     def start(self) -> None:
-        """Open the file (DataError for a missing or unreadable one)."""
+        """Read the file (DataError for a missing or unreadable one)."""
         from imu_tui.io.table import open_table
 
         reader = open_table(
             self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=REPLAY_CHUNK_ROWS
         )
         self.meta = dict(getattr(reader, "meta", {}) or {})
+        parts = []
+        try:
+            for chunk in reader:
+                if int(np.asarray(chunk.t_s).shape[0]):
+                    parts.append(_as_batch(chunk))
+        except DataError as exc:
+            self._error = str(exc)
+        self.warnings = list(getattr(reader, "warnings", []) or [])
+        data = merge_rows(parts) if parts else Batch.empty()
+        if data.t_s.shape[0]:
+            data = _with(data, t_s=data.t_s - data.t_s[0], seq=np.arange(data.t_s.shape[0]))
+        self._data = data
+        self._hold_gaps(data.t_s)
+        if data.t_s.shape[0] > 1:
+            self.file_rate_hz = 1.0 / float(np.median(np.diff(data.t_s)))
+        with self._lock:
+            self._wall_at, self._file_at = self._now(), 0.0
+            self._stats.state = "streaming"
+            self._stats.line_rate_hz = self.file_rate_hz * self.speed
+
+    def _hold_gaps(self, t: np.ndarray) -> None:
+        """Replay times: t with every marked gap longer than the hold shortened to
+        ``REPLAY_GAP_HOLD_S`` (rt[i] = t[i] − Σ skips before row i)."""
+        rt = np.array(t, dtype=float)
         gaps = self.meta.get("gaps")
         for g in gaps if isinstance(gaps, list) else []:
-            if isinstance(g, dict) and isinstance(g.get("row"), int) and g["row"] > 0:
-                self._gap_rows[g["row"]] = str(g.get("reason", "gap"))
-        self._reader = reader
-        self._chunks = iter(reader)
-        self._wall0 = self._now()
-        self._stats.state = "streaming"
+            row = g.get("row") if isinstance(g, dict) else None
+            if not (isinstance(row, int) and 0 < row < t.shape[0]):
+                continue
+            gap = float(t[row] - t[row - 1])
+            if gap > REPLAY_GAP_HOLD_S:
+                rt[row:] -= gap - REPLAY_GAP_HOLD_S
+                self._gap_notes[row] = (
+                    f"gap of {gap:.3g} s in the recording ({g.get('reason', 'gap')}) before "
+                    f"t={float(t[row]):.3f} s: replayed as {REPLAY_GAP_HOLD_S:g} s"
+                )
+        self._replay_t = rt
+
+    def _replay_time(self, file_s: float) -> float:
+        """The replay time of file time ``file_s`` (the held gaps before it taken out)."""
+        d = self._data
+        if d is None or not d.t_s.shape[0]:
+            return file_s
+        i = max(0, int(np.searchsorted(d.t_s, file_s, side="right")) - 1)
+        return file_s - float(d.t_s[i] - self._replay_t[i])
+
+    # -- position ---------------------------------------------------------------
+    def _clock(self) -> float:
+        """The replay clock: replay seconds (file time with the held gaps taken out,
+        ``_replay_t``) that should have been released by now."""
+        now = self._paused_at if self._paused_at is not None else self._now()
+        return self._file_at + (now - self._wall_at) * self.speed
+
+    def _held_before(self, replay_s: float) -> float:
+        """File seconds of held gaps before replay time ``replay_s``."""
+        d = self._data
+        if d is None or not d.t_s.shape[0]:
+            return 0.0
+        i = max(0, int(np.searchsorted(self._replay_t, replay_s, side="right")) - 1)
+        return float(d.t_s[i] - self._replay_t[i])
+
+    def _anchor(self, file_s: float) -> None:
+        """The file clock is ``file_s`` now (paused: it stays there)."""
+        now = self._now()
+        self._file_at, self._wall_at = file_s, now
+        if self._paused_at is not None:
+            self._paused_at = now
+
+    @property
+    def total_s(self) -> float:
+        """Length of the file, s (0 before ``start``)."""
+        d = self._data
+        return float(d.t_s[-1]) if d is not None and d.t_s.shape[0] else 0.0
+
+    @property
+    def position_s(self) -> float:
+        """Where the replay is: the file time of the last row released, s."""
+        d = self._data
+        if d is None or self._pos == 0:
+            return 0.0
+        return float(d.t_s[self._pos - 1])
 
     def set_paused(self, paused: bool) -> None:
         """Pause or resume the replay clock."""
@@ -137,99 +215,71 @@ class ReplaySource:
             if paused and self._paused_at is None:
                 self._paused_at = now
             elif not paused and self._paused_at is not None:
-                self._wall0 += now - self._paused_at
+                self._wall_at += now - self._paused_at
                 self._paused_at = None
+            rate = 0.0 if self.paused else self.file_rate_hz * self.speed
+            self._stats.line_rate_hz = rate
 
-    def _clock(self) -> float:
-        """File seconds since the first row that should have been released by now
-        (the marked gaps beyond ``REPLAY_GAP_HOLD_S`` skipped)."""
-        now = self._paused_at if self._paused_at is not None else self._now()
-        clock = (now - self._wall0) * self.speed + self._jumped
-        while self._jumps and clock >= self._jumps[0][0]:
-            _, by, message = self._jumps.pop(0)
-            self._jumped += by
-            clock += by
-            self._gap_messages.append(message)
-        return clock
+    def set_speed(self, speed: float) -> None:
+        """Change the speed from now on (the file clock carries on from where it is)."""
+        if not (speed > 0 and np.isfinite(speed)):
+            raise ValueError(f"speed must be > 0, got {speed}")
+        with self._lock:
+            self._anchor(self._clock())
+            self.speed = float(speed)
+            if not self.paused:
+                self._stats.line_rate_hz = self.file_rate_hz * self.speed
 
-    def _note_gaps(self, t: np.ndarray) -> None:
-        """The marked gaps among the rows ``self._seq ...`` of times ``t`` (file s
-        since the first row): when the clock passes the row before + the hold, jump."""
-        for row in sorted(r for r in self._gap_rows if self._seq <= r < self._seq + t.size):
-            i = row - self._seq
-            before = float(t[i - 1]) if i > 0 else self._t_prev
-            if before is None:
-                continue
-            gap = float(t[i]) - before
-            if gap > REPLAY_GAP_HOLD_S:
-                self._jumps.append(
-                    (
-                        before + REPLAY_GAP_HOLD_S,
-                        gap - REPLAY_GAP_HOLD_S,
-                        f"gap of {gap:.3g} s in the recording ({self._gap_rows[row]}) before "
-                        f"t={float(t[i]):.3f} s: replayed as {REPLAY_GAP_HOLD_S:g} s",
-                    )
-                )
-        self._t_prev = float(t[-1])
-
-    def _fill(self) -> bool:
-        """Read one more chunk into the pending queue; False at the end or on an error."""
-        if self._exhausted:
-            return False
-        try:
-            chunk = next(self._chunks)
-        except StopIteration:
-            self._exhausted = True
-            self.warnings = list(getattr(self._reader, "warnings", []) or [])
-            return False
-        except DataError as exc:
-            self._exhausted = True
-            self._stats.last_error = str(exc)
-            return False
-        n = int(np.asarray(chunk.t_s).shape[0])
-        if n == 0:
+    def seek(self, delta_s: float) -> bool:
+        """Move the replay by ``delta_s`` file seconds (clamped to the file). Forward:
+        the rows in between are released at once. Back: the release restarts at the
+        row there; returns True then (the filters must restart)."""
+        with self._lock:
+            clock_file = self._clock() + self._held_before(self._clock())
+            here = max(self.position_s, min(clock_file, self.total_s))
+            target = min(max(0.0, here + delta_s), self.total_s)
+            if delta_s >= 0:
+                self._anchor(self._replay_time(target))
+                return False
+            d = self._data
+            self._pos = int(np.searchsorted(d.t_s, target, side="left")) if d is not None else 0
+            self._anchor(self._replay_time(target))
+            if self._stats.state == "finished":
+                self._stats.state = "streaming"
             return True
-        t = np.asarray(chunk.t_s, dtype=np.float64)
-        if self._t0 is None:
-            self._t0 = float(t[0])
-        self._note_gaps(t - self._t0)
-        nan3 = np.full((n, 3), np.nan)
-        raw = getattr(chunk, "accel_raw", None)
-        graw = getattr(chunk, "gyro_raw", None)
-        gyro = getattr(chunk, "gyro_radps", None)
-        self._pending.append(
-            Batch(
-                t_s=t - self._t0,
-                seq=np.arange(self._seq, self._seq + n),
-                accel_raw=nan3 if raw is None else np.asarray(raw),
-                gyro_raw=nan3 if graw is None else np.asarray(graw),
-                accel_mps2=np.asarray(chunk.accel_mps2, dtype=np.float64),
-                gyro_radps=nan3 if gyro is None else np.asarray(gyro, dtype=np.float64),
-            )
-        )
-        self._seq += n
-        return True
 
+    def step(self, seconds: float = 0.1) -> None:
+        """Release the next ``seconds`` of the file (meant while paused)."""
+        self.seek(seconds)
+
+    # -- reading -----------------------------------------------------------------
     def read_batch(self, timeout: float = 0.05) -> Batch:
         """The rows due by now (waits up to ``timeout`` s when none are due)."""
         deadline = time.monotonic() + timeout
         while True:
             with self._lock:
+                d = self._data
+                n_rows = 0 if d is None else int(d.t_s.shape[0])
                 clock = self._clock()
-                while not self._pending and self._fill():
-                    pass
-                out = self._take(clock)
-                if len(out):
-                    if self._gap_messages:
-                        out.messages = out.messages + self._gap_messages
-                        self._gap_messages = []
+                end = self._pos
+                if d is not None:
+                    end = int(np.searchsorted(self._replay_t, clock, side="right"))
+                if end > self._pos and d is not None:
+                    out = _rows(d, slice(self._pos, end))
+                    notes = [m for r, m in self._gap_notes.items() if self._pos <= r < end]
+                    if notes:
+                        out.messages = list(out.messages) + notes
+                    self._pos = end
                     self._stats.samples += len(out)
                     self._stats.lines += len(out)
                     return out
-                if not self._pending and self._exhausted:
-                    self._stats.state = "error" if self._stats.last_error else "finished"
-                if self._pending and not self.paused:
-                    wait = (float(self._pending[0].t_s[0]) - clock) / self.speed
+                if d is not None and self._pos >= n_rows and self._stats.state == "streaming":
+                    if self._error:
+                        self._stats.state, self._stats.last_error = "error", self._error
+                    else:
+                        self._stats.state = "finished"
+                if d is not None and self._pos < n_rows and not self.paused:
+                    wait = (float(self._replay_t[self._pos]) - clock) / self.speed
                 else:
                     wait = timeout
             left = deadline - time.monotonic()
@@ -237,35 +287,42 @@ class ReplaySource:
                 return Batch.empty()
             time.sleep(max(0.0, min(left, wait)))
 
-    def _take(self, clock: float) -> Batch:
-        parts = []
-        while self._pending:
-            head = self._pending[0]
-            k = int(np.searchsorted(head.t_s, clock, side="right"))
-            if k == 0:
-                break
-            if k >= len(head):
-                parts.append(self._pending.pop(0))
-                if not self._pending:
-                    self._fill()
-                continue
-            parts.append(_rows(head, slice(0, k)))
-            self._pending[0] = _rows(head, slice(k, None))
-            break
-        if not parts:
-            return Batch.empty()
-        if len(parts) == 1:
-            return parts[0]
-        return Batch(
-            *(np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS),
-        )
-
     def stop(self) -> None:
         with self._lock:
-            self._pending.clear()
-            self._exhausted = True
+            if self._data is not None:
+                self._pos = int(self._data.t_s.shape[0])
             if self._stats.state == "streaming":
                 self._stats.state = "closed"
+
+
+def _as_batch(chunk: Any) -> Batch:
+    """A table chunk as a Batch (NaN for the columns the file lacks)."""
+    n = int(np.asarray(chunk.t_s).shape[0])
+    nan3 = np.full((n, 3), np.nan)
+    raw = getattr(chunk, "accel_raw", None)
+    graw = getattr(chunk, "gyro_raw", None)
+    gyro = getattr(chunk, "gyro_radps", None)
+    return Batch(
+        t_s=np.asarray(chunk.t_s, dtype=np.float64),
+        seq=np.zeros(n, dtype=np.int64),
+        accel_raw=nan3 if raw is None else np.asarray(raw),
+        gyro_raw=nan3 if graw is None else np.asarray(graw),
+        accel_mps2=np.asarray(chunk.accel_mps2, dtype=np.float64),
+        gyro_radps=nan3 if gyro is None else np.asarray(gyro, dtype=np.float64),
+    )
+
+
+def merge_rows(parts: list[Batch]) -> Batch:
+    """Batches joined row-wise (the array fields)."""
+    if len(parts) == 1:
+        return parts[0]
+    return Batch(*(np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAY_FIELDS))
+
+
+def _with(b: Batch, **fields: Any) -> Batch:
+    cols = {f: getattr(b, f) for f in _ARRAY_FIELDS}
+    cols.update(fields)
+    return Batch(**cols)
 
 
 _ARRAY_FIELDS = ("t_s", "seq", "accel_raw", "gyro_raw", "accel_mps2", "gyro_radps")
