@@ -324,25 +324,26 @@ STEP_TABLES, STEP_ZUPT, STEP_DIAG = 0, 1, 2
 
 
 def step_matrices(
-    kind: int, c: np.ndarray, Phi: np.ndarray, GQG: np.ndarray, B: np.ndarray
+    kind: int, coef: np.ndarray, k: int, Phi: np.ndarray, GQG: np.ndarray, B: np.ndarray
 ) -> None:
-    """Write the Δt-dependent entries of one step's Φ (n, n), G Q Gᵀ (n, n) and
-    B (n, c) from the sample's coefficients ``c`` (``STEP_*``); the other entries
-    are left as the tables hold them.
+    """Write the Δt-dependent entries of sample k's Φ, G Q Gᵀ and B into table 0 of
+    Φ (1, n, n), G Q Gᵀ (1, n, n) and B (1, n, c) from its coefficients
+    ``coef[k]`` (``STEP_*``); the other entries are left as the tables hold them.
 
-    ``STEP_ZUPT`` (``zupt.py``): Φ₁₂ = −Δt, B₁ = Δt, G Q Gᵀ = Q (G = I), c = [Δt,
-    Q₁₁, Q₁₂, Q₂₂]. ``STEP_DIAG``: G Q Gᵀ = diag(c), off-diagonal 0.
+    ``STEP_ZUPT`` (``zupt.py``): Φ₁₂ = −Δt, B₁ = Δt, G Q Gᵀ = Q (G = I), coef row
+    [Δt, Q₁₁, Q₁₂, Q₂₂]. ``STEP_DIAG``: G Q Gᵀ = diag(coef row), off-diagonal 0.
     """
     if kind == STEP_ZUPT:
-        Phi[0, 1] = -c[0]  # Φ = [[φ, −Δt], [0, 1]]
-        B[0, 0] = c[0]  # B = [Δt, 0]ᵀ
-        GQG[0, 0] = c[1]
-        GQG[0, 1] = c[2]
-        GQG[1, 0] = c[2]
-        GQG[1, 1] = c[3]
+        d = coef[k, 0]
+        Phi[0, 0, 1] = -d  # Φ = [[φ, −Δt], [0, 1]]
+        B[0, 0, 0] = d  # B = [Δt, 0]ᵀ
+        GQG[0, 0, 0] = coef[k, 1]
+        GQG[0, 0, 1] = coef[k, 2]
+        GQG[0, 1, 0] = coef[k, 2]
+        GQG[0, 1, 1] = coef[k, 3]
     else:
-        for i in range(c.shape[0]):
-            GQG[i, i] = c[i]
+        for i in range(coef.shape[1]):
+            GQG[0, i, i] = coef[k, i]
 
 
 def model_loop(
@@ -420,7 +421,7 @@ def model_loop(
             j = idx[k]
         else:
             j = 0
-            step_matrices(kind, coef[k], Phi[0], GQG[0], B[0])
+            step_matrices(kind, coef, k, Phi, GQG, B)
         yk = y[k]
         meas = has_meas[k]
         if meas:
