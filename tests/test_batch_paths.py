@@ -97,3 +97,46 @@ def test_cold_until_the_loops_are_cached(tmp_path):
         assert proc.returncode == 0, proc.stderr
     assert runs[0].stdout.split() == ["True", "False"]
     assert runs[1].stdout.split() == ["False", "False"]
+
+
+def progress_text(path: Path, cache: Path) -> str:
+    """What ``--batch`` shows on a terminal's stderr (a pty), escape codes removed."""
+    import pty
+    import re
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "COLUMNS": "120"}
+    env.pop("IMU_TUI_NO_NUMBA", None)
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "imu_tui", "--batch", str(path), "--json"],
+        stdin=slave, stdout=subprocess.DEVNULL, stderr=slave, env=env,
+    )  # fmt: skip
+    os.close(slave)
+    out = b""
+    while True:
+        try:
+            piece = os.read(master, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not piece:
+            break
+        out += piece
+    os.close(master)
+    assert proc.wait(timeout=600) == 0
+    return re.sub(r"\x1b\[[0-9;?]*[a-zA-Z]", "", out.decode(errors="replace"))
+
+
+def test_the_progress_bar_says_compiling_on_the_first_run_only(tmp_path):
+    rows = batch.PLAIN_ROWS["velocity"] + 5000  # long enough for the compiled loops
+    lines = (RECORDINGS / "bench.csv").read_text().splitlines(True)
+    header, body = lines[0], lines[1:]
+    path = tmp_path / "long.csv"
+    with open(path, "w") as fh:  # bench.csv's rows again and again, time continued
+        fh.write(header)
+        for k in range(rows):
+            cells = body[k % len(body)].split(",", 1)
+            fh.write(f"{k / 100:.2f},{cells[1]}")
+    first = progress_text(path, tmp_path / "cache")
+    second = progress_text(path, tmp_path / "cache")
+    assert "compiling filters…" in first and "long.csv" in first
+    assert "compiling filters…" not in second and "long.csv" in second
