@@ -84,15 +84,8 @@ def _mask_table(values: bytes) -> bytes:
 
 _DIGITS, _SIGNS, _BLANKS = b"0123456789", b"+-", b" \t"
 _IS_TOKEN = _mask_table(_DIGITS + _SIGNS)
-_IS_DIGIT = _mask_table(_DIGITS)
 _IS_SIGN = _mask_table(_SIGNS)
-_IS_BLANK = _mask_table(_BLANKS)
-_IS_OTHER = {  # any byte no plain line of the format has
-    second: bytes(
-        1 - v for v in _mask_table(_DIGITS + _SIGNS + _BLANKS + b"A:\r\n" + bytes([second]))
-    )
-    for second in _BLOCK_FORMATS.values()
-}
+_IS_SPECIAL = bytes(1 - v for v in _mask_table(_DIGITS + _SIGNS + _BLANKS))
 
 
 def regular_lines(data: bytes, second: int, max_line: int) -> np.ndarray:
@@ -113,7 +106,9 @@ def regular_lines(data: bytes, second: int, max_line: int) -> np.ndarray:
         return np.frombuffer(data.translate(table), dtype=np.bool_)
 
     buf = np.frombuffer(data, dtype=np.uint8)
-    ends = np.flatnonzero(buf == _LF)
+    special = np.flatnonzero(mask(_IS_SPECIAL))  # not a digit, sign or blank: ~6 a line
+    what = buf[special]
+    ends = special[what == _LF]
     L = ends.shape[0]
     if L == 0:
         return np.zeros(0, dtype=np.bool_)
@@ -126,18 +121,21 @@ def regular_lines(data: bytes, second: int, max_line: int) -> np.ndarray:
     def line_of(positions: np.ndarray) -> np.ndarray:  # the line of each position
         return np.searchsorted(ends, positions)
 
-    ok[line_of(np.flatnonzero(mask(_IS_OTHER[second])))] = False  # no other byte
-    a_pos, x_pos = np.flatnonzero(buf == ord("A")), np.flatnonzero(buf == second)
+    is_a, is_x, is_colon, is_cr = (what == ord("A"), what == second, what == _COLON,
+                                   what == _CR)  # fmt: skip
+    other = ~(is_a | is_x | is_colon | is_cr | (what == _LF))
+    ok[line_of(special[other])] = False  # no other byte
+    a_pos, x_pos = special[is_a], special[is_x]
     a_line, x_line = line_of(a_pos), line_of(x_pos)
     ok &= np.bincount(a_line, minlength=L) == 1
     ok &= np.bincount(x_line, minlength=L) == 1
-    ok &= np.bincount(line_of(np.flatnonzero(buf == _COLON)), minlength=L) == 2
-    cr = np.flatnonzero(buf == _CR)
+    ok &= np.bincount(line_of(special[is_colon]), minlength=L) == 2
+    cr = special[is_cr]
     ok[line_of(cr[buf[np.minimum(cr + 1, last)] != _LF])] = False  # \r only before the newline
     token = mask(_IS_TOKEN)
     sign = np.flatnonzero(mask(_IS_SIGN))  # only first in a token, then a digit
-    after = np.frombuffer(data.translate(_IS_DIGIT), dtype=np.bool_)[np.minimum(sign + 1, last)]
-    bad = (token[np.maximum(sign - 1, 0)] & (sign > 0)) | ~after
+    after = buf[np.minimum(sign + 1, last)]
+    bad = (token[np.maximum(sign - 1, 0)] & (sign > 0)) | (after < 48) | (after > 57)
     ok[line_of(sign[bad])] = False
     a_at = np.array(starts)
     x_at = np.minimum(starts + 1, last)
@@ -146,16 +144,16 @@ def regular_lines(data: bytes, second: int, max_line: int) -> np.ndarray:
     a_at, x_at = np.where(ok, a_at, starts), np.where(ok, x_at, np.minimum(starts + 1, last))
     ok &= (a_at < x_at) & (buf[np.minimum(a_at + 1, last)] == _COLON)
     ok &= buf[np.minimum(x_at + 1, last)] == _COLON
-    blank = mask(_IS_BLANK)
-    ok &= blank[np.maximum(x_at - 1, 0)]  # a blank before the second label
-    nonblank = np.flatnonzero(~blank)  # every line has one (its newline)
-    ok &= nonblank[np.searchsorted(nonblank, starts)] == a_at  # only blanks before "A:"
-    # three integers after each label (a token starts after a blank or a colon)
+    b = buf[np.maximum(x_at - 1, 0)]
+    ok &= (b == 32) | (b == 9)  # a blank before the second label
+    # three integers after each label, none before "A:" (a token starts after a blank
+    # or a colon); with the colons, X and \r placed, only blanks are left before "A:"
     first = np.flatnonzero(token[1:] & ~token[:-1]) + 1
     if token[0]:
         first = np.concatenate([[0], first])
     before = lambda q: np.searchsorted(first, q)  # noqa: E731  # token starts before q
-    ok &= (before(x_at) - before(a_at) == 3) & (before(ends) - before(x_at) == 3)
+    at_a, at_x = before(a_at), before(x_at)
+    ok &= (at_a == before(starts)) & (at_x - at_a == 3) & (before(ends) - at_x == 3)
     return ok
 
 
