@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError, UsageError
-from imu_tui.numfmt import format_rows
+from imu_tui.numfmt import format_columns
 from imu_tui.pipeline import AXES, EstimateChunk, Pipeline, PipelineConfig
 from imu_tui.report import Metrics, PlotData, build_summary, print_summary
 
@@ -73,6 +73,13 @@ def estimate_table(
     est: EstimateChunk, axes: tuple[str, ...], labels: tuple[str, ...], model: str
 ) -> np.ndarray:
     """(n, columns) float array in the order of ``estimate_columns``."""
+    return np.column_stack(estimate_series(est, axes, labels, model))
+
+
+def estimate_series(
+    est: EstimateChunk, axes: tuple[str, ...], labels: tuple[str, ...], model: str
+) -> list[np.ndarray]:
+    """The columns of ``estimate_table``, each (n,), in the order of ``estimate_columns``."""
     cols: list[np.ndarray] = [est.t_s]
     one_lambda = model in ("joint", "ins")
     for i, _ in enumerate(axes):
@@ -100,7 +107,7 @@ def estimate_table(
     if model in ("zupt", "ins"):
         assert est.still is not None
         cols.append(est.still.astype(float))
-    return np.column_stack(cols)
+    return cols
 
 
 class EstimatesWriter:
@@ -144,7 +151,9 @@ class EstimatesWriter:
         n = len(est)
         if n == 0:
             return
-        table = estimate_table(est, self.axes, self.labels, self.model)
+        # (columns, n): one contiguous row per column (gathering the (n, columns) table
+        # from the filters' strided columns cost more than formatting it)
+        table = np.stack(estimate_series(est, self.axes, self.labels, self.model))
         table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
         while len(self._pending) >= self.PENDING:
             self._pending.popleft().result()
@@ -152,9 +161,9 @@ class EstimatesWriter:
 
     def _write_table(self, table: np.ndarray) -> None:
         # blocks of rows bound the Python floats alive at once (~25 MB per block)
-        for lo in range(0, table.shape[0], self.BLOCK_ROWS):
-            block = table[lo : lo + self.BLOCK_ROWS]
-            self._out.write(format_rows(block, self._precisions))
+        for lo in range(0, table.shape[1], self.BLOCK_ROWS):
+            block = table[:, lo : lo + self.BLOCK_ROWS]
+            self._out.write(format_columns(block, self._precisions))
 
     def _drain(self) -> None:
         try:

@@ -1,7 +1,8 @@
 """Fast CSV rows: a float table formatted exactly as printf's ``%.<P>g`` would.
 
 ``format_rows(table, precisions)`` returns the bytes of ``"%.{P0}g,%.{P1}g,...\\n" % row``
-for every row of ``table`` (n, c), with ``P = 0`` meaning ``%d`` (an integer column).
+for every row of ``table`` (n, c), with ``P = 0`` meaning ``%d`` (an integer column);
+``format_columns`` does the same from the table's columns (c, n).
 CPython's ``%`` operator costs about 0.3 µs per value; the loop below, compiled
 with numba when it is available, writes the digits itself and is about ten times
 faster. It is exact: a value whose last digit it cannot decide with certainty
@@ -162,17 +163,18 @@ def _put_value(out: np.ndarray, pos: int, x: float, p: int, pow10: np.ndarray) -
 
 
 def _rows_loop(
-    table: np.ndarray, precisions: np.ndarray, out: np.ndarray, bounds: np.ndarray, pow10
+    cols: np.ndarray, precisions: np.ndarray, out: np.ndarray, bounds: np.ndarray, pow10
 ) -> int:
-    """Format every row into out; bounds[r] = start of row r (bounds[n] = end).
-    A row that needs Python gets an empty span and bounds[r] = -1 - start."""
-    n, c = table.shape
+    """Format every row of the table whose column j is cols[j] (cols (c, n)) into out;
+    bounds[r] = start of row r (bounds[n] = end). A row that needs Python gets an
+    empty span and bounds[r] = -1 - start."""
+    c, n = cols.shape
     pos = 0
     for r in range(n):
         start = pos
         ok = True
         for j in range(c):
-            q = _put_value(out, pos, table[r, j], precisions[j], pow10)
+            q = _put_value(out, pos, cols[j, r], precisions[j], pow10)
             if q < 0:
                 ok = False
                 break
@@ -200,9 +202,18 @@ def format_rows(table: np.ndarray, precisions: list[int] | np.ndarray) -> bytes:
 
     Identical, byte for byte, to ``("%.{P0}g,...\\n" * n) % tuple(table.ravel())``.
     """
-    table = np.ascontiguousarray(table, dtype=np.float64)
+    table = np.asarray(table, dtype=np.float64)
+    if table.ndim != 2:
+        raise ValueError(f"table: must have shape (n, c), got {table.shape}")
+    return format_columns(table.T, precisions)
+
+
+def format_columns(cols: np.ndarray, precisions: list[int] | np.ndarray) -> bytes:
+    """``format_rows`` of the table whose column j is cols[j] (cols (c, n)): the same
+    bytes, from the layout a writer gathers its columns into without an (n, c) copy."""
+    cols = np.ascontiguousarray(cols, dtype=np.float64)
     prec = np.ascontiguousarray(precisions, dtype=np.int64)
-    n, c = table.shape
+    c, n = cols.shape
     if c != prec.shape[0]:
         raise ValueError(f"precisions: {prec.shape[0]} given for {c} columns")
     if np.any((prec < 0) | (prec > 15)):
@@ -210,16 +221,20 @@ def format_rows(table: np.ndarray, precisions: list[int] | np.ndarray) -> bytes:
     row_fmt = ",".join("%d" if p == 0 else f"%.{p}g" for p in prec.tolist()) + "\n"
     kernel = _kernel()
     if kernel is None:  # without numba, CPython's % is the fast way
-        return ((row_fmt * n) % tuple(table.ravel().tolist())).encode("ascii")
-    return _run(kernel, table, prec, row_fmt)
+        return ((row_fmt * n) % tuple(cols.T.ravel().tolist())).encode("ascii")
+    return _run_columns(kernel, cols, prec, row_fmt)
 
 
 def _run(kernel: Callable, table: np.ndarray, prec: np.ndarray, row_fmt: str) -> bytes:
     """format_rows with a given loop (compiled, or plain ``_rows_loop`` in the tests)."""
-    n, c = table.shape
+    return _run_columns(kernel, np.ascontiguousarray(table.T, dtype=np.float64), prec, row_fmt)
+
+
+def _run_columns(kernel: Callable, cols: np.ndarray, prec: np.ndarray, row_fmt: str) -> bytes:
+    c, n = cols.shape
     out = np.empty(max(1, n * c * _WIDTH), dtype=np.uint8)
     bounds = np.empty(n + 1, dtype=np.int64)
-    end = kernel(table, prec, out, bounds, _POW10)
+    end = kernel(cols, prec, out, bounds, _POW10)
     bad = np.flatnonzero(bounds[:n] < 0)
     if bad.size == 0:
         return out[:end].tobytes()
@@ -228,7 +243,7 @@ def _run(kernel: Callable, table: np.ndarray, prec: np.ndarray, row_fmt: str) ->
     prev = 0
     for r in bad.tolist():
         pieces.append(out[prev : starts[r]].tobytes())
-        pieces.append((row_fmt % tuple(table[r].tolist())).encode("ascii"))
+        pieces.append((row_fmt % tuple(cols[:, r].tolist())).encode("ascii"))
         prev = starts[r]
     pieces.append(out[prev:end].tobytes())
     return b"".join(pieces)
