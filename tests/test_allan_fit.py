@@ -22,7 +22,9 @@ from imu_tui.calibration.static import (
     AUTO_MIN_MPS2,
     BLOCK_SAMPLES,
     auto_threshold,
+    covered,
     still_mask,
+    window_mean_norm,
     window_samples,
     window_std,
 )
@@ -181,6 +183,30 @@ def test_window_std_stays_exact_on_long_captures():
     new = window_std(a, w)
     for i in np.linspace(0, len(new) - 1, 200).astype(int):
         assert abs(new[i] - a[i : i + w].std(axis=0).max()) < 1e-12
+
+
+def test_window_mean_norm_and_cover_equal_the_n_by_3_formula():
+    # the gyro's turning test (calibration.gyro.split_turning) on per-axis block sums
+    rng = np.random.default_rng(6)
+    n, w = 30_000, 50
+    g = rng.normal(0.0, 0.01, (n, 3)) + [0.01, -0.02, 0.005]
+    g[9_000:9_400, 2] += 1.0  # a turn
+    g[20_000, 1] = np.nan
+    b0 = np.array([0.01, -0.02, 0.005])
+    d = np.nan_to_num(g - b0, nan=1e9)
+    c = np.vstack([np.zeros((1, 3)), np.cumsum(d, axis=0)])
+    ref = np.linalg.norm((c[w:] - c[:-w]) / w, axis=1)
+    got = window_mean_norm(g, w, b0, nan=1e9)
+    # before the NaN (after it, the old sums from the start carried its 1e9 on: 1e-8 off)
+    np.testing.assert_allclose(got[:19_000], ref[:19_000], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[20_000 - w + 1 : 20_001], 1e9 / w, rtol=1e-6)
+    turning = ref > 0.05
+    np.testing.assert_array_equal(got > 0.05, turning)
+    cover = np.concatenate([[0], np.cumsum(turning)])
+    idx = np.arange(n)
+    lo, hi = np.clip(idx - w + 1, 0, len(turning)), np.clip(idx + 1, 0, len(turning))
+    np.testing.assert_array_equal(covered(turning, w), (cover[hi] - cover[lo]) > 0)
+    assert covered(turning, w)[9_000:9_400].all() and not covered(turning, w)[:8_900].any()
 
 
 def test_window_std_holds_no_n_by_3_temporaries():

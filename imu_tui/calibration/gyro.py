@@ -54,7 +54,7 @@ import numpy as np
 
 from imu_tui.calibration.fit import _levenberg_marquardt
 from imu_tui.calibration.model import Calibration, GyroCalibration
-from imu_tui.calibration.static import StaticSegment, segment_of
+from imu_tui.calibration.static import StaticSegment, covered, segment_of, window_mean_norm
 
 #: a full fit is refused when 1 rad of direction error can move an entry by more than this
 MAX_NOISE_GAIN = 2.0
@@ -232,25 +232,19 @@ def split_turning(
     if gyro_radps is None or not segments:
         return list(segments)
     w_all = np.asarray(gyro_radps, dtype=float)
-    inside = np.concatenate([np.arange(s.start, s.stop) for s in segments])
-    if not np.isfinite(w_all[inside]).all():
+    w_in = np.concatenate([w_all[s.start : s.stop] for s in segments])
+    if not np.isfinite(w_in).all():
         return list(segments)
-    b0 = np.median(w_all[inside], axis=0)
-    rate = 1.0 / float(np.median(np.diff(t_s)))
+    b0 = np.median(w_in, axis=0, overwrite_input=True)
+    del w_in
+    rate = 1.0 / float(np.median(np.diff(t_s), overwrite_input=True))
     w = max(2, int(round(window_s * rate)))
     if len(w_all) < w:
         return list(segments)
-    d = np.nan_to_num(w_all - b0, nan=1e9)  # a NaN rate counts as turning
-    c = np.vstack([np.zeros((1, 3)), np.cumsum(d, axis=0)])
-    turning_win = (
-        np.linalg.norm((c[w:] - c[:-w]) / w, axis=1) > GYRO_STILL_RADPS
-    )  # window i: [i, i+w)
+    # window i: [i, i+w), its mean rate less the bias (a NaN rate counts as turning)
+    turning_win = window_mean_norm(w_all, w, b0, nan=1e9) > GYRO_STILL_RADPS
     # sample j is turning when a turning window covers it: windows j-w+1 .. j
-    cover = np.concatenate([[0], np.cumsum(turning_win)])
-    idx = np.arange(len(w_all))
-    lo = np.clip(idx - w + 1, 0, len(turning_win))
-    hi = np.clip(idx + 1, 0, len(turning_win))
-    still = (cover[hi] - cover[lo]) == 0
+    still = ~covered(turning_win, w)
     out = []
     for s in segments:
         ok = still[s.start : s.stop]

@@ -175,15 +175,56 @@ def still_mask(
     thr = auto_threshold(s) if threshold_mps2 is None else float(threshold_mps2)
     ok = s < thr
     del s
-    # sample j is still when some still window [i, i + w) covers it: each run of still
-    # windows [r0, r1) covers samples [r0, r1 − 1 + w); count the runs open at j
-    edges = np.flatnonzero(np.diff(ok.view(np.int8), prepend=0, append=0))
+    return covered(ok, w), thr
+
+
+def covered(flags: np.ndarray, w: int) -> np.ndarray:
+    """Per sample (n = len(flags) + w − 1,) bool: some flagged window [i, i + w) covers
+    it. Each run of flagged windows [r0, r1) covers samples [r0, r1 − 1 + w); the runs
+    open at sample j are counted with one int32 running sum (no (n,) index arrays)."""
+    n = len(flags) + w - 1
+    edges = np.flatnonzero(np.diff(flags.view(np.int8), prepend=0, append=0))
     starts, stops = edges[::2], edges[1::2] + (w - 1)
     opened = np.zeros(n + 1, dtype=np.int32)
     opened[starts] += 1  # run starts are distinct, and so are their (shifted) ends
     opened[stops] -= 1
     np.cumsum(opened, out=opened)
-    return opened[:n] > 0, thr
+    return opened[:n] > 0
+
+
+def window_mean_norm(x: np.ndarray, w: int, offset: np.ndarray, nan: float) -> np.ndarray:
+    """|mean of (x − offset) over each window of ``w`` samples| (norm over the axes).
+
+    Args:
+        x: (n, k) samples (e.g. the gyro rate, rad/s); offset: (k,) subtracted first;
+        nan: the value a NaN sample counts as (after the offset).
+        w: window length (1 <= w <= n).
+    Returns:
+        (n − w + 1,); entry i covers samples [i, i + w). Per axis over blocks of
+        ``BLOCK_SAMPLES`` windows with running sums from each block's start.
+    """
+    n, k = x.shape
+    n_win = n - w + 1
+    out = np.zeros(n_win)
+    span = min(BLOCK_SAMPLES, n_win)
+    xb = np.empty(span + w - 1)
+    c = np.empty(span + w)
+    m = np.empty(span)
+    c[0] = 0.0
+    for col in range(k):
+        for i0 in range(0, n_win, span):
+            i1 = min(n_win, i0 + span)
+            cnt = i1 - i0
+            d = xb[: cnt + w - 1]
+            np.subtract(x[i0 : i1 + w - 1, col], offset[col], out=d)
+            np.nan_to_num(d, copy=False, nan=nan)
+            np.cumsum(d, out=c[1 : cnt + w])
+            mb = m[:cnt]
+            np.subtract(c[w : cnt + w], c[:cnt], out=mb)
+            mb /= w  # window mean of axis col
+            mb *= mb
+            out[i0:i1] += mb
+    return np.sqrt(out, out=out)
 
 
 def detect_static_segments(
