@@ -32,8 +32,12 @@ instability B (flicker floor, m/s^2) and rate random walk K (m/s^3/√Hz):
 * fitted τ: those with at least ``MIN_EDF_FOR_FIT`` equivalent degrees of freedom,
   from the start of the −½ slope on. Shorter τ are left out: a decimation or
   anti-alias filter makes σ rise (slope up to +½) or stay flat there, and that
-  region is no rate random walk. The start is the first τ whose local slope is
-  within ``START_TOLERANCE`` of −½ (or, without one, the τ after the curve's peak);
+  region is no rate random walk. The start is the first τ, before the smallest σ,
+  whose local slope is at most −½ + ``START_TOLERANCE`` (or, without one, the τ
+  after the curve's peak). When τ were left out (or the curve starts steeper than
+  −½) a term q/τ² of either sign is fitted too and not reported: white noise
+  through a filter of L samples has σ² = N²/τ − c/τ² past the filter (c ≈ N² L τ0/2
+  for a moving average), quantisation noise adds 3Q²/τ²;
 * weights: σ̂² of a τ with ν equivalent degrees of freedom is χ²(ν) σ²/ν, of
   variance 2 σ⁴/ν, so each point has weight ν / (2 model²), iterated from the
   measured σ̂² (``FIT_ITERATIONS`` reweighted fits, parameters kept >= 0);
@@ -41,7 +45,8 @@ instability B (flicker floor, m/s^2) and rate random walk K (m/s^3/√Hz):
   (Aᵀ W A)⁻¹, inflated by ``CORRELATION_INFLATION`` because neighbouring octave τ
   reuse the same samples; δN = δ(N²)/(2N), likewise B and K;
 * a term is reported where it is seen: K only when K² exceeds ``DETECT_SIGMA`` of
-  its error (else None), B from the fit when F² B² does likewise (else the bound
+  its error and the K term is the largest somewhere (else None, with the bound
+  √(max(K̂², 0) + 2 δ(K²))), B from the fit when F² B² does likewise (else the bound
   B <= σ_min / F, ``bias_instability_is_bound``). Each term's τ range is where it
   is the largest of the three in the fitted model.
 
