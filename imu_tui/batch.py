@@ -15,6 +15,7 @@ import itertools
 import json
 import math
 import os
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -218,11 +219,16 @@ class _Progress:
 
 
 def _estimate_rows(path: str) -> float | None:
-    """Rows in a plain-text file, estimated from its size and its first 64 KiB."""
+    """Rows in a plain-text file, estimated from its size and its first 64 KiB (None
+    for anything but a regular file: reading a pipe, FIFO or stdin here would take
+    the bytes the spool must see)."""
     if path.endswith(".gz"):
         return None
     try:
-        size = os.path.getsize(path)
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode):
+            return None
+        size = st.st_size
         with open(path, "rb") as fh:
             head = fh.read(65536)
     except OSError:
