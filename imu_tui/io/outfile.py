@@ -136,13 +136,23 @@ def check_target(path: StrPath, inputs: Iterable[StrPath] = ()) -> Path:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold SIGTERM/SIGHUP (they are delivered after), so that creating or renaming a
-    temporary and listing it happen together."""
+    """Hold SIGTERM/SIGHUP (blocked, delivered after) and defer Ctrl-C (SIGINT's
+    Python handler runs after), so that creating or renaming a temporary, listing it
+    and wrapping its descriptor happen together. A KeyboardInterrupt inside mkstemp
+    left an unlisted temporary behind; one inside fdopen left a file object that had
+    already closed the descriptor (EBADF)."""
+    deferred: list[int] = []
+    main = threading.current_thread() is threading.main_thread()
+    old_int = signal.signal(signal.SIGINT, lambda s, f: deferred.append(s)) if main else None
     old = signal.pthread_sigmask(signal.SIG_BLOCK, _CLEANUP_SIGNALS)
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if main:
+            signal.signal(signal.SIGINT, old_int)
+            if deferred and callable(old_int):
+                old_int(signal.SIGINT, None)  # Python's default: raise KeyboardInterrupt
 
 
 def _unlink(path: str) -> bool:
@@ -218,6 +228,7 @@ class OutputFile:
         self.target, st = _checked(self.path, self._inputs)
         mode = stat.S_IMODE(st.st_mode) if st is not None else 0o666 & ~_UMASK
         folder = self.target.parent
+        self.file: IO[Any] | None = None
         with _signals_held():
             try:
                 fd, self.tmp = tempfile.mkstemp(
@@ -226,18 +237,18 @@ class OutputFile:
             except OSError as exc:
                 raise DataError.at(self.path, None, f"cannot write: {exc.strerror}") from None
             _LIVE[self.tmp] = self.path
-        self.file: IO[Any] | None = None
-        try:
-            os.fchmod(fd, mode)
-            if encoding is None:
-                self.file = os.fdopen(fd, "wb")
-            else:
-                self.file = os.fdopen(fd, "w", encoding=encoding, newline="\n")
-        except BaseException:
-            if self.file is None:
-                os.close(fd)
-            self.abort()
-            raise
+            try:
+                os.fchmod(fd, mode)
+                if encoding is None:
+                    self.file = os.fdopen(fd, "wb")
+                else:
+                    self.file = os.fdopen(fd, "w", encoding=encoding, newline="\n")
+            except BaseException:
+                if self.file is None:
+                    with contextlib.suppress(OSError):  # fdopen's object may own it
+                        os.close(fd)
+                self.abort()
+                raise
 
     def write(self, data: str | bytes) -> None:
         """Append ``data``; an OSError (disk full) becomes a DataError naming the path."""
