@@ -52,6 +52,7 @@ import numpy as np
 from imu_tui import __version__
 from imu_tui.errors import DataError
 from imu_tui.io.outfile import OutputFile, write_atomic
+from imu_tui.io.timeline import GAP_FACTOR, GAP_MIN_S  # one rule for a gap, read or written
 
 FORMAT_VERSION = 1
 
@@ -81,8 +82,6 @@ TRUTH_COLUMNS: tuple[str, ...] = (
 )
 
 _BLOCK_ROWS = 8192  # rows formatted per '%' call (bounds the temporary Python tuple)
-GAP_FACTOR = 5.0  # a Δt above this many typical Δt is a gap ...
-GAP_MIN_S = 0.05  # ... when it is also at least this long, s
 MAX_GAPS = 1000  # gaps listed in the sidecar (gaps_total counts them all)
 TYPICAL_ROWS = 4096  # the typical Δt is the median over the first this many intervals
 

@@ -336,7 +336,9 @@ class SerialSource:
             self._link += 1
             self._stats.state = "streaming"
             self._stats.retry_in_s = None
-            self._last_byte = time.monotonic()
+            # a new link starts both silence clocks: "no data lines for N s" counts
+            # from the connect, not from the start (a slow open read as garbage)
+            self._last_byte = self._last_data = time.monotonic()
 
     def _close(self) -> None:
         ser, self._ser = self._ser, None

@@ -18,9 +18,10 @@ A reader hands :class:`TimeRules` its chunks with non-decreasing times (s);
   t0 + k · duration / (N − 1) (the honest mean rate of those rows) with a
   warning; ``--rate`` sets it.
 - **gaps** (lost lines, reconnects): Δt above ``GAP_FACTOR`` × the median
-  positive Δt of the first ``WINDOW_ROWS`` rows; counted, the longest named by
-  its file line. The times are kept, so the filters predict across a gap (one
-  step over the whole Δt).
+  positive Δt of the first ``WINDOW_ROWS`` rows and at least ``GAP_MIN_S`` (a
+  host's scheduling hiccup of a few ms in host-clock stamps is no gap);
+  counted, the longest named by its file line. The times are kept, so the
+  filters predict across a gap (one step over the whole Δt).
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ import numpy as np
 from imu_tui.errors import DataError
 from imu_tui.io.chunk import TableChunk, concat_chunks
 
-GAP_FACTOR = 5.0  # Δt above this many median Δt is a gap
+GAP_FACTOR = 5.0  # Δt above this many median Δt is a gap ...
+GAP_MIN_S = 0.05  # ... when it is also at least this long, s (recordings mark the same)
 BURST_MEDIAN = 0.5  # bursty: median Δt below this fraction of the mean Δt ...
 BURST_LONG = 0.05  # ... and more than this fraction of Δt above twice the mean
 BURST_MIN_ROWS = 200  # fewer rows than this in the window: no burst test
@@ -229,7 +231,7 @@ class TimeRules:
         st = self.stats
         med = st["median_dt_s"]
         if med is not None and med > 0 and d.size:
-            big = np.flatnonzero(d > GAP_FACTOR * med)
+            big = np.flatnonzero(d > max(GAP_FACTOR * med, GAP_MIN_S))
             if big.size:
                 st["gaps"] += int(big.size)  # type: ignore[operator]
                 st["gaps_s"] += float(d[big].sum())  # type: ignore[operator]

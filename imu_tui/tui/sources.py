@@ -153,7 +153,7 @@ class ReplaySource:
         gaps = self.meta.get("gaps")
         for g in gaps if isinstance(gaps, list) else []:
             row = g.get("row") if isinstance(g, dict) else None
-            if not (isinstance(row, int) and 0 < row < t.shape[0]):
+            if isinstance(row, bool) or not (isinstance(row, int) and 0 < row < t.shape[0]):
                 continue
             gap = float(t[row] - t[row - 1])
             if gap > REPLAY_GAP_HOLD_S:
