@@ -104,6 +104,11 @@ async def test_raw_view_plots_what_arrived_at_1666_hz(tmp_path):
             await wait_for(pilot, lambda: app.recorder.rows > 5000, "3 s recorded")
             await press(pilot, "r")
             await wait_for(pilot, lambda: app.raw.total >= app.recorder.rows, "the raw rows")
+            # the buffers hold the longest window at this rate
+            assert app.raw.capacity == app.table.capacity == app.buffer_rows
+            assert (
+                app.buffer_rows >= 0.95 * 1666 * 120 and app.engine.history_rows == app.buffer_rows
+            )
             plot = app.query_one("#plot-accel", CountingPlot)
             await wait_for(pilot, lambda: getattr(plot, "rendered", 0) > 1, "raw frames")
             # the buffer holds the recorded samples, as recorded (float32 in the buffer)

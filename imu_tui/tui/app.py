@@ -195,7 +195,8 @@ class ImuApp(App[int]):
 
     def _size_buffers(self, t_s: Any) -> None:
         """Rows for the longest window at the rate seen (times ``BUFFER_MARGIN``,
-        at most ``MAX_ROWS``): the plot buffers and the what-if input grow to it."""
+        at most ``MAX_ROWS``): the plot buffers and the what-if input grow to it
+        (doubling at least, so they grow a few times only)."""
         if self._t_first is None:
             self._t_first = float(t_s[0])
         span = float(t_s[-1]) - self._t_first
@@ -204,6 +205,8 @@ class ImuApp(App[int]):
         rate = self._rows_since_first / span
         rows = min(MAX_ROWS, int(math.ceil(rate * max(WINDOWS_S) * BUFFER_MARGIN)))
         if rows > self.buffer_rows:
+            # at least double each time: a few copies while the rate estimate settles
+            rows = min(MAX_ROWS, max(rows, 2 * self.buffer_rows))
             self.buffer_rows = rows
             self.table.resize(rows)
             self.raw.resize(rows)
