@@ -133,14 +133,16 @@ def decimate(t: np.ndarray, y: np.ndarray, n_columns: int) -> tuple[np.ndarray, 
         (t_out, y_out), each (m,) with m <= 2 * n_columns, float64.
     """
     t = np.asarray(t, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
+    y = np.asarray(y)  # float32 columns stay float32 until the points are picked
+    if y.dtype.kind != "f":
+        y = y.astype(np.float64)
     ok = np.isfinite(y)
     if not ok.all():
         t, y = t[ok], y[ok]
     n = t.shape[0]
     n_columns = max(1, int(n_columns))
     if n <= 2 * n_columns:
-        return t, y
+        return t, y.astype(np.float64)
     edges = np.linspace(0, n, n_columns + 1).astype(np.int64)
     starts = edges[:-1]
     lengths = np.diff(edges)
@@ -148,7 +150,7 @@ def decimate(t: np.ndarray, y: np.ndarray, n_columns: int) -> tuple[np.ndarray, 
     starts, lengths = starts[keep], lengths[keep]
     i_min, i_max = _first_arg_min_max(y, starts, lengths)
     idx = np.unique(np.concatenate([i_min, i_max]))  # sorted
-    return t[idx], y[idx]
+    return t[idx], y[idx].astype(np.float64)
 
 
 def _first_arg_min_max(
