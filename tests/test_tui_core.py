@@ -329,3 +329,22 @@ def test_zupt_view_without_data_says_so():
     assert view.still is None and "no data" in view.line()
     table.append(np.arange(3) * 0.01, {"bias_kf_x_mps2": np.ones(3)})  # still NaN: not zupt
     assert zupt_view(table, "x", ("kf",), 10.0).still is None
+
+
+def test_recorder_marks_a_reconnect_the_source_reports(tmp_path):
+    """A batch's ``breaks`` (rows after a reconnect) reach the sidecar's ``gaps``,
+    as ``--record`` does, even when the Δt across the reconnect is short."""
+    from imu_tui.tui.recorder import Recorder
+    from imu_tui.tui.sources import Batch
+
+    t = np.arange(20) * 0.01
+    zeros = np.zeros((20, 3))
+    r = Recorder(tmp_path / "recs")
+    path = r.start({"sensor": "minimu9v5"}, name="t")
+    first = Batch(t[:10], np.arange(10), zeros[:10], zeros[:10], zeros[:10], zeros[:10])
+    second = Batch(t[10:], np.arange(10, 20), zeros[10:], zeros[10:], zeros[10:], zeros[10:])
+    second.breaks = [0]  # the first row of this batch follows a reconnect
+    assert r.write(first) is None and r.write(second) is None
+    r.stop()
+    meta = json.loads(path.with_name(path.name + ".meta.json").read_text())
+    assert [(g["row"], g["reason"]) for g in meta["gaps"]] == [(10, "reconnect")]

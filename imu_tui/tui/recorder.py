@@ -86,8 +86,9 @@ class Recorder:
                 accel = self.calibration.apply(accel)
                 gyro = self.calibration.apply_gyro(gyro)  # unchanged without a gyro block
             try:
+                breaks = list(getattr(batch, "breaks", None) or [])  # rows after a reconnect
                 self._writer.write(t - self._t0, batch.seq, batch.accel_raw, batch.gyro_raw,
-                                   accel, gyro)  # fmt: skip
+                                   accel, gyro, breaks=breaks)  # fmt: skip
             except (OSError, ValueError) as exc:
                 self._close_locked()
                 return f"recording stopped: {exc} ({self.rows} rows kept in {self.path})"
