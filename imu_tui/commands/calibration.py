@@ -477,7 +477,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
         held = held_out_residuals(cal.kind, samples, cal.gravity_mps2)
     except DataError:
         held = np.full(len(poses), np.nan)
-    spread = np.array([np.std(np.linalg.norm(cal.apply(x), axis=1)) for x in samples])
+    spread = np.array([_norm_spread(cal, x) for x in samples])
     if np.all(np.isfinite(held)):
         cal = replace(cal, residual_rms_mps2=float(np.sqrt(np.mean(held**2))))
     gyro_fit = _fit_gyro(captures, per_capture, cal)
@@ -592,6 +592,15 @@ def _gyro_json(f: GyroFit) -> dict:
 def _pose_source(segments: list[tuple[Capture, StaticSegment]], member: int) -> str:
     cap, s = segments[member]
     return f"{Path(cap.path).name} {s.t_start_s:.1f}-{s.t_stop_s:.1f} s"
+
+
+def _norm_spread(cal: Calibration, x: np.ndarray, block: int = 65536) -> float:
+    """std of |cal.apply(x)| over the rows of x (n, 3) m/s^2, applied a block at a time
+    (only the (n,) norms are held, not an (n, 3) copy and its temporaries)."""
+    norms = np.empty(x.shape[0])
+    for lo in range(0, x.shape[0], block):
+        norms[lo : lo + block] = np.linalg.norm(cal.apply(x[lo : lo + block]), axis=1)
+    return float(np.std(norms))
 
 
 def _pose_json(segments, pose, mean, r, held, spread) -> dict:
