@@ -73,7 +73,8 @@ def test_numba_is_imported_without_scipy(tmp_path):
         "print('numba' in sys.modules, 'scipy' in sys.modules); "
         "import scipy.linalg; print(scipy.linalg.__name__)"
     )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if k != "IMU_TUI_NO_NUMBA"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["True", "False", "scipy.linalg"]
 
