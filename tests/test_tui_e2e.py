@@ -5,6 +5,7 @@ terminal against ``imu-tui --emulate --listen``, driven by keys, read back with
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -83,7 +84,14 @@ def test_tui_in_tmux_against_the_emulator(tmp_path):
         _wait_screen(sock, session, "velocity y [m/s]")
         _keys(sock, session, "r")  # record
         _wait_screen(sock, session, "● REC imu-")
-        time.sleep(0.5)
+        deadline = time.monotonic() + 30  # some rows on the screen's count first
+        while time.monotonic() < deadline:
+            m = re.search(r"● REC imu-\S+ (\d+) rows", _screen(sock, session))
+            if m and int(m.group(1)) > 20:
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("no rows recorded:\n" + _screen(sock, session))
         _keys(sock, session, "r")
         screen = _wait_screen(sock, session, "saved recordings/imu-")
         # unplug: the problem row shows it at 80x24, below a status that a
