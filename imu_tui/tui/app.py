@@ -446,8 +446,11 @@ class ImuApp(App[int]):
         self.redraws += 1
         s = self.settings
         if self.view == "raw":
-            lower = full or self.redraws % 2 == 0  # as the estimate view's bottom plot
-            self._main.query_one(RawPlots).redraw(self.raw, self.window_s, draw_lower=lower)
+            # one plot a tick, in turn (each at half the timer's rate; noise is costly
+            # to draw in braille)
+            upper, lower = full or self.redraws % 2 == 1, full or self.redraws % 2 == 0
+            plots = self._main.query_one(RawPlots)
+            plots.redraw(self.raw, self.window_s, draw_upper=upper, draw_lower=lower)
             self._show_model_view()
             return
         spec = MODEL_ERRORS.get(s.error) or (self.args.model_error if s.error == "custom" else None)

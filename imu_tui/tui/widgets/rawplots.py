@@ -43,10 +43,16 @@ class RawPlots(PlotPair):
     PLOTS = ("accel", "gyro")
 
     def redraw(
-        self, table: RingTable, window_s: float, note: str = "", draw_lower: bool = True
+        self,
+        table: RingTable,
+        window_s: float,
+        note: str = "",
+        draw_upper: bool = True,
+        draw_lower: bool = True,
     ) -> None:
-        """Rebuild both figures from the last ``window_s`` seconds of ``table``
-        (columns ``RAW_COLUMNS``; ``draw_lower`` False leaves the gyro plot as it is)."""
+        """Rebuild the figures from the last ``window_s`` seconds of ``table``
+        (columns ``RAW_COLUMNS``): the accel plot if ``draw_upper``, the gyro plot if
+        ``draw_lower`` (the other is left as it is)."""
         sl = table.window(window_s)
         t = table.t[sl]
         t_end = float(t[-1]) if t.shape[0] else 0.0
@@ -55,8 +61,8 @@ class RawPlots(PlotPair):
             ("#plot-accel", "#legend-accel", "accel [m/s²]", ("ax", "ay", "az", "a_norm")),
             ("#plot-gyro", "#legend-gyro", "gyro [rad/s]", ("gx", "gy", "gz")),
         ):
-            if plot_id == "#plot-gyro" and not draw_lower:
-                break
+            if not (draw_upper if plot_id == "#plot-accel" else draw_lower):
+                continue
             plot = self.query_one(plot_id, CountingPlot)
             width = max(5, (plot.size.width - 10) // 2)
             q = plot.plt
