@@ -365,6 +365,8 @@ class TurnMonitor:
             self._t0 = float(t[0])
         angle = np.empty(t.shape[0])
         loop = compiled(strapdown.rotation_angles, strapdown.PER_SAMPLE)
+        if loop is strapdown.rotation_angles:  # uncompiled: N Python steps cost ~10 µs each
+            loop = strapdown.rotation_angles_scan
         step = np.where(dt > GAP_S, 0.0, dt)  # no rotation across a gap in the data
         loop(np.ascontiguousarray(step, dtype=np.float64), np.nan_to_num(gyro), self._bias,
              self._q, angle)  # fmt: skip

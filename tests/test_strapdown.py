@@ -495,3 +495,53 @@ def test_per_sample_functions_compile_with_numba_and_match():
     n_fast = fast(*[a.copy() if isinstance(a, np.ndarray) else a for a in args], fast_out)
     assert n_plain == n_fast > 700
     np.testing.assert_allclose(fast_out[:n_fast], plain_out[:n_plain], rtol=1e-12, atol=1e-15)
+
+
+def test_rotation_angles_scan_equals_the_sequential_loop_across_chunks():
+    """The uncompiled turn check's prefix product gives the sequential attitude's angles
+    and final q to rounding, chunk after chunk (q carried), with gaps (Δt = 0) and
+    several full turns."""
+    rng = np.random.default_rng(5)
+    b = np.array([0.01, -0.02, 0.03])
+    q_seq = np.array([0.9, 0.1, -0.3, 0.2])
+    q_seq /= np.linalg.norm(q_seq)
+    q_scan = q_seq.copy()
+    for n in (1, 2, 7, 1000, 4096):
+        dt = np.full(n, 0.01)
+        dt[rng.random(n) < 0.02] = 0.0
+        w = rng.normal(0.0, 3.0, (n, 3))
+        a_seq, a_scan = np.empty(n), np.empty(n)
+        sd.rotation_angles(dt, w, b, q_seq, a_seq)
+        sd.rotation_angles_scan(dt, w, b, q_scan, a_scan)
+        assert a_seq.max() > 0.1 or n < 10  # the board really turns
+        np.testing.assert_allclose(a_scan, a_seq, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(q_scan, q_seq, rtol=0, atol=1e-11)
+
+
+def test_the_turn_warning_is_the_same_on_both_installs():
+    """--batch of the turntable recording with a sensor-frame model warns about the
+    turn with the same figures compiled and uncompiled (the scan path); the bench
+    recording, which does not turn, gives no such warning."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    rec = Path(__file__).resolve().parents[1] / "recordings"
+    out = {}
+    for plain in ("0", "1"):
+        env = {**os.environ, "IMU_TUI_NO_NUMBA": plain}
+        for name in ("turntable", "bench"):
+            proc = subprocess.run(
+                [sys.executable, "-m", "imu_tui", "--batch", str(rec / f"{name}.csv"), "--json"],
+                capture_output=True,
+                env=env,
+                timeout=300,
+            )
+            assert proc.returncode == 0, proc.stderr
+            warn = json.loads(proc.stdout)["warnings"]
+            out[plain, name] = [w for w in warn if "board turned" in w]
+    assert out["0", "turntable"] == out["1", "turntable"]
+    assert len(out["0", "turntable"]) == 1 and "use --model ins" in out["0", "turntable"][0]
+    assert out["0", "bench"] == out["1", "bench"] == []

@@ -548,3 +548,49 @@ def rotation_angles(
         attitude_step(q, w[k], b_g, dt[k], q)
         c = abs(q[0])
         angle_out[k] = 2.0 * math.acos(c if c < 1.0 else 1.0)
+
+
+def _quat_mul_rows(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Row-wise Hamilton product p ⊗ q of (N, 4) arrays [w, x, y, z] (a new array)."""
+    pw, px, py, pz = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
+    qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    out = np.empty_like(p)
+    out[:, 0] = pw * qw - px * qx - py * qy - pz * qz
+    out[:, 1] = pw * qx + px * qw + py * qz - pz * qy
+    out[:, 2] = pw * qy - px * qz + py * qw + pz * qx
+    out[:, 3] = pw * qz + px * qy - py * qx + pz * qw
+    return out
+
+
+def rotation_angles_scan(
+    dt: np.ndarray, w: np.ndarray, b_g: np.ndarray, q: np.ndarray, angle_out: np.ndarray
+) -> None:
+    """``rotation_angles`` in numpy for the uncompiled path: the products
+    P_k = q ⊗ exp(φ_0) ⊗ … ⊗ exp(φ_k), φ_k = (ω_k − b_g) Δt_k, by a parallel prefix
+    (Hillis–Steele: pass s sets P_i ← P_{i−s} ⊗ P_i for i ≥ s, s = 1, 2, 4, …;
+    O(N log N) flops in ⌈log₂ N⌉ array passes instead of N Python steps), then
+    renormalised. The angles equal the sequential ones to rounding (about 1e-14 rad,
+    1e-7 rad within 1e-14 of no rotation, where acos is steep). Same arguments and
+    in-place outputs as ``rotation_angles``: q (4,) is left at P_{N−1}."""
+    n = dt.shape[0]
+    if n == 0:
+        return
+    phi = (w - b_g) * dt[:, None]
+    t2 = np.einsum("ij,ij->i", phi, phi)
+    theta = np.sqrt(t2)
+    small = theta < SMALL_ANGLE
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.where(small, 1.0 - t2 / 8.0 + t2 * t2 / 384.0, np.cos(0.5 * theta))
+        s = np.where(small, 0.5 - t2 / 48.0 + t2 * t2 / 3840.0, np.sin(0.5 * theta) / theta)
+    p = np.empty((n, 4))
+    p[:, 0] = c  # exp(φ_k) (quat_exp, row-wise)
+    p[:, 1:] = s[:, None] * phi
+    p[:1] = _quat_mul_rows(q[None, :], p[:1])  # the attitude carried from before
+    shift = 1
+    while shift < n:
+        p[shift:] = _quat_mul_rows(p[:-shift], p[shift:])  # both sides: the last pass's
+        shift *= 2
+    norm = np.sqrt(np.einsum("ij,ij->i", p, p))
+    c_w = np.minimum(np.abs(p[:, 0]) / norm, 1.0)
+    angle_out[:] = 2.0 * np.arccos(c_w)  # 2 acos(|q_w|)
+    quat_normalize(p[-1], q)
