@@ -136,23 +136,32 @@ def check_target(path: StrPath, inputs: Iterable[StrPath] = ()) -> Path:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold SIGTERM/SIGHUP (blocked, delivered after) and defer Ctrl-C (SIGINT's
-    Python handler runs after), so that creating or renaming a temporary, listing it
-    and wrapping its descriptor happen together. A KeyboardInterrupt inside mkstemp
-    left an unlisted temporary behind; one inside fdopen left a file object that had
-    already closed the descriptor (EBADF)."""
+    """Defer SIGINT, SIGTERM and SIGHUP (re-raised after), so that creating or renaming
+    a temporary, listing it and wrapping its descriptor happen together.
+
+    In the main thread their handlers are swapped for one that only notes the signal:
+    a signal that reached the process just before the swap runs its Python handler
+    at the next bytecode, which is then the note (blocking alone left it free to
+    raise inside mkstemp, leaving an unlisted temporary behind, or inside fdopen,
+    whose file object had already closed the descriptor: EBADF). In other threads,
+    where handlers cannot be set, SIGTERM/SIGHUP are blocked."""
+    if threading.current_thread() is not threading.main_thread():
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _CLEANUP_SIGNALS)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+        return
     deferred: list[int] = []
-    main = threading.current_thread() is threading.main_thread()
-    old_int = signal.signal(signal.SIGINT, lambda s, f: deferred.append(s)) if main else None
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _CLEANUP_SIGNALS)
+    sigs = (signal.SIGINT, *_CLEANUP_SIGNALS)
+    old = {sig: signal.signal(sig, lambda s, f: deferred.append(s)) for sig in sigs}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        if main:
-            signal.signal(signal.SIGINT, old_int)
-            if deferred and callable(old_int):
-                old_int(signal.SIGINT, None)  # Python's default: raise KeyboardInterrupt
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(deferred):  # each once, in the order they came
+            signal.raise_signal(sig)  # now its own handler (or the default) runs
 
 
 def _unlink(path: str) -> bool:
