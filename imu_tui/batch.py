@@ -294,13 +294,14 @@ def table_options(args: argparse.Namespace) -> dict[str, Any]:
 #: ``--batch`` runs the per-sample loops uncompiled for a file of up to this many
 #: samples (estimated from its size; by ``--model``): numba's fixed start-up (import,
 #: then loading the cached code: 0.8–2 s on the 2-core development machine) costs
-#: more there than the uncompiled loops: ``velocity``/``joint`` 15–25 µs a row (3
-#: filters × 2 axes and the gyro's turn check; both paths take as long at about
-#: 90 000 rows, ``benchmarks/cold_start.py``), ``zupt`` about 160 µs a row. The
-#: thresholds sit well below those break-even points, so the plain path is never the
-#: slower one. The numbers are the same either way (tests/test_estimation_kernels.py,
+#: more there than the uncompiled loops: ``velocity`` 5–10 µs a row (3 filters × 2
+#: axes and the gyro's turn check, a numpy prefix product; both paths take about as
+#: long near 300 000 rows), ``joint`` 15–25 µs a row (break-even about 90 000),
+#: ``zupt`` about 160 µs a row (``benchmarks/cold_start.py``). The thresholds sit
+#: well below those break-even points, so the plain path is never the slower one.
+#: The numbers are the same either way (tests/test_estimation_kernels.py,
 #: tests/test_batch_paths.py).
-PLAIN_ROWS = {"velocity": 50_000, "joint": 50_000, "zupt": 5_000}
+PLAIN_ROWS = {"velocity": 150_000, "joint": 50_000, "zupt": 5_000}
 
 
 def _numba_loaded() -> bool:
