@@ -268,6 +268,10 @@ async def test_six_position_wizard_on_a_simulated_capture(tmp_path):
         assert app._wizard is None
         await press(pilot, "w")
         wiz = app.screen
+        await press(pilot, "enter")  # before 6/6: stays, and says why
+        assert isinstance(app.screen, WizardScreen)
+        said = str(wiz.query_one("#wiz-result").render())
+        assert "0/6 so far" in said and "+x" in said and "-z" in said, said
         app.action_connect()
         await wait_for(pilot, lambda: wiz.result is not None or wiz.error, "six poses", 30)
         assert wiz.error is None

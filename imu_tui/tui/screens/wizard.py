@@ -120,5 +120,18 @@ class WizardScreen(ModalScreen[Any]):
         self.dismiss(None)
 
     def action_accept(self) -> None:
+        """Use the fit; before there is one, say why Enter does nothing yet."""
         if self.result is not None:
             self.dismiss(self.result)
+            return
+        self.query_one("#wiz-result", Static).update(Text(self.not_yet()))
+
+    def not_yet(self) -> str:
+        """Why there is no result to use yet (the text Enter shows before 6/6)."""
+        if self.error:
+            return f"nothing to use: the fit failed ({self.error}); escape, then start again"
+        missing = [p for p in POSES if p not in self.capture.captured]
+        return (
+            f"enter uses the fit once all six poses are in: {6 - len(missing)}/6 so far, "
+            f"still to capture: {' '.join(missing)}"
+        )

@@ -9,7 +9,9 @@ import numpy as np
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, VerticalScroll
-from textual.widgets import Button, Checkbox, Input, Label, ProgressBar, Static
+from textual.widgets import Button, Input, Label, ProgressBar, Static
+
+from imu_tui.tui.widgets.tick import Tick
 
 
 def describe(cal: Any) -> str:
@@ -58,7 +60,7 @@ class CalibrationPanel(VerticalScroll):
         with Horizontal(classes="row"):
             yield Button("Save", id="cal-save", compact=True)
             yield Button("Load", id="cal-load", compact=True)
-        yield Checkbox("apply calibration", id="cal-apply", compact=True)
+        yield Tick("apply calibration", id="cal-apply", compact=True)
 
     def show(self, cal: Any) -> None:
         self.query_one("#cal-current", Static).update(Text("calibration: " + describe(cal)))
