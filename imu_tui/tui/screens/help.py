@@ -17,6 +17,7 @@ HELP = """\
 | `r` | start / stop a recording (CSV + .meta.json in `recordings/`, or `--out DIR`) |
 | `t` | tare: board still, a 2 s bias capture, then the velocities from zero |
 | `b` | capture the bias with the board still (seconds in the Calib tab) |
+| `g` | capture the gyro bias alone, board still (keeps the rest of the calibration) |
 | `w` | six-position calibration wizard |
 | `f` | go to the filter panel |
 | `e` | model error: none → wrong Φ = 0.9 → Q ×1e-4 (re-runs the buffered data) |
