@@ -130,6 +130,8 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
 # the table readers' options (imu_tui.batch.table_options), which --batch reads
 READER_OPTIONS = frozenset({"columns", "units", "time_unit"})
 MODE_OPTIONS["batch"] |= READER_OPTIONS
+MODE_OPTIONS["calibrate"] |= READER_OPTIONS  # a headerless or grouped capture too
+MODE_OPTIONS["allan"] |= READER_OPTIONS
 _ALWAYS = frozenset({"quiet", "debug"})
 _MODE_FLAGS = {
     "tui": "the TUI",

@@ -153,10 +153,44 @@ class _Buffers:
 
 
 def read_capture(
-    path: str, rate_hz: float | None, sensor: str | None, temperature: bool = False
+    path: str,
+    rate_hz: float | None,
+    sensor: str | None,
+    temperature: bool = False,
+    table: dict | None = None,
 ) -> Capture:
     """Read a recording's time and acceleration (chunked, keeping only those, the
-    gyro, and with ``temperature`` a temperature column)."""
+    gyro, and with ``temperature`` a temperature column).
+
+    ``path`` may be a pipe, a FIFO or ``-`` (stdin): spooled first with the bounded
+    wait of ``imu_tui.io.spool.open_input`` (``IMU_TUI_PIPE_WAIT_S``), the capture
+    then named ``<stdin>`` or the FIFO's path. ``table``: the other ``open_table``
+    options (``columns``, ``units``, ``time_unit``)."""
+    from imu_tui.io.spool import open_input
+
+    if sensor:  # a bad spec is the user's option (checked apart from the file's errors)
+        from imu_tui.io.profiles import get_profile
+
+        try:
+            get_profile(sensor)
+        except ValueError as exc:
+            raise UsageError(f"--sensor: {exc}") from None
+    source = open_input(path)  # a pipe, FIFO or stdin (-): spooled, bounded wait
+    try:
+        return _read_source(source.path, source.name, rate_hz, sensor, temperature, table or {})
+    finally:
+        source.close()
+
+
+def _read_source(
+    path: str,
+    name: str,
+    rate_hz: float | None,
+    sensor: str | None,
+    temperature: bool,
+    table: dict,
+) -> Capture:
+    """:func:`read_capture` of the file (or spool) ``path``, named ``name`` in messages."""
     from imu_tui.io.table import open_table  # lazy: keeps `import imu_tui.calibration` light
 
     try:
@@ -166,9 +200,14 @@ def read_capture(
             sensor=sensor,
             chunk_rows=READ_CHUNK_ROWS,
             temperature=temperature,
+            name=name,
+            **table,
         )
-    except ValueError as exc:  # a bad --sensor spec
-        raise UsageError(f"--sensor: {exc}") from None
+    except ValueError as exc:  # the file's, never --sensor's (checked above)
+        if str(exc).startswith(("--columns", "--units", "--time-unit")):
+            raise UsageError(str(exc)) from None  # an option that does not fit the file
+        raise DataError.at(name, None, str(exc)) from None
+    path = name
     buf = _Buffers(temperature)
     for chunk in reader:
         if buf.n + len(chunk.t_s) > MAX_SAMPLES:
@@ -211,6 +250,11 @@ def read_capture(
         mean_rate_hz=(n - 1) / float(t[-1] - t[0]) if n > 1 and t[-1] > t[0] else None,
         bursty_rate_hz=None if bursty is None else float(bursty),
     )
+
+
+def _table(args: argparse.Namespace) -> dict:
+    """``--columns``, ``--units``, ``--time-unit`` as ``open_table`` keywords (as --batch)."""
+    return {k: getattr(args, k, None) for k in ("columns", "units", "time_unit")}
 
 
 def _median_inplace(d: np.ndarray) -> float:
@@ -452,7 +496,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     files = list(args.calibrate)
     inputs = _inputs(files)
     _check_out(args.out, inputs)
-    captures = [read_capture(f, args.rate, args.sensor) for f in files]
+    captures = [read_capture(f, args.rate, args.sensor, table=_table(args)) for f in files]
     _check_same(captures)
     segments: list[tuple[Capture, StaticSegment]] = []
     per_capture: list[list[StaticSegment]] = []
@@ -655,7 +699,7 @@ UNITS = {
 
 
 def _allan_capture(args: argparse.Namespace) -> Capture:
-    cap = read_capture(args.allan, args.rate, args.sensor, temperature=True)
+    cap = read_capture(args.allan, args.rate, args.sensor, temperature=True, table=_table(args))
     if args.calibration:
         cap.accel_mps2 = Calibration.load(args.calibration).apply(cap.accel_mps2)
     if len(cap.t_s) < ALLAN_MIN_SAMPLES or cap.duration_s < ALLAN_MIN_DURATION_S:
