@@ -373,14 +373,18 @@ def test_kalibr_yaml_holds_the_json_figures(tmp_path):
         acc[a]["white_noise_density"] for a in "xyz"
     )
     assert float(y["gyroscope_noise_density"]) == max(gyr[a]["white_noise_density"] for a in "xyz")
-    # K is not seen in two minutes: the bound --noise-from uses, sqrt(3 B^2 / tau_B)
+    # K is not seen in two minutes: per quantity the largest over the axes of the
+    # JSON's random_walk_bound (the text's "K <"), as --noise-from takes it
     for key, block in (("accelerometer_random_walk", acc), ("gyroscope_random_walk", gyr)):
-        bound = max(
-            math.sqrt(3 * block[a]["bias_instability"] ** 2 / block[a]["tau_bias_instability_s"])
-            for a in "xyz"
-        )
-        assert float(y[key]) == pytest.approx(bound, rel=1e-15)
-    assert "upper bound" in yml.read_text()
+        assert all(block[a]["random_walk"] is None for a in "xyz")
+        bound = max(block[a]["random_walk_bound"] for a in "xyz")
+        assert float(y[key]) == bound
+        worst = max("xyz", key=lambda a, b=block: b[a]["random_walk_bound"])
+        line = next(x for x in yml.read_text().splitlines() if x.startswith(key))
+        assert f"axis {worst};" in line, line
+    worst_n = max("xyz", key=lambda a: acc[a]["white_noise_density"])
+    assert f"(white noise N, axis {worst_n})" in yml.read_text()
+    assert "upper bound" in yml.read_text() and "largest over" in yml.read_text()
 
 
 def test_kalibr_needs_a_gyro(tmp_path):

@@ -22,10 +22,13 @@ def noise_from_allan(
     without it raises ``LookupError``.
 
     qa = N² (N: white-noise density, m/s²/√Hz), qb = K² (K: rate random walk,
-    m/s³/√Hz), each the largest over ``axes`` (one filter setting for all axes,
-    so the noisiest axis sets it). When K was not identified (no +½ slope in the
-    capture), qb = 3 B²/τ_B: a rate random walk K gives σ(τ) = K √(τ/3), and the
-    curve still at B at τ_B bounds it, K √(τ_B/3) ≤ B; a note says so. Raises
+    m/s³/√Hz), each the largest over ``axes`` (one filter setting for all axes;
+    per quantity, so N and K may come from different axes). When K was not
+    identified (no +½ slope in the capture), K is the summary's
+    ``random_walk_bound`` (the fit's upper bound, the ``K <`` of ``--allan``'s
+    text); a summary without it gives qb = 3 B²/τ_B: a rate random walk K gives
+    σ(τ) = K √(τ/3), and the curve still at B at τ_B bounds it, K √(τ_B/3) ≤ B. A
+    note says so. Raises
     ``ValueError`` naming what is missing, and ``DataError`` naming the file when it
     is not a JSON file ``imu_tui.jsonfile.read_json`` accepts (too large, too deep,
     not a regular file).
@@ -60,6 +63,14 @@ def noise_from_doc(
         k = _number(ax, "random_walk", a)
         if k is not None:
             qb_all.append(k * k)
+            continue
+        bound = _number(ax, "random_walk_bound", a)
+        if bound is not None:  # the summary's own bound (its text prints K < bound)
+            qb_all.append(bound * bound)
+            notes.append(
+                f"{name}: {'gyro ' if key != 'axes' else ''}axis {a} has no rate random walk; "
+                f"K from the summary's random_walk_bound {bound:.3g} (an upper bound)"
+            )
             continue
         b = _number(ax, "bias_instability", a)
         tau = _number(ax, "tau_bias_instability_s", a)

@@ -14,7 +14,10 @@ By default the threshold adapts to the capture's own noise floor: 4 × the 10th
 percentile of the window standard deviations, kept within [0.01, 0.5] m/s^2 (a
 MEMS part at rest reads 0.005–0.15 m/s^2 of noise; a hand moving a board, far
 more). Runs of still samples at least ``min_duration_s`` long, trimmed by half a
-window at each end, are the static segments.
+window at each end, are the static segments. Two poses with no moving sample
+between them are cut apart (``_pieces``): at a time gap (a reconnect during a turn,
+files joined end to end) and where the still windows on the two sides of a break read
+gravity more than ``POSE_MERGE_DEG`` apart.
 
 Memory and speed: the window statistics run per axis over blocks of
 ``BLOCK_SAMPLES`` (running sums relative to each block's start), so a capture of n
@@ -38,6 +41,10 @@ AUTO_MIN_MPS2 = 0.01
 AUTO_MAX_MPS2 = 0.5
 # segments closer than this (gravity direction) are one pose, measured twice
 POSE_MERGE_DEG = 3.0
+# a time step longer than this and GAP_INTERVALS sample intervals splits a still run
+# (a reconnect or a join: the poses on its two sides are not one)
+GAP_S = 1.0
+GAP_INTERVALS = 100.0
 
 
 @dataclass(frozen=True)
@@ -163,19 +170,37 @@ def still_mask(
     ``t_s``. The window is :func:`window_samples` samples long."""
     t = np.asarray(t_s, dtype=float)
     a = np.asarray(accel_mps2, dtype=float)
-    if a.ndim != 2 or a.shape[1] != 3 or len(a) != len(t):
+    ok, w, thr = still_windows(t, a, window_s, threshold_mps2, rate_hz)
+    if not len(ok):
+        return np.zeros(len(a), dtype=bool), thr
+    return covered(ok, w), thr
+
+
+def still_windows(
+    t_s: np.ndarray,
+    accel_mps2: np.ndarray,
+    window_s: float,
+    threshold_mps2: float | None,
+    rate_hz: float | None,
+) -> tuple[np.ndarray, int, float]:
+    """The window test under :func:`still_mask`: per window [i, i + w) whether its std
+    is below the threshold (n − w + 1,) bool, the window w (samples), the threshold
+    (m/s^2). Fewer samples than a window: no windows."""
+    a = np.asarray(accel_mps2, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or len(a) != len(t_s):
         raise ValueError(f"accel_mps2 must be (n, 3) with n = len(t_s); got {a.shape}")
     if not window_s > 0:
         raise ValueError(f"window_s must be > 0 s, got {window_s}")
     n = len(a)
-    w = window_samples(window_s, _rate(t) if rate_hz is None else rate_hz, n)
+    w = window_samples(window_s, _rate(t_s) if rate_hz is None else rate_hz, n)
     if n < w:  # (fewer than 2 samples)
-        return np.zeros(n, dtype=bool), AUTO_MIN_MPS2 if threshold_mps2 is None else threshold_mps2
+        thr = AUTO_MIN_MPS2 if threshold_mps2 is None else float(threshold_mps2)
+        return np.zeros(max(n - w + 1, 0), dtype=bool), w, thr
     s = window_std(a, w)
     thr = auto_threshold(s) if threshold_mps2 is None else float(threshold_mps2)
     ok = s < thr
     del s
-    return covered(ok, w), thr
+    return ok, w, thr
 
 
 def covered(flags: np.ndarray, w: int) -> np.ndarray:
@@ -251,18 +276,62 @@ def detect_static_segments(
     if not min_duration_s >= 0:
         raise ValueError(f"min_duration_s must be >= 0 s, got {min_duration_s}")
     rate = _rate(t) if len(t) > 1 else 1.0
-    still, _ = still_mask(t, a, window_s, threshold_mps2, rate_hz=rate)
+    ok, w, _ = still_windows(t, a, window_s, threshold_mps2, rate)
+    still = covered(ok, w) if len(ok) else np.zeros(len(a), dtype=bool)
     # half a window (as round(window_s · rate / 2) when the window is not lengthened)
     trim = max(int(round(window_s * rate / 2)), window_samples(window_s, rate, len(a)) // 2)
+    gap_s = max(GAP_S, GAP_INTERVALS / rate)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
     out = []
     for start, stop in zip(edges[::2], edges[1::2], strict=True):
-        # trim the edges unless the run touches the capture's own ends
-        s0 = start + (trim if start > 0 else 0)
-        s1 = stop - (trim if stop < len(a) else 0)
-        if s1 - s0 < 2 or t[s1 - 1] - t[s0] < min_duration_s:
-            continue
-        out.append(segment_of(t, a, int(s0), int(s1)))
+        for s0, s1, trim0, trim1 in _pieces(t, a, ok, w, int(start), int(stop), gap_s):
+            # trim the edges unless the piece touches the capture's own ends or a gap
+            s0 += trim if trim0 and s0 > 0 else 0
+            s1 -= trim if trim1 and s1 < len(a) else 0
+            if s1 - s0 < 2 or t[s1 - 1] - t[s0] < min_duration_s:
+                continue
+            out.append(segment_of(t, a, int(s0), int(s1)))
+    return out
+
+
+def _pieces(
+    t: np.ndarray, a: np.ndarray, ok: np.ndarray, w: int, start: int, stop: int, gap_s: float
+) -> list[tuple[int, int, bool, bool]]:
+    """The still run of samples [start, stop) cut where two poses meet with no moving
+    sample between them: (s0, s1, trim at s0, trim at s1) per piece.
+
+    - A time gap (Δt > ``gap_s``: a reconnect, a paused or joined recording) cuts
+      between its two samples (no trim: the windows on each side were still).
+    - A break in the still windows (windows [u0, u1) not still although the samples
+      around them are all covered) where the window before (u0 − 1) and the window
+      after (u1) read gravity more than ``POSE_MERGE_DEG`` apart cuts at the middle
+      of the break (trimmed like any other edge): the board jumped from one pose to
+      another (a turn cut out, or parts of a capture joined end to end).
+    """
+    cuts: list[tuple[int, bool]] = []  # (first sample of the next piece, trimmed)
+    gaps = np.flatnonzero(np.diff(t[start:stop]) > gap_s) + start + 1
+    cuts += [(int(j), False) for j in gaps]
+    hi = stop - w + 1  # the run's windows are [start, hi); the first and last are still
+    if hi - start > 2:
+        quiet = ~ok[start:hi]
+        e = np.flatnonzero(np.diff(quiet.view(np.int8), prepend=0, append=0)) + start
+        for u0, u1 in zip(e[::2], e[1::2], strict=True):
+            before = a[u0 - 1 : u0 - 1 + w].mean(axis=0)
+            after = a[u1 : u1 + w].mean(axis=0)
+            cos = float(before @ after) / max(
+                float(np.linalg.norm(before) * np.linalg.norm(after)), 1e-300
+            )
+            if cos < np.cos(np.radians(POSE_MERGE_DEG)):  # another pose
+                mid = (int(u0) - 1 + w + int(u1)) // 2
+                if not any(abs(mid - j) < w for j, _ in cuts):  # (a gap cut it already)
+                    cuts.append((mid, True))
+    cuts.sort()
+    out = []
+    s0, trim0 = start, True
+    for j, trimmed in cuts:
+        out.append((s0, j, trim0, trimmed))
+        s0, trim0 = j, trimmed
+    out.append((s0, stop, trim0, True))
     return out
 
 

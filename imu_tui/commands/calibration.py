@@ -98,6 +98,7 @@ class Capture:
     temp_column: str | None = None
     mean_rate_hz: float | None = None
     bursty_rate_hz: float | None = None
+    gap_warned: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -158,6 +159,7 @@ def read_capture(
     sensor: str | None,
     temperature: bool = False,
     table: dict | None = None,
+    mode: str = "calibrate",
 ) -> Capture:
     """Read a recording's time and acceleration (chunked, keeping only those, the
     gyro, and with ``temperature`` a temperature column).
@@ -165,7 +167,8 @@ def read_capture(
     ``path`` may be a pipe, a FIFO or ``-`` (stdin): spooled first with the bounded
     wait of ``imu_tui.io.spool.open_input`` (``IMU_TUI_PIPE_WAIT_S``), the capture
     then named ``<stdin>`` or the FIFO's path. ``table``: the other ``open_table``
-    options (``columns``, ``units``, ``time_unit``)."""
+    options (``columns``, ``units``, ``time_unit``). ``mode`` (``calibrate`` or
+    ``allan``) words the one warning about gaps in time."""
     from imu_tui.io.spool import open_input
 
     if sensor:  # a bad spec is the user's option (checked apart from the file's errors)
@@ -177,7 +180,9 @@ def read_capture(
             raise UsageError(f"--sensor: {exc}") from None
     source = open_input(path)  # a pipe, FIFO or stdin (-): spooled, bounded wait
     try:
-        return _read_source(source.path, source.name, rate_hz, sensor, temperature, table or {})
+        return _read_source(
+            source.path, source.name, rate_hz, sensor, temperature, table or {}, mode
+        )
     finally:
         source.close()
 
@@ -189,6 +194,7 @@ def _read_source(
     sensor: str | None,
     temperature: bool,
     table: dict,
+    mode: str,
 ) -> Capture:
     """:func:`read_capture` of the file (or spool) ``path``, named ``name`` in messages."""
     from imu_tui.io.table import open_table  # lazy: keeps `import imu_tui.calibration` light
@@ -219,7 +225,11 @@ def _read_source(
             )
         _check_cells(path, chunk.accel_mps2, chunk.lines)
         buf.add(chunk)
+    gap_warned = False
     for w in reader.warnings:
+        if _FILTER_GAP_TAIL in w:  # the reader words it for --batch: no filters here
+            w = w.replace(_FILTER_GAP_TAIL, _GAP_TAIL[mode])
+            gap_warned = True
         _warn(w)
     if reader.meta.get("calibration") and reader.columns.get("accel") == "mps2":
         _warn(f"{path}: recorded with a calibration applied (sidecar); results are relative to it")
@@ -233,7 +243,8 @@ def _read_source(
             path, None, f"no a{missing[0]} column: --calibrate and --allan need all three axes"
         )
     rate = 1.0 / _median_inplace(np.diff(t)) if len(t) > 1 else float("nan")
-    _warn_gap(path, t, lines)
+    if not gap_warned:
+        gap_warned = _warn_gap(path, t, lines, mode)
     gyro = buf.g[:n] if buf.g is not None else np.full((n, 3), np.nan)
     rules = getattr(reader, "time_rules", None)
     bursty = rules.stats.get("bursty_rate_hz") if rules is not None else None
@@ -249,7 +260,16 @@ def _read_source(
         temp_column=getattr(reader, "temperature_column", None),
         mean_rate_hz=(n - 1) / float(t[-1] - t[0]) if n > 1 and t[-1] > t[0] else None,
         bursty_rate_hz=None if bursty is None else float(bursty),
+        gap_warned=gap_warned,
     )
+
+
+#: the end of the reader's gap warning (for --batch), and what it says here instead
+_FILTER_GAP_TAIL = "; the filters predict across each in one step"
+_GAP_TAIL = {
+    "calibrate": "; a still stretch is cut at each (the poses on its two sides are kept apart)",
+    "allan": "; the samples are treated as evenly spaced across each",
+}
 
 
 def _table(args: argparse.Namespace) -> dict:
@@ -281,19 +301,22 @@ def _check_cells(path: str, accel: np.ndarray, lines: np.ndarray) -> None:
         )
 
 
-def _warn_gap(path: str, t: np.ndarray, lines: np.ndarray) -> None:
+def _warn_gap(path: str, t: np.ndarray, lines: np.ndarray, mode: str = "calibrate") -> bool:
     """Name the longest time step when it is longer than ``GAP_WARN_S`` and 100
-    intervals (a paused or spliced recording): the capture is used as one."""
+    intervals (a paused or spliced recording; the reader did not name it); True when
+    warned."""
     if len(t) < 3:
-        return
+        return False
     dt = np.diff(t)
     j = int(np.argmax(dt))
     longest = float(dt[j])
     if longest > max(GAP_WARN_S, 100.0 * _median_inplace(dt)):
         _warn(
             f"{path}:{int(lines[j + 1])}: time jumps {longest:.6g} s (a paused or joined "
-            "recording?); the samples on both sides are used as one capture"
+            f"recording?){_GAP_TAIL[mode]}"
         )
+        return True
+    return False
 
 
 def _check_same(captures: list[Capture]) -> None:
@@ -513,7 +536,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
     segs = [s for _, s in segments]
     poses = group_poses(segs)
     means = np.array([p.mean_mps2 for p in poses])
-    cal = _choose_fit(args.fit, means, args.gravity, files, args)
+    try:
+        cal = _choose_fit(args.fit, means, args.gravity, files, args)
+    except DataError as exc:  # name the file and the pose's first line
+        raise _located(exc, segments, poses) from None
     cal = _report_convention(args, segments, cal)
     resid = cal.residuals(means)
     samples = [_pose_samples(segments, p) for p in poses]
@@ -577,6 +603,28 @@ def run_calibrate(args: argparse.Namespace) -> int:
             print("gyro: none (the captures have no gyro columns)")
         print(f"written: {out}")
     return 0
+
+
+_POSE_NUMBER = re.compile(r"\bpose (\d+) ")
+
+
+def _located(exc: DataError, segments: list[tuple[Capture, StaticSegment]], poses) -> DataError:
+    """A fit's ``calibration: what`` as ``file:line: what``: the line of the first sample
+    of the pose it names (the one pose of a bias-only fit), else the capture's file
+    (the first of several, with how many more)."""
+    text = str(exc)
+    if not text.startswith("calibration: "):
+        return exc  # named already
+    what = text.removeprefix("calibration: ")
+    m = _POSE_NUMBER.search(what)
+    tilted = m is None and len(poses) == 1 and "tilted" in what  # the bias-only pose
+    k = int(m[1]) - 1 if m else (0 if tilted else None)
+    if k is not None and 0 <= k < len(poses):
+        cap, seg = segments[poses[k].members[0]]
+        return DataError.at(cap.path, int(cap.lines[seg.start]), what)
+    paths = list(dict.fromkeys(cap.path for cap, _ in segments))
+    more = f" (and {len(paths) - 1} more file(s))" if len(paths) > 1 else ""
+    return DataError.at(paths[0] + more if paths else "calibration", None, what)
 
 
 def _has_gyro(cap: Capture) -> bool:
@@ -699,7 +747,9 @@ UNITS = {
 
 
 def _allan_capture(args: argparse.Namespace) -> Capture:
-    cap = read_capture(args.allan, args.rate, args.sensor, temperature=True, table=_table(args))
+    cap = read_capture(
+        args.allan, args.rate, args.sensor, temperature=True, table=_table(args), mode="allan"
+    )
     if args.calibration:
         cap.accel_mps2 = Calibration.load(args.calibration).apply(cap.accel_mps2)
     if len(cap.t_s) < ALLAN_MIN_SAMPLES or cap.duration_s < ALLAN_MIN_DURATION_S:
@@ -723,7 +773,7 @@ def _allan_capture(args: argparse.Namespace) -> Capture:
             "Allan deviation needs a static capture",
         )
     del still
-    if not irregular:
+    if not irregular and not cap.gap_warned:
         dt = np.diff(cap.t_s)
         gaps = int(np.count_nonzero(dt > 1.5 * _median_inplace(dt)))
         if gaps:
@@ -968,10 +1018,11 @@ KALIBR_TOPIC = "/imu0"
 
 def kalibr_yaml(doc: dict, source: str) -> str:
     """An ``imu.yaml`` as Kalibr, OpenVINS and VINS-Fusion read it, from an Allan
-    summary: the continuous-time densities of the noisiest axis (the rule of
-    ``--noise-from``, ``imu_tui.calibration.noisefile.noise_from_doc``): noise density
-    N and bias random walk K (where K is not seen, the bound √(3 B²/τ_B), said in a
-    comment). Needs the gyro block."""
+    summary: the continuous-time noise density N and bias random walk K, each the
+    largest over the axes for that quantity (the rule of ``--noise-from``,
+    ``imu_tui.calibration.noisefile.noise_from_doc``; the comment names the axis);
+    where K is not seen, the summary's ``random_walk_bound``, said in a comment.
+    Needs the gyro block."""
     from imu_tui.calibration.noisefile import noise_from_doc
 
     if not doc.get("gyro_axes"):
@@ -987,17 +1038,39 @@ def kalibr_yaml(doc: dict, source: str) -> str:
     bound_g = "; an upper bound: K not seen, record longer" if notes_g else ""
     lines = [
         f"# IMU noise for Kalibr / OpenVINS / VINS-Fusion, from imu-tui --allan {source}",
-        "# continuous-time densities of the noisiest axis (Allan deviation fit)",
+        "# continuous-time densities (Allan deviation fit); each value is the largest over",
+        "# the axes for that quantity (so N and K may come from different axes); a K not",
+        "# seen is the summary's random_walk_bound (the 'K <' of the text output)",
         f"rostopic: {KALIBR_TOPIC}",
         f"update_rate: {float(doc['rate_hz']):.10g}  # Hz",
-        f"accelerometer_noise_density: {math.sqrt(qa)!r}  # m/s^2/sqrt(Hz) (white noise N)",
-        f"accelerometer_random_walk: {math.sqrt(qb)!r}  # m/s^3/sqrt(Hz) (bias random walk K"
-        f"{bound_a})",
-        f"gyroscope_noise_density: {math.sqrt(qg)!r}  # rad/s/sqrt(Hz) (angle random walk N)",
-        f"gyroscope_random_walk: {math.sqrt(qbg)!r}  # rad/s^2/sqrt(Hz) (bias random walk K"
-        f"{bound_g})",
+        f"accelerometer_noise_density: {math.sqrt(qa)!r}  # m/s^2/sqrt(Hz) (white noise N, "
+        f"axis {_largest(doc['axes'], qa, 'n')})",
+        f"accelerometer_random_walk: {math.sqrt(qb)!r}  # m/s^3/sqrt(Hz) (bias random walk K, "
+        f"axis {_largest(doc['axes'], qb, 'k')}{bound_a})",
+        f"gyroscope_noise_density: {math.sqrt(qg)!r}  # rad/s/sqrt(Hz) (angle random walk N, "
+        f"axis {_largest(doc['gyro_axes'], qg, 'n')})",
+        f"gyroscope_random_walk: {math.sqrt(qbg)!r}  # rad/s^2/sqrt(Hz) (bias random walk K, "
+        f"axis {_largest(doc['gyro_axes'], qbg, 'k')}{bound_g})",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _largest(axes: dict, q: float, what: str) -> str:
+    """The axis whose N² (``what`` ``n``) or K² (``k``: K, else its bound) is ``q``."""
+    for a, ax in axes.items():
+        v = ax["white_noise_density"] if what == "n" else ax["random_walk"]
+        if v is None:
+            v = ax.get("random_walk_bound")
+        if v is not None and v * v == q:
+            return a
+    return "?"
+
+
+def _k_text(ax: dict) -> str:
+    """K ± its error, or ``< bound (not seen)`` (the bound --kalibr and --noise-from use)."""
+    if ax["random_walk"] is not None:
+        return _pm(ax["random_walk"], ax["random_walk_err"])
+    return f"< {_fmt(ax['random_walk_bound'], '.3e')} (not seen)"
 
 
 def _fmt(v: float | None, spec: str = ".4g") -> str:
@@ -1045,11 +1118,7 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
         ax = doc["axes"][a]
         fit = ax["tau_fit_s"]
         rise = "; filter rise before it left out" if ax["filter_rise"] else ""
-        k_text = (
-            _pm(ax["random_walk"], ax["random_walk_err"])
-            if ax["random_walk"] is not None
-            else f"< {_fmt(ax['random_walk_bound'], '.3e')} (not seen)"
-        )
+        k_text = _k_text(ax)
         lines.append(
             f"  {a}: N {_pm(ax['white_noise_density'], ax['white_noise_density_err'])}  "
             f"B {'<' if ax['bias_instability_is_bound'] else ''}"
@@ -1081,7 +1150,7 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
                 f"  {a}: ARW {_pm(ds['angle_random_walk_deg_per_sqrt_h'], ds['angle_random_walk_err_deg_per_sqrt_h'])}"  # noqa: E501
                 f"  BI {'<' if g['bias_instability_is_bound'] else ''}"
                 f"{_pm(ds['bias_instability_deg_per_h'], ds['bias_instability_err_deg_per_h'])}"
-                f"  K {_fmt(g['random_walk'], '.3e')} rad/s^2/sqrt(Hz)"
+                f"  K {_k_text(g)} rad/s^2/sqrt(Hz)"
             )
     temp = doc.get("temperature")
     if temp:
