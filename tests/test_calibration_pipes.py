@@ -99,3 +99,54 @@ def test_allan_and_calibrate_take_columns_units_and_time_unit(tmp_path):
     proc = run("--calibrate", str(raw), "--out", str(out), *opts)
     assert proc.returncode == 0, proc.stderr.decode()
     assert out.exists()
+
+
+def _gyro_in_dps(dst: Path) -> Path:
+    """six-position.csv with its g?_radps columns holding deg/s (the wrong unit)."""
+    lines = SIX.read_text().splitlines()
+    head = lines[0].split(",")
+    idx = [head.index(f"g{a}_radps") for a in "xyz"]
+    out = [lines[0]]
+    for row in lines[1:]:
+        f = row.split(",")
+        for i in idx:
+            f[i] = repr(float(f[i]) * 180.0 / np.pi)
+        out.append(",".join(f))
+    dst.write_text("\n".join(out) + "\n")
+    return dst
+
+
+def test_gyro_in_deg_s_under_rad_s_headers_says_why_no_gyro_block(tmp_path):
+    bad = _gyro_in_dps(tmp_path / "dps.csv")
+    proc = run("--calibrate", str(bad), "--out", str(tmp_path / "bad.json"))
+    assert proc.returncode == 0, proc.stderr.decode()
+    text = proc.stdout.decode()
+    line = next(x for x in text.splitlines() if x.startswith("gyro: "))
+    assert line.startswith("gyro: no gyro block (") and "--units gyro=deg/s" in line, line
+    assert "none" not in line
+    doc = ok_json(run("--calibrate", str(bad), "--out", str(tmp_path / "b2.json"), "--json"))
+    assert "--units gyro=deg/s" in doc["no_gyro_block"]
+    # and the hint works: the same gyro bias as the file in rad/s
+    fixed = ok_json(
+        run("--calibrate", str(bad), "--out", str(tmp_path / "f.json"), "--json",
+            "--units", "gyro=deg/s")
+    )  # fmt: skip
+    want = ok_json(run("--calibrate", str(SIX), "--out", str(tmp_path / "w.json"), "--json"))
+    np.testing.assert_allclose(
+        fixed["calibration"]["gyro"]["bias"], want["calibration"]["gyro"]["bias"], atol=1e-9
+    )
+
+
+def test_a_rejected_gyro_fit_prints_no_fitted_misfits(tmp_path):
+    """six-position.csv's quarter turns do not fix the gyro's scale: the fit is
+    rejected, so only the bias-only misfits are printed (none "-> fit"), and the
+    JSON's misfit_deg is null."""
+    proc = run("--calibrate", str(SIX), "--out", str(tmp_path / "c.json"))
+    text = proc.stdout.decode()
+    assert "gyro: bias-only (" in text
+    rows = [x for x in text.splitlines() if x.startswith("  ") and " deg: " in x]
+    assert rows and all("->" not in x for x in rows), rows
+    assert "bias only -> fit" not in text
+    doc = ok_json(run("--calibrate", str(SIX), "--out", str(tmp_path / "d.json"), "--json"))
+    rot = doc["gyro_fit"]["rotations"]
+    assert all(r["misfit_deg"] is None and r["misfit_rejected_fit_deg"] >= 0 for r in rot)

@@ -311,7 +311,7 @@ def test_calibrate_without_gyro_columns_writes_format_1_and_a_bad_gyro_fails_cle
     out = tmp_path / "cal.json"
     proc = run("--calibrate", f, "--out", out)
     assert proc.returncode == 0, proc.stderr
-    assert "gyro: none (the captures have no gyro columns)" in proc.stdout
+    assert "gyro: no gyro block (the captures have no gyro columns)" in proc.stdout
     assert json.loads(out.read_text())["format_version"] == 1
     # a gyro column in °/s labelled rad/s... beyond any bias: one line, exit 1, no file
     bad = tmp_path / "bad.csv"

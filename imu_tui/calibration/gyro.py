@@ -192,16 +192,16 @@ class GyroFit:
             + " deg/s"
         ]
         if self.motions:
+            # a rejected fit (reason) is not applied: only the bias-only misfit is real
+            what = "bias only (the fit rejected, below)" if self.reason else "bias only -> fit"
             out.append(
                 f"gyro: {len(self.motions)} rotation(s) between poses ({self.turns} turn(s) "
-                "about the vertical); gravity misfit after each (deg), bias only -> fit:"
+                f"about the vertical); gravity misfit after each (deg), {what}:"
             )
             for m in self.motions:
                 tag = f" {m.turn}" if m.turn else ""
-                out.append(
-                    f"  {m.where}: {m.angle_deg:7.1f} deg{tag}: "
-                    f"{m.before_deg:7.3f} -> {m.after_deg:7.3f}"
-                )
+                after = "" if self.reason else f" -> {m.after_deg:7.3f}"
+                out.append(f"  {m.where}: {m.angle_deg:7.1f} deg{tag}: {m.before_deg:7.3f}{after}")
         if self.reason:
             out.append(f"gyro: bias-only ({self.reason})")
         else:

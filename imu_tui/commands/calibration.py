@@ -554,6 +554,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if gyro_fit is not None:
         cal = cal.with_gyro(gyro_fit.gyro)
 
+    no_gyro = None if gyro_fit is not None else _no_gyro_reason(captures, segments)
+
     # warnings: poses that were not quite still, or do not fit
     med_std = float(np.median([max(s.std_mps2) for s in segs]))
     notes: list[str] = []
@@ -588,19 +590,16 @@ def run_calibrate(args: argparse.Namespace) -> int:
         }
         if gyro_fit is not None:
             doc["gyro_fit"] = _gyro_json(gyro_fit)
+        else:
+            doc["no_gyro_block"] = no_gyro
         print(json.dumps(doc, indent=2))
     else:
         print(cal.describe())
         print(_pose_table(segments, poses, means, cal, resid, held, spread))
         if gyro_fit is not None:
             print(gyro_fit.summary())
-        elif any(_has_gyro(c) for c in captures):
-            print(
-                f"gyro: none (no pose where the gyro was still: every window mean rate was "
-                f"more than {np.degrees(GYRO_STILL_RADPS):g} deg/s from the median)"
-            )
         else:
-            print("gyro: none (the captures have no gyro columns)")
+            print(f"gyro: no gyro block ({no_gyro})")
         print(f"written: {out}")
     return 0
 
@@ -625,6 +624,43 @@ def _located(exc: DataError, segments: list[tuple[Capture, StaticSegment]], pose
     paths = list(dict.fromkeys(cap.path for cap, _ in segments))
     more = f" (and {len(paths) - 1} more file(s))" if len(paths) > 1 else ""
     return DataError.at(paths[0] + more if paths else "calibration", None, what)
+
+
+#: a gyro's rate at rest with more noise than this (rms, rad/s: 2.9 deg/s; MEMS parts
+#: read 0.01-0.5 deg/s) or a larger median (0.35 rad/s: 20 deg/s of bias) is not in rad/s
+GYRO_REST_NOISE_RADPS = 0.05
+GYRO_REST_BIAS_RADPS = 0.35
+
+
+def _has_gyro_any(captures: list[Capture]) -> bool:
+    return any(_has_gyro(c) for c in captures)
+
+
+def _no_gyro_reason(captures: list[Capture], segments) -> str:
+    """Why the calibration has no gyro block: no gyro columns, or no pose where the
+    gyro was still; then, when its rate while the accelerometer is still is far noisier
+    (rms about the pose's mean) or more biased than any MEMS gyro's, the unit hint."""
+    if not _has_gyro_any(captures):
+        return "the captures have no gyro columns"
+    why = (
+        "no pose where the gyro was still: every window mean rate was more than "
+        f"{np.degrees(GYRO_STILL_RADPS):g} deg/s from the median"
+    )
+    rms, med = [], []
+    for cap, seg in segments:
+        if _has_gyro(cap):
+            g = cap.gyro_radps[seg.start : seg.stop]
+            g = g[np.isfinite(g).all(axis=1)]
+            if len(g) > 1:
+                rms.append(float(np.sqrt(np.mean((g - g.mean(axis=0)) ** 2, axis=0)).max()))
+                med.append(float(np.abs(np.median(g, axis=0)).max()))
+    if rms and (min(rms) > GYRO_REST_NOISE_RADPS or min(med) > GYRO_REST_BIAS_RADPS):
+        why += (
+            f"; while the accelerometer is still the gyro reads {min(rms):.3g} rad/s rms "
+            f"about a median of {min(med):.3g} rad/s, beyond any MEMS gyro at rest: "
+            "deg/s under rad/s headers? (--units gyro=deg/s, or name the columns g?_dps)"
+        )
+    return why
 
 
 def _has_gyro(cap: Capture) -> bool:
@@ -672,7 +708,8 @@ def _gyro_json(f: GyroFit) -> dict:
                 "angle_deg": m.angle_deg,
                 "turn": m.turn or None,
                 "misfit_bias_only_deg": m.before_deg,
-                "misfit_deg": m.after_deg,
+                "misfit_deg": None if f.reason else m.after_deg,  # a rejected fit: not applied
+                "misfit_rejected_fit_deg": m.after_deg if f.reason else None,
             }
             for m in f.motions
         ],
