@@ -150,3 +150,8 @@ def test_a_rejected_gyro_fit_prints_no_fitted_misfits(tmp_path):
     doc = ok_json(run("--calibrate", str(SIX), "--out", str(tmp_path / "d.json"), "--json"))
     rot = doc["gyro_fit"]["rotations"]
     assert all(r["misfit_deg"] is None and r["misfit_rejected_fit_deg"] >= 0 for r in rot)
+
+
+def test_an_empty_kalibr_name_is_a_usage_error(tmp_path):
+    line = one_line(run("--allan", str(STATIC), "--kalibr", ""), code=2)
+    assert "--kalibr needs a file name" in line

@@ -1221,6 +1221,8 @@ def run_allan(args: argparse.Namespace) -> int:
     inputs = _inputs([args.allan], args.calibration)
     _check_out(args.out, inputs)
     kalibr = getattr(args, "kalibr", None)
+    if kalibr is not None and not kalibr.strip():
+        raise UsageError("--kalibr needs a file name (got an empty one)")
     if kalibr:
         if args.out and Path(args.out).resolve() == Path(kalibr).resolve():
             raise UsageError("--kalibr and --out name the same file")
