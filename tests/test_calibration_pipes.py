@@ -155,3 +155,20 @@ def test_a_rejected_gyro_fit_prints_no_fitted_misfits(tmp_path):
 def test_an_empty_kalibr_name_is_a_usage_error(tmp_path):
     line = one_line(run("--allan", str(STATIC), "--kalibr", ""), code=2)
     assert "--kalibr needs a file name" in line
+
+
+def test_allan_gap_gives_one_warning_and_the_header_says_so(tmp_path):
+    """static.csv without t 50-52 s: one gap warning (naming no filters, its line),
+    and the header's duration says how much of it is gap."""
+    lines = STATIC.read_text().splitlines()
+    keep = [lines[0]] + [r for r in lines[1:] if not 50.0 <= float(r.split(",")[0]) <= 52.0]
+    cut = tmp_path / "gap.csv"
+    cut.write_text("\n".join(keep) + "\n")
+    proc = run("--allan", str(cut))
+    err = proc.stderr.decode()
+    assert proc.returncode == 0, err
+    gap = [w for w in err.splitlines() if "gap(s) in time" in w or "time jumps" in w]
+    assert len(gap) == 1 and "filters" not in err, err
+    assert gap[0].startswith(f"warning: {cut}:2502: 1 gap(s) in time"), gap
+    head = proc.stdout.decode().splitlines()[0]
+    assert f"{len(keep) - 1} samples, 120.0 s (2.0 s of it in gaps) at 50 Hz" in head, head

@@ -1122,8 +1122,10 @@ def _pm(v: float | None, err: float | None) -> str:
 
 
 def _allan_table(doc: dict, res: AllanResult) -> str:
+    gaps_s = doc["duration_s"] - (doc["samples"] - 1) / doc["rate_hz"]  # span not sampled
+    gap_text = f" ({gaps_s:.1f} s of it in gaps)" if gaps_s > 10.0 / doc["rate_hz"] else ""
     lines = [
-        f"{doc['file']}: {doc['samples']} samples, {doc['duration_s']:.1f} s at "
+        f"{doc['file']}: {doc['samples']} samples, {doc['duration_s']:.1f} s{gap_text} at "
         f"{doc['rate_hz']:.4g} Hz; overlapping Allan deviation (m/s^2), "
         "68.3 % bounds in the JSON",
         f"{'tau_s':>10} {'terms':>9} " + " ".join(f"{'adev_' + a:>11}" for a in AXES),
