@@ -136,7 +136,10 @@ def test_a_time_jump_of_1e12_s_is_named(tmp_path):
     rec = write_static(tmp_path / "jump.csv", edit=jump)
     proc = run("--calibrate", rec, "--out", tmp_path / "cal.json", "-q", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert f"warning: {rec}:1502: time jumps 1e+12 s" in proc.stderr
+    # one warning for the one gap (the reader's, worded for --calibrate)
+    (gap,) = [w for w in proc.stderr.splitlines() if "gap(s) in time" in w or "time jumps" in w]
+    assert gap.startswith(f"warning: {rec}:1502: 1 gap(s) in time") and "longest 1e+12 s" in gap
+    assert "filters" not in proc.stderr
 
 
 @pytest.mark.parametrize("mode", ["allan", "calibrate"])
