@@ -160,6 +160,17 @@ MODES: dict[str, str] = {
 
 DEFAULT_FILTERS = "kf,afkf1,afkf2"
 
+#: ``--model`` choices with their one-line help (the TUI's list is ``tui.engine.MODELS``)
+MODEL_HELP: dict[str, str] = {
+    "velocity": "x = [v] per axis, the thesis's model: acceleration in, the integrated "
+    "velocity measured",
+    "joint": "the --axes in one filter with one lambda (and one NIS)",
+    "zupt": "x = [v, bias] per axis, zero-velocity updates while still; sensor frame: "
+    "holds while the board translates without turning",
+    "ins": "strapdown navigation: attitude from the gyro, velocity and position in a "
+    "level frame, zero-velocity updates at stances (needs gyro columns; see below)",
+}
+
 EPILOG = """\
 modes (at most one; without one the TUI starts):
   imu-tui                          TUI; lists serial ports, connects on request
@@ -182,12 +193,44 @@ output files are never written over an input, a device, a folder or a FIFO; they
 """
 
 
+def _scenario_lines() -> str:
+    """One help line per simulated scenario, from ``imu_tui.simulation.SCENARIOS``."""
+    from imu_tui.simulation import SCENARIOS
+
+    return "\n".join(f"{name}: {what}" for name, what in SCENARIOS.items())
+
+
+#: help texts completed from a registry when the help is printed (imported then, so a
+#: plain run does not load the simulator): dest -> (text with {scenarios}, filler)
+_REGISTRY_HELP = {
+    "simulate": "write a simulated recording of SCENARIO (--out FILE), one of:\n{scenarios}",
+    "scenario": "--emulate: the scenario served (default bench; --demo always runs bench), "
+    "one of:\n{scenarios}",
+}
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help texts wrapped as usual, except that a newline in one starts a new line (one
+    line per model or scenario)."""
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        wrap = super()._split_lines  # (zero-argument super() fails inside a comprehension)
+        return [part for line in text.splitlines() for part in wrap(line, width)]
+
+
 class _Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one stderr line (interfaces.md), not the
     whole usage block: ``imu-tui: error: what (imu-tui --help lists the options)``."""
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
+
+    def format_help(self) -> str:
+        scenarios = _scenario_lines()
+        for action in self._actions:
+            if action.dest in _REGISTRY_HELP:
+                action.help = _REGISTRY_HELP[action.dest].format(scenarios=scenarios)
+        return super().format_help()
 
 
 def variances(text: str) -> float | tuple[float, ...]:
@@ -219,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
             "velocity with a Kalman filter and an adaptive fading Kalman filter."
         ),
         epilog=EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=_HelpFormatter,
     )
     p.add_argument("--version", action="version", version=f"imu-tui {__version__}")
 
@@ -231,8 +274,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         nargs="+",
         help="headless: filter a recording (several files or a folder: one summary row "
-        "each, --jobs N in parallel; - or a FIFO reads a pipe). Gaps in time are "
-        "reported and predicted across in one step (no reset)",
+        "each, --jobs N in parallel; - or a FIFO reads a pipe, named <stdin> or the FIFO's "
+        "path in messages, given up after 10 s without a byte: IMU_TUI_PIPE_WAIT_S=SECONDS "
+        "sets the wait). Gaps in time are reported and predicted across in one step (no reset)",
     )
     modes.add_argument("--record", metavar="FILE", help="headless: capture from --port to FILE")
     modes.add_argument(
@@ -241,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     modes.add_argument("--allan", metavar="FILE", help="Allan deviation of a static capture")
     modes.add_argument("--emulate", action="store_true", help="serve the simulated IMU")
     modes.add_argument(
-        "--simulate", metavar="SCENARIO", help="write a simulated recording (see --scenario)"
+        "--simulate", metavar="SCENARIO", help="write a simulated recording (--out FILE)"
     )
     modes.add_argument("--list-ports", action="store_true", help="print the serial ports found")
 
@@ -282,10 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument(
         "--model",
         default="velocity",
-        choices=["velocity", "joint", "zupt", "ins"],
-        help="state-space model (default velocity: x=[v] per axis, the thesis's model; "
-        "joint: the axes together with one lambda; zupt: [v, bias] with zero-velocity "
-        "updates while still, sensor frame, holds while the board translates without turning)",
+        choices=list(MODEL_HELP),
+        help="state-space model (default velocity):\n"
+        + "\n".join(f"{name}: {what}" for name, what in MODEL_HELP.items()),
     )
     est.add_argument("--axes", default="x,y", help="axes to filter (default x,y, as in the thesis)")
     est.add_argument(
@@ -353,8 +396,11 @@ def build_parser() -> argparse.ArgumentParser:
     zupt.add_argument(
         "--noise-from",
         metavar="ALLAN.json",
-        help="qa, qb from an 'imu-tui --allan FILE --json' summary (qa = N^2, qb = K^2, "
-        "the noisiest filtered axis)",
+        help="noise from an 'imu-tui --allan FILE --json' summary (N the white-noise "
+        "density, K the rate random walk, each the largest over the axes): zupt: qa = N^2 "
+        "and qb = K^2 of the accelerometer over --axes; ins: all four --ins-noise keys over "
+        "x, y, z: na and ka the accelerometer's N and K, ng and kg the gyro's N and K "
+        "(when the summary has a gyro block). --qa, --qb and --ins-noise keys given win",
     )
     zupt.add_argument(
         "--qa",
@@ -448,7 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="noise densities: na accelerometer white (m/s^2/sqrt(Hz), default 0.05: "
         "covers vibration and impacts), ng gyro white (rad/s/sqrt(Hz), default 1e-3), "
         "ka accelerometer bias walk (m/s^3/sqrt(Hz), default 1e-3), kg gyro bias walk "
-        "(rad/s^2/sqrt(Hz), default 1e-5); --noise-from ALLAN.json sets na and ka",
+        "(rad/s^2/sqrt(Hz), default 1e-5); --noise-from ALLAN.json sets na and ka, and ng "
+        "and kg from its gyro block (keys given here win)",
     )
     ins.add_argument(
         "--zaru-after",
@@ -507,7 +554,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--kalibr",
         metavar="YAML",
         help="--allan: also write an imu.yaml for Kalibr / OpenVINS / VINS-Fusion "
-        "(noise densities and random walks of the noisiest axis, update_rate)",
+        "(accelerometer and gyro noise densities and random walks, each the largest over "
+        "the axes, update_rate); needs gyro columns in the capture",
     )
     cal.add_argument(
         "--min-still",
@@ -548,8 +596,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--columns",
         metavar="MAP",
         help="--batch: which columns are which where the header does not say: "
-        "t=NAME,ax=NAME,ay=NAME,az=NAME[,gx=NAME,gy=NAME,gz=NAME] (names or 1-based "
-        "positions; then a file without a header row works too)",
+        "t=NAME,ax=NAME,ay=NAME,az=NAME[,gx=NAME,gy=NAME,gz=NAME] (names, 1-based "
+        "positions, then a file without a header row works too, or GROUP/NAME under a "
+        "two-row header: ax=right_sensor/acc_x); all three axes of each",
     )
     out.add_argument(
         "--units",
@@ -575,8 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--scenario",
         default="bench",
-        help="--emulate: bench | thesis-ramp | white-accel | static | six-position "
-        "(default bench; --demo always runs bench)",
+        help="--emulate: the scenario served (default bench; --demo always runs bench)",
     )
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sim.add_argument(
