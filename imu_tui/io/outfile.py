@@ -8,8 +8,10 @@ the recording sidecars) goes through :class:`OutputFile`:
 - :func:`check_target` first: a symlink is followed and its target written
   (a symlink to a regular file keeps pointing at the new content); the target
   must be absent or a regular file, and no input of the run (compared by device
-  and inode, so a hard link or a second name of an input counts); its folder must
-  exist. Each refusal is a :class:`~imu_tui.errors.DataError` naming the user's path.
+  and inode, so a hard link or a second name of an input counts), nor an input's
+  sidecar ``INPUT.meta.json`` (by name too, when it does not exist yet: the next
+  run would read the output as the input's sidecar); its folder must exist. Each
+  refusal is a :class:`~imu_tui.errors.DataError` naming the user's path.
 - The data go to a hidden, unique temporary in the target's folder
   (``.NAME.XXXXXXXX.tmp``), which is flushed, fsynced and renamed over the target
   on :meth:`OutputFile.commit`; the folder is fsynced after. A target that exists
@@ -84,12 +86,48 @@ def _kind(mode: int) -> str | None:
     return "not a regular file"
 
 
+def _sidecars(inp: StrPath) -> list[Path]:
+    """The sidecar names the readers look up for input ``inp`` (``imu_tui.io.sidecar``:
+    ``FILE.meta.json``, and for ``FILE.gz`` also the uncompressed name's); none for
+    stdin (``-``)."""
+    from imu_tui.io.sidecar import sidecar_path
+
+    name = os.fspath(inp)
+    if name == "-":
+        return []
+    names = [sidecar_path(name)]
+    if name.endswith(".gz"):
+        names.append(sidecar_path(name[: -len(".gz")]))
+    return names
+
+
+def _refuse_sidecar(user: str, target: Path, st: os.stat_result | None, inp: StrPath) -> None:
+    """DataError when ``target`` is (by resolved name, or by device and inode) the
+    sidecar of input ``inp``."""
+    for side in _sidecars(inp):
+        same = os.path.realpath(side) == str(target)
+        if not same and st is not None:
+            with contextlib.suppress(OSError):
+                other = os.stat(side)
+                same = (other.st_dev, other.st_ino) == (st.st_dev, st.st_ino)
+        if same:
+            raise DataError.at(
+                user,
+                None,
+                f"is the sidecar name of input {os.fspath(inp)} (the next run would read it "
+                "as its sidecar); refusing to write it",
+            )
+
+
 def _refuse(user: str, target: Path, inputs: Iterable[StrPath]) -> os.stat_result | None:
     """Stat the resolved target; DataError unless it is absent or a regular file that
     is none of ``inputs``. Returns the target's stat (None when absent)."""
+    inputs = tuple(inputs)
     try:
         st = os.stat(target)
     except FileNotFoundError:
+        for inp in inputs:
+            _refuse_sidecar(user, target, None, inp)
         return None
     except OSError as exc:
         raise DataError.at(user, None, f"cannot write: {exc.strerror}") from None
@@ -109,6 +147,8 @@ def _refuse(user: str, target: Path, inputs: Iterable[StrPath]) -> os.stat_resul
             raise DataError.at(
                 user, None, f"is an input of this run{same}; refusing to overwrite it"
             )
+    for inp in inputs:
+        _refuse_sidecar(user, target, st, inp)
     return st
 
 
