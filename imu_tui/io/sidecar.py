@@ -18,19 +18,71 @@ def sidecar_path(path: str | os.PathLike) -> Path:
 
 def load_sidecar(path: Path, warnings: list[str]) -> dict[str, Any]:
     """The sidecar dict of ``path`` (``FILE.meta.json``; for ``FILE.gz`` also the
-    uncompressed name's), or {}; an unreadable one (see ``imu_tui.jsonfile``) is
-    ignored with a warning."""
+    uncompressed name's), or {}. A bad one gets one warning naming it and what is
+    wrong: unreadable (see ``imu_tui.jsonfile``), not a regular file (a directory of
+    that name), not a JSON object: ignored; ``gaps`` entries that are not what
+    ``RecordingWriter`` writes: those entries dropped (``check_gaps``)."""
     side = sidecar_path(path)
-    if not side.is_file() and path.suffix == ".gz":
+    if not os.path.lexists(side) and path.suffix == ".gz":
         side = sidecar_path(path.with_suffix(""))  # rec.csv.gz -> rec.csv.meta.json
-    if not side.is_file():
+    if not os.path.lexists(side):
         return {}
     try:
         data = read_json(side, "sidecar")
     except DataError as exc:
         warnings.append(f"sidecar ignored: {exc}")
         return {}
-    return data if isinstance(data, dict) else {}
+    if not isinstance(data, dict):
+        warnings.append(f"sidecar ignored: {side}: not a JSON object ({_kind(data)} at the top)")
+        return {}
+    problem = check_gaps(data)
+    if problem:
+        warnings.append(f"sidecar {side}: {problem}")
+    return data
+
+
+_KINDS = {"int": "an integer", "float": "a number", "str": "a string", "list": "a list",
+          "bool": "a boolean", "NoneType": "null", "dict": "an object"}  # fmt: skip
+
+
+def _kind(value: Any) -> str:
+    """``a list``, ``an integer``...: what a JSON value is, for a message."""
+    return _KINDS.get(type(value).__name__, type(value).__name__)
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _gap_problem(g: Any) -> str | None:
+    """What makes ``g`` no gap entry of ``RecordingWriter`` (``row`` >= 0 and ``line``
+    >= 1 integers, ``duration_s`` a finite number >= 0), or None."""
+    if not isinstance(g, dict):
+        return f"is {_kind(g)}, not an object"
+    for key in ("row", "line"):
+        if not _is_int(g.get(key)) or g[key] < (0 if key == "row" else 1):
+            return f"has no integer {key!r}" + (f" (got {g[key]!r})" if key in g else "")
+    d = g.get("duration_s")
+    if not (isinstance(d, int | float) and not isinstance(d, bool) and 0 <= d < float("inf")):
+        return "has no number 'duration_s' >= 0" + (f" (got {d!r})" if "duration_s" in g else "")
+    return None
+
+
+def check_gaps(meta: dict[str, Any]) -> str | None:
+    """Keep only well-formed ``gaps`` entries in ``meta`` (in place); what was wrong with
+    the first bad one and how many were dropped, or None when all are good."""
+    if "gaps" not in meta:
+        return None
+    gaps = meta["gaps"]
+    if not isinstance(gaps, list):
+        del meta["gaps"]
+        return f"'gaps' is {_kind(gaps)}, not a list: ignored"
+    bad = [(i, p) for i, g in enumerate(gaps) if (p := _gap_problem(g)) is not None]
+    if not bad:
+        return None
+    meta["gaps"] = [g for g in gaps if _gap_problem(g) is None]
+    i, problem = bad[0]
+    return f"gaps[{i}] {problem}: {len(bad)} of {len(gaps)} gap entries ignored"
 
 
 def gap_note(meta: dict[str, Any], where: str) -> str | None:
