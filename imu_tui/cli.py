@@ -570,7 +570,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         metavar="FILE",
         help="output file: --batch estimates CSV, --calibrate CAL.json, --allan JSON, "
-        "--simulate recording; TUI: the folder for recordings (default recordings/)",
+        "--simulate recording; TUI: the folder for recordings (default recordings/). "
+        "Not - (stdout carries the summary): ./- names a file -",
     )
     out.add_argument(
         "--json",
@@ -744,7 +745,35 @@ def _check_model_bias(spec: str) -> None:
         )
 
 
+#: options that name a file (read or written)
+PATH_OPTIONS = frozenset(
+    {"batch", "calibrate", "allan", "replay", "record", "out", "kalibr", "calibration"}
+    | {"noise_from"}
+)
+#: outputs that refuse ``-``: the summary goes to stdout, and a file named ``-`` is a trap
+_NO_STDOUT = ("out", "kalibr")
+
+
+def _check_paths(args: argparse.Namespace) -> None:
+    """An empty file name (``--kalibr ''`` wrote nothing and exited 0) and ``--out -`` /
+    ``--kalibr -`` (which wrote a file named ``-``) are usage errors naming the option."""
+    for action in build_parser()._actions:
+        if action.dest not in PATH_OPTIONS:
+            continue
+        value = getattr(args, action.dest, None)
+        flag = max(action.option_strings, key=len)
+        for v in value if isinstance(value, list) else [value]:
+            if v == "":
+                raise UsageError(f"{flag} needs a file name, got {v!r}")
+        if action.dest in _NO_STDOUT and value == "-":
+            raise UsageError(
+                f"{flag} -: output to stdout is not supported (stdout carries the summary); "
+                "give a file name (./- for a file named -)"
+            )
+
+
 def _check_usage(args: argparse.Namespace, mode: str) -> None:
+    _check_paths(args)
     if mode == "record" and not args.port:
         raise UsageError("--record needs --port URL")
     if mode == "emulate" and bool(args.listen) == bool(args.pty):

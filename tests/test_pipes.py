@@ -61,7 +61,7 @@ def test_stdin_dash_and_dev_stdin_read_a_pipe_like_the_file(tmp_path):
         cat = subprocess.Popen(["cat", str(STATIC)], stdout=subprocess.PIPE)
         got = summary(batch_json(name, stdin=cat.stdout, env=env))
         cat.wait()
-        assert got["file"] == ("<stdin>" if name == "-" else name)
+        assert got["file"] == "<stdin>"  # (README: a pipe is named <stdin> either way)
         assert got["samples"] == want["samples"] == 6000
         assert got["model"] == want["model"]
     assert os.listdir(tmp_path / "tmpdir") == []  # the spool has no name

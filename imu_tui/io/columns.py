@@ -526,6 +526,13 @@ def map_columns(
             for k, v in given:
                 i = _find(header, v)
                 picks.append((i, 0 if what == "time" else AXES.index(k[1]), header[i]))
+            if len(given) < len(keys):  # (the unit is told from all three axes)
+                have = [k for k, _ in given]
+                missing = [k for k in keys if k not in have]
+                raise ValueError(
+                    f"--columns: {', '.join(missing)} missing ({', '.join(have)} given): "
+                    f"name all three, {'=NAME,'.join(keys)}=NAME"
+                )
             stated = {_stated(what, n) for _, _, n in picks}
             unit = stated.pop() if len(stated) == 1 else None
         elif what in m.units:

@@ -5,8 +5,9 @@ header, the first rows, then the pass), which a pipe cannot give. ``open_input``
 copies a pipe, FIFO, socket or stdin (``-``) into an unnamed temporary file
 (``O_TMPFILE`` in the temporary folder: it has no name, so no exit path, not even
 ``kill -9``, leaves it behind) and returns a path that reopens it
-(``/proc/self/fd/N``) with the name messages should use (``<stdin>`` or the
-FIFO's path). Memory stays bounded (the data go to disk in 1 MiB pieces).
+(``/proc/self/fd/N``) with the name messages should use (``<stdin>`` for ``-``
+and a pipe read as ``/dev/stdin``, else the FIFO's path). Memory stays bounded
+(the data go to disk in 1 MiB pieces).
 
 Bounded wait: when nothing arrives for ``wait_s`` seconds (default
 ``WAIT_S``; the environment variable ``IMU_TUI_PIPE_WAIT_S`` sets it) -- no
@@ -29,6 +30,8 @@ from imu_tui.errors import DataError
 
 STDIN = "-"
 STDIN_NAME = "<stdin>"
+#: other names of the standard input: a pipe read through them is named ``<stdin>`` too
+STDIN_PATHS = frozenset({"/dev/stdin", "/dev/fd/0", "/proc/self/fd/0"})
 WAIT_S = 10.0  # s without a byte before a pipe is given up
 WAIT_ENV = "IMU_TUI_PIPE_WAIT_S"
 PIECE = 1 << 20  # bytes per read
@@ -88,7 +91,7 @@ def open_input(path: str, wait_s: float | None = None) -> Input:
     if not is_pipe(path):
         return Input(path, path)
     wait = wait_seconds() if wait_s is None else wait_s
-    name = STDIN_NAME if path == STDIN else path
+    name = STDIN_NAME if path == STDIN or path in STDIN_PATHS else path
     if path == STDIN:
         try:
             os.fstat(0)
