@@ -5,23 +5,10 @@ of a usage error (2), and nothing written in the folder."""
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
-
-
-def run(cwd: Path, *args: str, stdin: bytes | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "imu_tui", *args],
-        capture_output=True,
-        text=stdin is None,
-        input=stdin,
-        timeout=120,
-        cwd=cwd,
-    )
+from test_hardening import CMD, RECORDINGS, run  # (tests/ is on sys.path)
 
 
 @pytest.fixture
@@ -62,7 +49,7 @@ def folder(tmp_path: Path) -> Path:
 )
 def test_refused_with_one_usage_line(folder, argv, line):
     before = sorted(os.listdir(folder))
-    proc = run(folder, *argv)
+    proc = run(*argv, cwd=folder)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.splitlines() == [f"imu-tui: error: {line}"]
     assert proc.stdout == ""
@@ -70,7 +57,7 @@ def test_refused_with_one_usage_line(folder, argv, line):
 
 
 def test_dot_slash_dash_is_a_file_named_dash(folder):
-    proc = run(folder, "--batch", "s.csv", "--filter", "kf", "--out", "./-")
+    proc = run("--batch", "s.csv", "--filter", "kf", "--out", "./-", cwd=folder)
     assert proc.returncode == 0, proc.stderr
     assert (folder / "-").read_text().startswith("t_s,")
 
@@ -78,7 +65,9 @@ def test_dot_slash_dash_is_a_file_named_dash(folder):
 def test_a_pipe_read_as_dev_stdin_is_named_stdin(folder):
     data = b"t_s,ax_mps2,ay_mps2,az_mps2\n0,0,0,9.8\n0.01,x,0,9.8\n"
     for name in ("-", "/dev/stdin"):
-        proc = run(folder, "--batch", name, stdin=data)
+        proc = subprocess.run(
+            [*CMD, "--batch", name], input=data, capture_output=True, timeout=120, cwd=folder
+        )
         assert proc.returncode == 1, proc.stderr
         err = proc.stderr.decode().splitlines()
         assert len(err) == 1 and err[0].startswith("imu-tui: <stdin>:3: "), err

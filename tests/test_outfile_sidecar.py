@@ -5,26 +5,13 @@ that writes a file: one line naming the path, exit 1, nothing written."""
 import gzip
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from test_hardening import RECORDINGS, run  # (tests/ is on sys.path)
 
 from imu_tui.errors import DataError
 from imu_tui.io import outfile
-
-RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
-
-
-def run(cwd: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "imu_tui", *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=cwd,
-    )
 
 
 @pytest.fixture
@@ -48,7 +35,7 @@ def test_an_output_on_an_inputs_sidecar_name_is_refused(folder, argv, target, so
     with open(folder / "x.csv", "rb") as f, gzip.open(folder / "x.csv.gz", "wb") as g:
         g.write(f.read())
     before = sorted(os.listdir(folder))
-    proc = run(folder, *argv)
+    proc = run(*argv, cwd=folder)
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr.splitlines() == [
         f"imu-tui: {target}: is the sidecar name of input {source} (the next run would "

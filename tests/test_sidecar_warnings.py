@@ -5,10 +5,10 @@ run goes on (a sidecar is a hint) and the good gap entries are still used."""
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from test_hardening import run  # (tests/ is on sys.path)
 
 from imu_tui.io.sidecar import check_gaps, load_sidecar
 
@@ -17,12 +17,7 @@ GOOD_GAP = {"row": 3, "line": 5, "t_s": 0.03, "duration_s": 0.5, "reason": "time
 
 
 def batch(path: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "imu_tui", "--batch", str(path), "--filter", "kf", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    return run("--batch", path, "--filter", "kf", "--json", cwd=path.parent)
 
 
 def make_sidecar(side: Path, content: object) -> None:
