@@ -85,10 +85,15 @@ async def test_the_model_error_key_re_runs_the_filters_and_keeps_the_measured_ve
         kf0 = app.table.column("v_kf_x_mps").copy()
         await press(pilot, "e")  # wrong Φ: a what-if on the same samples
         assert app.settings.error == "phi" and "what-if" in status_text(app)
-        np.testing.assert_array_equal(app.table.t, t0)
-        np.testing.assert_array_equal(app.table.column("v_meas_x_mps"), meas0)
-        kf1 = app.table.column("v_kf_x_mps")
+        # the re-run covers every buffered row: those shown before, plus any whose
+        # batch was still on its way to the app (old-generation batches are dropped)
+        n0 = t0.shape[0]
+        assert len(app.table) >= n0
+        np.testing.assert_array_equal(app.table.t[:n0], t0)
+        np.testing.assert_array_equal(app.table.column("v_meas_x_mps")[:n0], meas0)
+        kf1 = app.table.column("v_kf_x_mps")[:n0]
         assert np.isfinite(kf1).all() and np.max(np.abs(kf1 - kf0)) > 0.01
+        assert np.all(np.diff(app.table.t) > 0)  # no row twice
         await press(pilot, "p")
         n = len(app.table)
         await wait_for(pilot, lambda: len(app.table) > n + 100, "live again, the new model")
