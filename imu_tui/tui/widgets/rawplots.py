@@ -1,7 +1,11 @@
 """Raw view: the samples as they arrive, before any filter -- accelerometer ax, ay,
 az and |a| (m/s²) above, gyro gx, gy, gz (rad/s) below -- over the plot window,
 decimated to two points per column like the estimate plots (so any rate up to
-1666 Hz costs the same per redraw)."""
+1666 Hz costs the same per redraw). The points are drawn as points, not joined:
+each column shows its minimum and maximum (the signal's envelope). Raw samples
+are noisy, and lines between a column's extremes filled the plot with vertical
+strokes that cost plotext about as much again as everything else the view does
+(40 % of a core against 21 % at 1666 Hz over 120 s)."""
 
 from __future__ import annotations
 
@@ -80,7 +84,7 @@ class RawPlots(PlotPair):
                     lows.append(float(y.min()))
                     highs.append(float(y.max()))
                     color = RAW_COLORS[name]
-                    q.plot(tx.tolist(), y.tolist(), color=color, marker="braille")
+                    q.scatter(tx.tolist(), y.tolist(), color=color, marker="braille")
             legend = legend_text(title, names, note if plot_id == "#plot-accel" else "", RAW_COLORS)
             self.query_one(legend_id, Static).update(legend, layout=False)
             time_axes(plot, x_lo, x_hi, lows, highs)
