@@ -194,12 +194,14 @@ def test_connect_mid_line_of_a_streaming_csv_board_locks_the_right_layout():
     server.listen(1)
     url = f"socket://127.0.0.1:{server.getsockname()[1]}"
 
+    read_all = threading.Event()  # the client has what it waits for: the bridge may close
+
     def serve():
         client, _ = server.accept()
         first = line % 0
         cut = first[first.index(b"9.810") :]  # the bridge forwards from mid-line
         client.sendall(cut + b"".join(line % k for k in range(1, 200)))
-        time.sleep(1.0)
+        read_all.wait(10)
         client.close()
 
     threading.Thread(target=serve, daemon=True).start()
@@ -212,6 +214,7 @@ def test_connect_mid_line_of_a_streaming_csv_board_locks_the_right_layout():
             got.append(src.read_batch(0.05))
         st = src.stats
     finally:
+        read_all.set()
         src.stop()
         server.close()
     import numpy as np

@@ -107,14 +107,29 @@ def test_stalled_pipe_after_some_data_stops_and_names_the_bytes(tmp_path):
     assert "<stdin>: nothing arrived for 0.5 s after 1000 bytes (stalled)" in one_line(proc)
 
 
+def _unread(fd: int) -> int:
+    """Bytes waiting in the pipe whose read end is ``fd`` (FIONREAD)."""
+    import array
+    import fcntl
+    import termios
+
+    n = array.array("i", [0])
+    fcntl.ioctl(fd, termios.FIONREAD, n)
+    return n[0]
+
+
 def test_sigterm_while_spooling_leaves_nothing(tmp_path):
     r, w = os.pipe()
     os.write(w, STATIC.read_bytes()[:50000])
     proc = subprocess.Popen(
         [*CMD, "--batch", "-"], stdin=r, stderr=subprocess.PIPE, env=env_with(tmp_path)
     )
+    # started and spooling: the child has taken every byte and waits for more
+    deadline = time.monotonic() + 60
+    while _unread(r):
+        assert time.monotonic() < deadline, "the run never read the pipe"
+        time.sleep(0.01)
     os.close(r)
-    time.sleep(1.0)  # started and spooling (waiting for more)
     proc.send_signal(signal.SIGTERM)
     proc.wait(30)
     os.close(w)
