@@ -150,10 +150,10 @@ class ReplaySource:
         """Replay times: t with every marked gap longer than the hold shortened to
         ``REPLAY_GAP_HOLD_S`` (rt[i] = t[i] − Σ skips before row i)."""
         rt = np.array(t, dtype=float)
-        gaps = self.meta.get("gaps")
-        for g in gaps if isinstance(gaps, list) else []:
-            row = g.get("row") if isinstance(g, dict) else None
-            if isinstance(row, bool) or not (isinstance(row, int) and 0 < row < t.shape[0]):
+        # the entries are well formed: io.sidecar.load_sidecar drops any other
+        for g in self.meta.get("gaps", []):
+            row = g["row"]
+            if not 0 < row < t.shape[0]:  # the mark may lie past a file cut short
                 continue
             gap = float(t[row] - t[row - 1])
             if gap > REPLAY_GAP_HOLD_S:
