@@ -497,6 +497,34 @@ def test_per_sample_functions_compile_with_numba_and_match():
     np.testing.assert_allclose(fast_out[:n_fast], plain_out[:n_plain], rtol=1e-12, atol=1e-15)
 
 
+def test_rotation_angles_is_attitude_step_repeated_bit_for_bit():
+    """The turn check's loop (compiled, and as plain Python) gives exactly the angles and
+    final q of ``attitude_step`` applied sample by sample: it is the same arithmetic
+    with its scratch vectors hoisted out of the loop."""
+    from imu_tui.jit import compiled
+
+    rng = np.random.default_rng(11)
+    n = 500
+    dt = np.full(n, 0.01)
+    dt[rng.random(n) < 0.05] = 0.0
+    w = rng.normal(0.0, 2.0, (n, 3))
+    w[::7] *= 1e-4  # rotations below SMALL_ANGLE take the series branch
+    b = np.array([0.02, -0.01, 0.005])
+    q_ref = np.array([1.0, 0.0, 0.0, 0.0])
+    a_ref = np.empty(n)
+    for k in range(n):
+        sd.attitude_step(q_ref, w[k], b, dt[k], q_ref)
+        a_ref[k] = 2.0 * math.acos(min(abs(q_ref[0]), 1.0))
+    fast = compiled(sd.rotation_angles, sd.PER_SAMPLE)
+    for loop in (sd.rotation_angles, fast):
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        a = np.empty(n)
+        loop(dt, w, b, q, a)
+        assert a.max() > 0.5  # the board really turns
+        np.testing.assert_array_equal(a, a_ref)
+        np.testing.assert_array_equal(q, q_ref)
+
+
 def test_rotation_angles_scan_equals_the_sequential_loop_across_chunks():
     """The uncompiled turn check's prefix product gives the sequential attitude's angles
     and final q to rounding, chunk after chunk (q carried), with gaps (Δt = 0) and

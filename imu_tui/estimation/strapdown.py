@@ -543,9 +543,17 @@ def rotation_angles(
 ) -> None:
     """Attitude alone over N samples: q ← q ⊗ exp((ω − b_g) Δt) (q (4,) updated in
     place), and the angle of the rotation from the start after each sample,
-    2 acos(|q_w|) (N,), rad. dt (N,) s, w (N, 3) and b_g (3,) rad/s."""
+    2 acos(|q_w|) (N,), rad. dt (N,) s, w (N, 3) and b_g (3,) rad/s.
+
+    ``attitude_step``'s operations in its order (the same numbers), with its two
+    scratch vectors allocated once here rather than at every sample."""
+    phi = np.empty(3)
+    h = np.empty(4)
     for k in range(dt.shape[0]):
-        attitude_step(q, w[k], b_g, dt[k], q)
+        rotation_vector(w[k], b_g, dt[k], phi)  # φ = (ω − b_g) Δt
+        quat_exp(phi, h)
+        quat_mul(q, h, q)  # q ⊗ exp(φ)
+        quat_normalize(q, q)
         c = abs(q[0])
         angle_out[k] = 2.0 * math.acos(c if c < 1.0 else 1.0)
 
