@@ -232,10 +232,12 @@ def split_turning(
     if gyro_radps is None or not segments:
         return list(segments)
     w_all = np.asarray(gyro_radps, dtype=float)
-    w_in = np.concatenate([w_all[s.start : s.stop] for s in segments])
-    if not np.isfinite(w_in).all():
-        return list(segments)
-    b0 = np.median(w_in, axis=0, overwrite_input=True)
+    b0 = np.empty(w_all.shape[1])  # the median rate over the segments, axis by axis
+    for i in range(w_all.shape[1]):  # (one (n,) copy at a time, not an (n, 3) one)
+        w_in = np.concatenate([w_all[s.start : s.stop, i] for s in segments])
+        if not np.isfinite(w_in).all():
+            return list(segments)
+        b0[i] = np.median(w_in, overwrite_input=True)
     del w_in
     rate = 1.0 / float(np.median(np.diff(t_s), overwrite_input=True))
     w = max(2, int(round(window_s * rate)))
