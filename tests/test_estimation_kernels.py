@@ -270,7 +270,8 @@ def test_plain_python_loop_is_bit_identical(policy, c0):
     """velocity_loop_plain (floats and lists, the uncompiled path) gives exactly the
     numbers of velocity_loop, run as plain Python and compiled, and the same state."""
     spec = ModelSpec("velocity", n_axes=1, q=0.5, r=1e-3, p0=2.0, error=ModelError(phi=0.97))
-    compiled = kernels.compiled(kernels.velocity_loop, kernels.recursion.HELPERS)  # numba's
+    compiled = kernels.velocity_kernel()  # numba's
+    assert compiled is not kernels.velocity_loop_plain
     for seed, (warmup, beta, lmax) in enumerate([(0, 1.0, 1e6), (5, 1.5, 30.0), (2, 1.0, 2.0)]):
         cfg = FilterConfig(policy, fading=1.3, c0=c0, warmup=warmup, beta=beta, lambda_max=lmax)
         dt, y, has_meas = sequence(seed, 600, 1)
@@ -293,6 +294,52 @@ def test_plain_python_loop_is_bit_identical(policy, c0):
             assert skipped == want[2] > 0
         if policy.startswith("afkf"):
             assert np.nanmax(want[0][1]) > 1.0
+
+
+LANE_FILTERS = [
+    FilterConfig("kf"),
+    FilterConfig("ffkf", fading=1.2, name="ff"),
+    FilterConfig("afkf1", c0="window:7", warmup=3),
+    FilterConfig("afkf2", c0="forget:0.95", beta=1.5, lambda_max=30.0),
+    FilterConfig("afkf1", c0="hybrid:0.9", name="hyb"),
+    FilterConfig("afkf2", c0="window:2", name="w2"),
+]
+
+
+@pytest.mark.parametrize("model, n_axes", [("velocity", 2), ("joint", 3)])
+def test_lanes_are_the_single_filter_loop_bit_for_bit(model, n_axes):
+    """velocity_lanes (every filter and axis interleaved in one loop, as FilterBank runs
+    them), compiled and plain, gives exactly the numbers of velocity_loop run filter by
+    filter and axis by axis, over two chunks (the lanes' state carried), with mixed
+    policies, C0 kinds and window lengths in one bank."""
+    spec = ModelSpec(model, n_axes=n_axes, q=0.5, r=1e-3, p0=2.0, error=ModelError(phi=0.97))
+    dt, y, hm = sequence(21, 500, n_axes)
+    ref = {}
+    m = 1 if model == "velocity" else n_axes
+    for f in LANE_FILTERS:
+        outs = [np.empty_like(y) for _ in range(4)]
+        for a in range(n_axes // m):
+            st, wbuf = kernels.new_velocity_state(spec.p0, f.c0_spec.window, m)
+            kernels.velocity_loop(
+                dt, y, hm, a * m, m, 0.97, 0.5, 1e-3, f.beta, f.policy_code, f.fading,
+                f.lambda_max, f.c0_spec.code, f.c0_spec.b, f.warmup, st, wbuf, *outs,
+            )  # fmt: skip
+        ref[f.label] = outs
+    assert any(np.nanmax(ref[f.label][1]) > 1.0 for f in LANE_FILTERS)  # fading happens
+    fast = kernels.lanes_kernel()
+    assert fast is not kernels.velocity_lanes_plain and fast.py_func is kernels.velocity_lanes
+    for kernel in (fast, kernels.velocity_lanes_plain):
+        bank = FilterBank(spec, LANE_FILTERS)
+        bank._kernel = kernel
+        got = [
+            bank.process(dt[lo:hi], y[lo:hi], has_meas=hm[lo:hi])
+            for lo, hi in ((0, 180), (180, 500))
+        ]
+        for f in LANE_FILTERS:
+            g = got[0][f.label], got[1][f.label]
+            for i, name in enumerate(("x", "lam", "gain", "nis")):
+                joined = np.concatenate([getattr(g[0], name), getattr(g[1], name)])
+                np.testing.assert_array_equal(joined, ref[f.label][i], err_msg=f"{f.label} {name}")
 
 
 def table_run(fn, spec: ModelSpec, cfg: FilterConfig, dt, y, u, hm):

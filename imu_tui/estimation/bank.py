@@ -3,11 +3,12 @@
 ``FilterBank(model, filters).process(dt, y)`` runs every configured filter over a
 chunk and keeps the state, so ``process(a)`` then ``process(b)`` gives exactly the
 numbers of ``process(concat(a, b))``. The isotropic ``velocity`` and ``joint``
-models run the fast ``kernels.velocity_loop`` (one call per axis, or one for all
-axes with one λ); every other model runs ``kernels.model_loop``, which builds
-each step's Φ, G Q Gᵀ, B from the sample's Δt (``_tables``). Both loops, and the
-generic ``kalman.step`` that ``FilterBank(..., fast=False)`` runs per sample (the
-reference), are made of the functions of ``recursion``.
+models run the fast ``kernels.velocity_lanes`` (every filter on every axis, or on
+all axes with one λ, interleaved in one call); every other model runs
+``kernels.model_loop``, which builds each step's Φ, G Q Gᵀ, B from the sample's
+Δt (``_tables``). Both loops, and the generic ``kalman.step`` that
+``FilterBank(..., fast=False)`` runs per sample (the reference), are made of the
+functions of ``recursion``.
 """
 
 from __future__ import annotations
@@ -95,10 +96,10 @@ class FilterBank:
             self._path = "velocity"
         else:
             self._path = "model"
-        # "velocity": kernels.velocity_loop (velocity; joint with the same q, r, p0 on
+        # "velocity": kernels.velocity_lanes (velocity; joint with the same q, r, p0 on
         # every axis);
         # "model": kernels.model_loop over per-Δt tables; "generic": kalman.step per sample
-        self._kernel = kernels.velocity_kernel() if self._path == "velocity" else None
+        self._kernel = kernels.lanes_kernel() if self._path == "velocity" else None
         self._model = kernels.model_kernel() if self._path == "model" else None
         #: set True to record x⁻, P⁻ and P per sample in FilterOutput (the RTS smoother)
         self.record = False
@@ -113,7 +114,6 @@ class FilterBank:
         """Back to the initial state (x = 0, P = P0, λ = 1, empty C0), skipped = 0."""
         spec = self.model
         self.skipped = 0
-        self._vel: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self._gen: dict[str, list[FilterState]] = {}
         self._mod: dict[str, list[tuple[np.ndarray, ...]]] = {}
         for f in self.filters:
@@ -134,15 +134,8 @@ class FilterBank:
                 self._gen[f.label] = [
                     init_state(np.zeros(n), initial_covariance(spec, a), m, f) for a in range(count)
                 ]
-            elif spec.name == "velocity":
-                self._vel[f.label] = [
-                    kernels.new_velocity_state(spec.axis_value("p0", a), f.c0_spec.window)
-                    for a in range(spec.n_axes)
-                ]
-            elif spec.name == "joint":
-                self._vel[f.label] = [
-                    kernels.new_velocity_state(spec.p0, f.c0_spec.window, spec.n_axes)
-                ]
+        if self._path == "velocity":
+            self._lanes = self._new_lanes()
 
     def _check(
         self,
@@ -222,29 +215,50 @@ class FilterBank:
                 b = e.copy() if self.model.name == "zupt" else None
                 out[f.label] = FilterOutput(x=e, lam=e.copy(), gain=e.copy(), nis=e.copy(), bias=b)
             elif self._path == "velocity":
-                out[f.label] = self._run_velocity(f, dt, y, hm)
+                continue  # all filters at once, below
             elif tables is not None:
                 out[f.label] = self._run_model(f, tables, y, u, hm, N)
             else:
                 out[f.label] = self._run_generic(f, dt, y, u, hm, N)
+        if self._path == "velocity" and N:
+            out = self._run_velocity(dt, y, hm)
         return out
 
-    def _run_velocity(
-        self, f: FilterConfig, dt: np.ndarray, y: np.ndarray, hm: np.ndarray
-    ) -> FilterOutput:
-        spec = self.model
-        e = spec.error
-        N = dt.shape[0]
-        x, lam, gain, nis = (np.empty((N, spec.n_axes)) for _ in range(4))
+    def _new_lanes(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The velocity filters as ``kernels.velocity_lanes`` lanes: (m, ipar, fpar, st,
+        wbuf), one lane per filter and axis (``velocity``) or per filter (``joint``,
+        its m axes together), in the order of ``filters``; x = 0, P = p0, λ(0) = 1."""
+        spec, e = self.model, self.model.error
         m = 1 if spec.name == "velocity" else spec.n_axes
-        for a, (st, wbuf) in enumerate(self._vel[f.label]):
-            self._kernel(
-                dt, y, hm, a * m, m, e.phi, spec.axis_value("q", a) * e.q,
-                spec.axis_value("r", a) * e.r, f.beta,
-                f.policy_code, f.fading, f.lambda_max, f.c0_spec.code, f.c0_spec.b,
-                f.warmup, st, wbuf, x, lam, gain, nis,
+        lanes = [(i, a) for i in range(len(self.filters)) for a in range(spec.n_axes // m)]
+        ipar = np.zeros((len(lanes), 6), dtype=np.int64)
+        fpar = np.zeros((len(lanes), 7))
+        st = np.zeros((len(lanes), kernels.STATE_LEN + m))
+        wbuf = np.zeros((len(lanes), max(max(f.c0_spec.window, 1) for f in self.filters)))
+        for lane, (i, a) in enumerate(lanes):
+            f = self.filters[i]
+            p0 = spec.axis_value("p0", a) if m == 1 else spec.p0
+            st0, ring = kernels.new_velocity_state(p0, f.c0_spec.window, m)
+            st[lane] = st0
+            ipar[lane] = (i, a * m, f.policy_code, f.c0_spec.code, f.warmup, ring.shape[0])
+            fpar[lane] = (
+                e.phi, spec.axis_value("q", a) * e.q, spec.axis_value("r", a) * e.r, f.beta,
+                f.fading, f.lambda_max, f.c0_spec.b,
             )  # fmt: skip
-        return FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
+        return m, ipar, fpar, st, wbuf
+
+    def _run_velocity(
+        self, dt: np.ndarray, y: np.ndarray, hm: np.ndarray
+    ) -> dict[str, FilterOutput]:
+        """Every filter over the chunk in one ``velocity_lanes`` call (state carried)."""
+        m, ipar, fpar, st, wbuf = self._lanes
+        shape = (len(self.filters), dt.shape[0], self.model.n_axes)
+        x, lam, gain, nis = (np.empty(shape) for _ in range(4))
+        self._kernel(dt, y, hm, m, ipar, fpar, st, wbuf, x, lam, gain, nis)
+        return {
+            f.label: FilterOutput(x=x[i], lam=lam[i], gain=gain[i], nis=nis[i])
+            for i, f in enumerate(self.filters)
+        }
 
     def _tables(self, dt: np.ndarray, axis: int) -> tuple[Any, ...]:
         """(idx (N,), Φ (U,n,n), G Q Gᵀ (U,n,n), B (U,n,c), R (U,m,m), H (m,n), kind,

@@ -47,8 +47,8 @@ from .recursion import (
     c0_fold,
     c0_update,
     correct_state,
-    fading_factor,
     fading_factor_of,
+    fading_factor_traces,
     gain,
     innovation,
     joseph,
@@ -71,7 +71,10 @@ __all__ = [
     "model_loop",
     "new_velocity_state",
     "numba_available",
+    "lanes_kernel",
     "velocity_kernel",
+    "velocity_lanes",
+    "velocity_lanes_plain",
     "velocity_loop",
     "velocity_loop_plain",
 ]
@@ -119,80 +122,136 @@ def velocity_loop(
     r ((m/s)²) are the (mis-specified) model scalars; policy / c0_kind are the
     integer codes of ``policies``. Writes x, λ, K (diagonal), NIS into the same
     columns of the (N, A) outputs, updates ``st``/``wbuf`` in place; returns the
-    number of rows whose measurement was NaN.
+    number of rows whose measurement was NaN. ``velocity_lanes`` with one lane.
     """
+    ipar = np.empty((1, 6), dtype=np.int64)
+    ipar[0, L_F], ipar[0, L_A0], ipar[0, L_POLICY] = 0, a0, policy
+    ipar[0, L_C0], ipar[0, L_WARMUP], ipar[0, L_W] = c0_kind, warmup, wbuf.shape[0]
+    fpar = np.empty((1, 7))
+    fpar[0, L_PHI], fpar[0, L_Q], fpar[0, L_R], fpar[0, L_BETA] = phi, q, r, beta
+    fpar[0, L_FADING], fpar[0, L_LMAX], fpar[0, L_C0B] = fading, lambda_max, c0_b
+    n, a = x_out.shape
+    return velocity_lanes(
+        dt, y, has_meas, m, ipar, fpar, st.reshape(1, -1), wbuf.reshape(1, -1),
+        x_out.reshape(1, n, a), lam_out.reshape(1, n, a), gain_out.reshape(1, n, a),
+        nis_out.reshape(1, n, a),
+    )  # fmt: skip
+
+
+#: columns of ``velocity_lanes``' integer lane parameters (L, 6) and float ones (L, 7)
+L_F, L_A0, L_POLICY, L_C0, L_WARMUP, L_W = range(6)
+L_PHI, L_Q, L_R, L_BETA, L_FADING, L_LMAX, L_C0B = range(7)
+
+
+def velocity_lanes(
+    dt: np.ndarray,
+    y: np.ndarray,
+    has_meas: np.ndarray,
+    m: int,
+    ipar: np.ndarray,
+    fpar: np.ndarray,
+    st: np.ndarray,
+    wbuf: np.ndarray,
+    x_out: np.ndarray,
+    lam_out: np.ndarray,
+    gain_out: np.ndarray,
+    nis_out: np.ndarray,
+) -> int:
+    """L independent velocity filters ("lanes": a filter on one axis, or on all m axes
+    for ``joint``) over the same N samples, interleaved: sample k of every lane, then
+    sample k + 1. Each lane's recursion is a chain of dependent divisions; running the
+    lanes side by side lets the CPU overlap them (about 3× the samples per second of
+    one lane after another); each lane's numbers are those it gets alone.
+
+    Lane l: ipar[l] = [filter f, first column a0, policy, C0 kind, warm-up, window W]
+    (``L_*``), fpar[l] = [φ, q, r, β, fading, λ max, C0's b]; its state is st[l]
+    (STATE_LEN + m,) and its ring of |z|² wbuf[l, :W]. Outputs (F, N, A): x, λ,
+    K (diagonal), NIS of filter f on column a. Returns the NaN-measurement steps
+    over all lanes (those steps only predict)."""
     nan = np.nan
-    P = st[S_P]
-    lam_prev, D1, D2, n_upd = st[S_LAM], st[S_D1], st[S_D2], st[S_NUPD]
-    wpos, wcount, wsum = int(st[S_WPOS]), int(st[S_WCOUNT]), st[S_WSUM]
-    W = wbuf.shape[0]
-    unused = np.zeros((1, 1))  # fading_factor's M, N: only read for m > 1 (not isotropic)
     skipped = 0
     for k in range(dt.shape[0]):
         G = dt[k]
-        GQG = G * q * G  # G Q Gᵀ (per axis)
-        if not has_meas[k]:
+        for lane in range(ipar.shape[0]):
+            f, a0 = ipar[lane, L_F], ipar[lane, L_A0]
+            phi, q, r = fpar[lane, L_PHI], fpar[lane, L_Q], fpar[lane, L_R]
+            GQG = G * q * G  # G Q Gᵀ (per axis)
+            P = st[lane, S_P]
+            meas = has_meas[k]
+            if meas:
+                for i in range(m):
+                    if y[k, a0 + i] != y[k, a0 + i]:
+                        meas = False
+                if not meas:  # NaN measurement: a predict-only step, counted
+                    skipped += 1
+            if not meas:
+                for i in range(m):
+                    st[lane, S_X + i] = phi * st[lane, S_X + i]  # (1) x⁻ = Φ x
+                    x_out[f, k, a0 + i] = st[lane, S_X + i]
+                    lam_out[f, k, a0 + i] = nan
+                    gain_out[f, k, a0 + i] = nan
+                    nis_out[f, k, a0 + i] = nan
+                st[lane, S_P] = phi * P * phi + GQG  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
+                continue
+            c0_kind, c0_b = ipar[lane, L_C0], fpar[lane, L_C0B]
+            lam_prev = st[lane, S_LAM]
+            zz = 0.0
             for i in range(m):
-                st[S_X + i] = phi * st[S_X + i]  # (1) x⁻ = Φ x
-                x_out[k, a0 + i] = st[S_X + i]
-                lam_out[k, a0 + i] = nan
-                gain_out[k, a0 + i] = nan
-                nis_out[k, a0 + i] = nan
-            P = phi * P * phi + GQG  # predict only: P⁻ = Φ P Φᵀ + G Q Gᵀ
-            continue
-        has_nan = False
-        for i in range(m):
-            if y[k, a0 + i] != y[k, a0 + i]:
-                has_nan = True
-        if has_nan:  # NaN measurement: a predict-only step, counted
-            skipped += 1
+                z = y[k, a0 + i] - phi * st[lane, S_X + i]  # (8) z = y − H x⁻, x⁻ = Φ x
+                zz += z * z  # tr(z zᵀ) = |z|²
+            if c0_kind == C0_WINDOW:  # (14) tr C0: mean of |z|² over the last W
+                W = ipar[lane, L_W]
+                wpos, wcount = int(st[lane, S_WPOS]), int(st[lane, S_WCOUNT])
+                new_count = min(wcount + 1, W)
+                new_pos = (wpos + 1) % W
+                wsum = window_fold(
+                    wbuf[lane, :W], wpos, wcount, new_pos, new_count, st[lane, S_WSUM], zz
+                )
+                st[lane, S_WSUM], st[lane, S_WPOS], st[lane, S_WCOUNT] = wsum, new_pos, new_count
+                C0 = wsum / new_count
+            else:
+                D1 = c0_fold(c0_kind, c0_b, lam_prev, st[lane, S_D1], zz)  # (12) tr D1
+                D2 = c0_fold(c0_kind, c0_b, lam_prev, st[lane, S_D2], 1.0)  # (13) D2
+                st[lane, S_D1], st[lane, S_D2] = D1, D2
+                C0 = D1 / D2  # (11) tr C0 = tr D1 / D2
+            M = phi * P * phi  # (16) M = H Φ P Φᵀ Hᵀ   (per axis; tr M = m M)
+            N = C0 - m * GQG - fpar[lane, L_BETA] * m * r  # (17) tr N = tr C0 − tr HGQGᵀHᵀ − β tr R
+            # (15) = (18): λ = max(1, tr N / tr M) (isotropic: M ∝ I), guarded, capped
+            lam = fading_factor_traces(
+                ipar[lane, L_POLICY], fpar[lane, L_FADING], fpar[lane, L_LMAX],
+                ipar[lane, L_WARMUP], st[lane, S_NUPD], lam_prev, m * M, N, m * r,
+            )  # fmt: skip
+            P_prior = lam * M + GQG  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
+            S = P_prior + r  # (9) S = H P⁻ Hᵀ + R
+            K = P_prior / S  # K = P⁻ Hᵀ S⁻¹
+            IKH = 1.0 - K
+            st[lane, S_P] = IKH * P_prior * IKH + K * r * K  # Joseph form
+            nis = zz / S  # NIS = zᵀ S⁻¹ z
             for i in range(m):
-                st[S_X + i] = phi * st[S_X + i]  # (1) x⁻ = Φ x
-                x_out[k, a0 + i] = st[S_X + i]
-                lam_out[k, a0 + i] = nan
-                gain_out[k, a0 + i] = nan
-                nis_out[k, a0 + i] = nan
-            P = phi * P * phi + GQG  # P⁻ = Φ P Φᵀ + G Q Gᵀ
-            continue
-        zz = 0.0
-        for i in range(m):
-            z = y[k, a0 + i] - phi * st[S_X + i]  # (8) z = y − H x⁻, x⁻ = Φ x
-            zz += z * z  # tr(z zᵀ) = |z|²
-        if c0_kind == C0_WINDOW:  # (14) tr C0: mean of |z|² over the last W
-            new_count = min(wcount + 1, W)
-            new_pos = (wpos + 1) % W
-            wsum = window_fold(wbuf, wpos, wcount, new_pos, new_count, wsum, zz)
-            wpos, wcount = new_pos, new_count
-            C0 = wsum / wcount
-        else:
-            D1 = c0_fold(c0_kind, c0_b, lam_prev, D1, zz)  # (12) tr D1
-            D2 = c0_fold(c0_kind, c0_b, lam_prev, D2, 1.0)  # (13) D2
-            C0 = D1 / D2  # (11) tr C0 = tr D1 / D2
-        M = phi * P * phi  # (16) M = H Φ P Φᵀ Hᵀ   (per axis; tr M = m M)
-        N = C0 - m * GQG - beta * m * r  # (17) tr N = tr C0 − tr H G Q Gᵀ Hᵀ − β tr R
-        # (15) = (18): λ = max(1, tr N / tr M) (isotropic: M ∝ I), guarded, capped
-        lam = fading_factor(
-            policy, fading, lambda_max, warmup, n_upd, lam_prev, 1, m * M, N, m * r,
-            unused, unused,
+                x_prior = phi * st[lane, S_X + i]
+                st[lane, S_X + i] = x_prior + K * (y[k, a0 + i] - x_prior)  # x = x⁻ + K z
+                x_out[f, k, a0 + i] = st[lane, S_X + i]
+                lam_out[f, k, a0 + i] = lam
+                gain_out[f, k, a0 + i] = K
+                nis_out[f, k, a0 + i] = nis
+            st[lane, S_LAM] = lam
+            st[lane, S_NUPD] += 1
+    return skipped
+
+
+def velocity_lanes_plain(*args: Any) -> int:
+    """``velocity_lanes`` for plain Python: the lanes one after another, each by
+    ``velocity_loop_plain`` (the same numbers)."""
+    dt, y, has_meas, m, ipar, fpar, st, wbuf, x_out, lam_out, gain_out, nis_out = args
+    skipped = 0
+    for lane in range(ipar.shape[0]):
+        f, a0, policy, c0_kind, warmup, W = (int(v) for v in ipar[lane])
+        phi, q, r, beta, fading, lambda_max, c0_b = (float(v) for v in fpar[lane])
+        skipped += velocity_loop_plain(
+            dt, y, has_meas, a0, m, phi, q, r, beta, policy, fading, lambda_max, c0_kind,
+            c0_b, warmup, st[lane], wbuf[lane, :W], x_out[f], lam_out[f], gain_out[f],
+            nis_out[f],
         )  # fmt: skip
-        P_prior = lam * M + GQG  # (7) P⁻ = λ Φ P Φᵀ + G Q Gᵀ
-        S = P_prior + r  # (9) S = H P⁻ Hᵀ + R
-        K = P_prior / S  # K = P⁻ Hᵀ S⁻¹
-        IKH = 1.0 - K
-        P = IKH * P_prior * IKH + K * r * K  # Joseph form
-        nis = zz / S  # NIS = zᵀ S⁻¹ z
-        for i in range(m):
-            x_prior = phi * st[S_X + i]
-            st[S_X + i] = x_prior + K * (y[k, a0 + i] - x_prior)  # x = x⁻ + K z
-            x_out[k, a0 + i] = st[S_X + i]
-            lam_out[k, a0 + i] = lam
-            gain_out[k, a0 + i] = K
-            nis_out[k, a0 + i] = nis
-        lam_prev = lam
-        n_upd += 1
-    st[S_P] = P
-    st[S_LAM], st[S_D1], st[S_D2], st[S_NUPD] = lam_prev, D1, D2, n_upd
-    st[S_WPOS], st[S_WCOUNT], st[S_WSUM] = wpos, wcount, wsum
     return skipped
 
 
@@ -313,8 +372,14 @@ def velocity_loop_plain(*args: Any) -> int:
 
 def velocity_kernel() -> Callable:
     """The compiled ``velocity_loop`` (numba) if available, else ``velocity_loop_plain``."""
-    fast = compiled(velocity_loop, recursion.HELPERS)
+    fast = compiled(velocity_loop, (*recursion.HELPERS, velocity_lanes))
     return velocity_loop_plain if fast is velocity_loop else fast
+
+
+def lanes_kernel() -> Callable:
+    """The compiled ``velocity_lanes`` (numba) if available, else ``velocity_lanes_plain``."""
+    fast = compiled(velocity_lanes, recursion.HELPERS)
+    return velocity_lanes_plain if fast is velocity_lanes else fast
 
 
 #: ``model_loop`` kinds: per-sample model numbers into tables; ``zupt`` (coef row

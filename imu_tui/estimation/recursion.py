@@ -312,6 +312,27 @@ def fading_factor(
     with m > 1, the matrices M, N (m, m). m = 1 (or an isotropic model, where
     M is a multiple of I and the two algorithms coincide): λ = max(1, tr N / tr M).
     """
+    if m > 1 and policy == POLICY_AFKF1 and n_updates >= warmup and trM > M_EPS * trR:
+        lam = max(1.0, _trace_n_pinv_m(N, M) / m)  # (15) λ = max(1, tr(N M⁻¹)/m)
+        return min(lam, lambda_max)
+    return fading_factor_traces(
+        policy, fading, lambda_max, warmup, n_updates, lam_prev, trM, trN, trR
+    )
+
+
+def fading_factor_traces(
+    policy: int,
+    fading: float,
+    lambda_max: float,
+    warmup: int,
+    n_updates: float,
+    lam_prev: float,
+    trM: float,
+    trN: float,
+    trR: float,
+) -> float:
+    """``fading_factor`` from the traces alone: every policy for m = 1 or an isotropic
+    model, and every policy but algorithm 1 for m > 1 (scalars only, no matrices)."""
     if policy == POLICY_KF:
         lam = 1.0
     elif policy == POLICY_FFKF:
@@ -320,10 +341,8 @@ def fading_factor(
         lam = 1.0  # warm-up: the first C0 is a single z zᵀ
     elif trM <= M_EPS * trR:
         lam = lam_prev  # trace(M) guard: hold λ(k−1)
-    elif m == 1 or policy != POLICY_AFKF1:
-        lam = max(1.0, trN / trM)  # (18) λ = max(1, tr N / tr M)   (= (15) for m = 1)
     else:
-        lam = max(1.0, _trace_n_pinv_m(N, M) / m)  # (15) λ = max(1, tr(N M⁻¹)/m)
+        lam = max(1.0, trN / trM)  # (18) λ = max(1, tr N / tr M)   (= (15) for m = 1)
     return min(lam, lambda_max)
 
 
@@ -570,6 +589,7 @@ HELPERS = (
     c0_update,
     mn_matrices,
     _trace_n_pinv_m,
+    fading_factor_traces,
     fading_factor,
     fading_factor_of,
     prior_covariance,
