@@ -4,7 +4,13 @@ Per chunk: the calibrated specific force f (n, 3) m/s² and the rate ω (n, 3)
 rad/s go to a stance detector — SHOE (``--stance shoe``, the default: feet,
 0.1–0.3 s stances) or the bench stillness detector (``--stance still``) — and
 then, with the sample intervals, to ``estimation.ins.InsBank``. Δt[0] of the
-stream is t[1] − t[0]. Warnings, for the summary: where the alignment was
+stream is t[1] − t[0]. A gap in time (the reader's rule: Δt above
+``GAP_FACTOR`` × the stream's median Δt and at least ``GAP_MIN_S``, a lost link)
+is bridged as one ordinary interval: the rates at its edges say nothing of the
+motion within it, and integrating them over seconds turns the attitude and
+velocity by anything (a 5 s gap mid-stride put a 140 m loop's end 30–240 m off).
+The motion within the gap is lost instead, and a warning says so. Warnings, for
+the summary: where the alignment was
 (a late first rest, an alignment gravity far from ``--gravity``), gyro
 saturation, and stance periods that cannot bound the drift (none, or long
 moving spans against the stops).
@@ -19,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError
+from imu_tui.io.timeline import GAP_FACTOR, GAP_MIN_S
 
 #: a moving span longer than this between stances is worth a warning, s
 LONG_MOVE_S = 5.0
@@ -70,6 +77,26 @@ class Navigator:
         self._longest_moving_s = 0.0
         self._was_still = False
         self._saturated_at: float | None = None
+        self._dt_nominal: float | None = None  # the median Δt of the first chunk, s
+        self._gaps = 0  # gaps bridged
+        self._gap_s = 0.0  # their total length, s
+        self._gap_first: float | None = None  # the time the first one ended, s
+
+    def _bridge(self, t: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """The intervals the navigation steps by: dt (n,) s with each gap replaced by
+        the median interval (counted for the warning)."""
+        if self._dt_nominal is None:
+            pos = dt[dt > 0]
+            self._dt_nominal = float(np.median(pos)) if pos.size else 0.0
+        nominal = self._dt_nominal
+        gap = dt > max(GAP_FACTOR * nominal, GAP_MIN_S) if nominal > 0 else np.zeros(0, bool)
+        if not gap.any():
+            return dt
+        if self._gap_first is None:
+            self._gap_first = float(t[np.flatnonzero(gap)[0]])
+        self._gaps += int(np.count_nonzero(gap))
+        self._gap_s += float(dt[gap].sum())
+        return np.where(gap, nominal, dt)
 
     def _detect(self, t: np.ndarray, f: np.ndarray, w: np.ndarray, dt: np.ndarray) -> np.ndarray:
         cfg = self.config
@@ -112,9 +139,10 @@ class Navigator:
         dt[1:] = np.diff(t)
         self._t_prev = float(t[-1])
         self._check_saturation(t, w)
-        still = self._detect(t, f, w, dt)
-        self._track(still, dt)
-        return dt, still, self.bank.process(dt, f, w, still)
+        step = self._bridge(t, dt)
+        still = self._detect(t, f, w, step)
+        self._track(still, step)
+        return dt, still, self.bank.process(step, f, w, still)
 
     def _check_saturation(self, t: np.ndarray, w: np.ndarray) -> None:
         limit = self.config.gyro_range_radps
@@ -171,6 +199,14 @@ class Navigator:
                 f"({self._stances} shorter still period(s) found)"
             )
         out = []
+        if self._gaps:
+            t0 = 0.0 if t_first is None else t_first
+            out.append(
+                f"{self._gaps} gap(s) in time ({self._gap_s:.3g} s in all, the first ending at "
+                f"t = {self._gap_first - t0:.2f} s): the navigation bridges each as one sample "
+                "interval; the motion within a gap is not in the path (the end position is off "
+                "by what the board moved then)"
+            )
         if self._saturated_at is not None:
             t0 = 0.0 if t_first is None else t_first
             out.append(

@@ -196,3 +196,36 @@ def test_a_foot_imu_makers_csv_reads_and_navigates(tmp_path):
     a, b = mine["model"]["ins"]["kf"], theirs["model"]["ins"]["kf"]
     assert b["loop_closure_m"] == pytest.approx(a["loop_closure_m"], abs=0.01)
     assert b["path_length_m"] == pytest.approx(a["path_length_m"], rel=1e-3)
+
+
+def test_a_gap_in_time_is_bridged_not_integrated(recordings, tmp_path):
+    """A lost link of 5 s in the middle of strides (rows cut out of the walk): the
+    navigation bridges it as one interval, so the end position is off by about the
+    distance the foot travelled during the cut, not by what integrating the edge
+    rates over 5 s gives (that put the end 30-240 m off on a 140 m loop). A warning
+    names the gap; a file without gaps has none."""
+    lines = recordings["walk"].read_text().splitlines(keepends=True)
+    rec = columns(recordings["walk"])
+    t = rec["t_s"]
+    pxy = np.c_[rec["px_true_m"], rec["py_true_m"], rec["pz_true_m"]]
+    full = cli("--batch", recordings["walk"], "--model", "ins", "--json")
+    assert full.returncode == 0, full.stderr
+    s_full = json.loads(full.stdout)
+    assert not [w for w in s_full["warnings"] if "bridges" in w]
+    for start_s in (31.07, 31.41, 31.83):  # different phases of a stride
+        k0 = int(np.searchsorted(t, start_s))
+        k1 = k0 + int(round(5.0 / np.median(np.diff(t))))
+        assert np.linalg.norm(rec["vx_true_mps"][k0]) + abs(rec["vy_true_mps"][k0]) > 0  # moving
+        cut = tmp_path / f"cut{k0}.csv"
+        cut.write_text("".join(lines[: k0 + 1] + lines[k1 + 1 :]))  # + 1: the header
+        proc = cli("--batch", cut, "--model", "ins", "--json")
+        assert proc.returncode == 0, proc.stderr
+        s = json.loads(proc.stdout)
+        warn = [w for w in s["warnings"] if "bridges" in w]
+        assert len(warn) == 1 and "1 gap(s)" in warn[0], s["warnings"]
+        lost = np.linalg.norm(pxy[k1] - pxy[k0])  # where the foot went during the cut
+        for f in ("kf", "afkf1", "afkf2"):
+            full_end = np.array(s_full["model"]["ins"][f]["end_position_m"])
+            end = np.array(s["model"]["ins"][f]["end_position_m"])
+            # the cut's displacement is missing, plus the drift of a different stride
+            assert np.linalg.norm(end - full_end) < lost + 2.0, (f, start_s, end, full_end)
