@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from imu_tui.errors import DataError, UsageError
+from imu_tui.io import fastparse
 from imu_tui.io.profiles import STANDARD_GRAVITY, get_profile
 from imu_tui.io.recording import RecordingWriter
 from imu_tui.io.table import open_table
@@ -331,7 +332,9 @@ def test_bad_parameters():
 
 
 def test_speed_uses_loadtxt_on_blocks(tmp_path, monkeypatch):
-    """The fast path parses whole blocks with numpy.loadtxt (no per-line Python)."""
+    """Without the compiled block parser (no numba in the run), whole blocks go
+    through numpy.loadtxt (no per-line Python)."""
+    monkeypatch.setattr(fastparse, "kernel", lambda: None)
     text, ref = numbers_csv(5000)
     path = write(tmp_path / "a.csv", text)
     calls = []

@@ -16,6 +16,7 @@ import numpy as np
 
 from imu_tui.errors import DataError
 from imu_tui.io.columns import Column
+from imu_tui.io.fastparse import Layout, parse_plain
 from imu_tui.io.guess import iso_seconds
 from imu_tui.io.textstream import split_cells
 
@@ -49,6 +50,10 @@ class BlockParser:
         self.converters = {c.index: iso_seconds for c in cols if c.iso} or None
         if self.converters and ncells - 1 in self.converters:
             self.lean_cols = self.usecols  # the last column is the ISO one: no number
+        # the compiled parser of plain numeric blocks (imu_tui.io.fastparse): not for
+        # ISO time cells, a blank separator or a multi-byte one
+        layout = Layout(delimiter, ncells, self.usecols)
+        self.layout = layout if layout.usable and not self.converters else None
 
     def parse(
         self, data: bytes, first_line: int, cut: bool
@@ -92,7 +97,13 @@ class BlockParser:
         numeric, mode "counted" parses the used columns only and counts the
         separators of every line with vectorised byte operations instead.
         """
-        if n_lines == 0 or b"\x00" in data:
+        if n_lines == 0:
+            return None
+        if self.layout is not None:  # the compiled parser, when this run has numba
+            values = parse_plain(data, self.layout, n_lines)
+            if values is not None:
+                return values
+        if b"\x00" in data:
             return None
         sep = self.delimiter.encode()
         if self.mode == "lean":
