@@ -70,6 +70,13 @@ from imu_tui.io.sniff import looks_like_raw_log, looks_numeric, metadata_rate
 from imu_tui.io.textstream import LINE_MAX, LineStream, is_binary, split_cells, split_header
 from imu_tui.io.timeline import TimeRules
 
+#: the TableChunk field of a column kind (other kinds: their own name)
+_RAW_KEYS = {
+    "accel_raw_extra": "accel_raw",
+    "gyro_raw_extra": "gyro_raw",
+    "accel_raw": "accel_raw",
+    "gyro_raw": "gyro_raw",
+}
 PEEK_ROWS = 200  # rows read at opening to settle units the header does not state
 PREAMBLE_LINES = 50  # non-blank lines before a header looked at (a logger's preamble)
 
@@ -335,6 +342,13 @@ class TableReader(ChunkReader):
         self.columns = m.summary()
         self.mapping = m
         self._cols = m.cols
+        # the chunk's (n, 3) fields whose three axes all come from columns (made
+        # without a NaN fill first)
+        axes: dict[str, set[int]] = {}
+        for col in self._cols:
+            if col.kind not in ("time", "seq", "temp"):
+                axes.setdefault(_RAW_KEYS.get(col.kind, col.kind), set()).add(col.axis)
+        self._filled = frozenset(k for k, a in axes.items() if a == {0, 1, 2})
         self._t0 = self._time_origin()
         self._counts_checked = not m.need_profile
 
@@ -488,8 +502,8 @@ class TableReader(ChunkReader):
         """
         n = values.shape[0]
         first, error = n, None
-        bad = ~np.isfinite(values)
-        if bad.any():
+        if not np.isfinite(values).all():
+            bad = ~np.isfinite(values)
             for j, col in enumerate(self._cols):
                 if col.allow_nan:
                     bad[:, j] &= ~np.isnan(values[:, j])
@@ -504,6 +518,12 @@ class TableReader(ChunkReader):
         for j, col in enumerate(self._cols):  # SI values no sensor can read
             limit = PHYSICAL_LIMITS.get(col.kind)
             if limit is None or first == 0:
+                continue
+            v = values[:first, j]
+            # cheap and exact: |v·s| = |v|·|s| and rounding is monotonic, so no
+            # |v·s| exceeds the limit when max|v|·|s| does not (NaN: look closer)
+            scale = abs(col.scale)
+            if -float(v.min()) * scale <= limit[0] and float(v.max()) * scale <= limit[0]:
                 continue
             with np.errstate(invalid="ignore", over="ignore"):
                 over = np.flatnonzero(np.abs(values[:first, j] * col.scale) > limit[0])
@@ -537,9 +557,14 @@ class TableReader(ChunkReader):
         """Rows already checked by ``_validate`` -> a TableChunk in SI units."""
         n = values.shape[0]
         nan3 = lambda: np.full((n, 3), np.nan)  # noqa: E731
+        filled = self._filled
+
+        def new3(key: str) -> np.ndarray:  # NaN for an axis no column gives
+            return np.empty((n, 3)) if key in filled else nan3()
+
         out: dict[str, np.ndarray | None] = {
-            "accel": nan3(),
-            "gyro": nan3(),
+            "accel": new3("accel"),
+            "gyro": new3("gyro"),
             "accel_raw": None,
             "gyro_raw": None,
             "vtrue": None,
@@ -560,14 +585,9 @@ class TableReader(ChunkReader):
             elif col.kind == "temp":
                 out["temp"] = v.copy()
             else:
-                key = {
-                    "accel_raw_extra": "accel_raw",
-                    "gyro_raw_extra": "gyro_raw",
-                    "accel_raw": "accel_raw",
-                    "gyro_raw": "gyro_raw",
-                }.get(col.kind, col.kind)
+                key = _RAW_KEYS.get(col.kind, col.kind)
                 if out[key] is None:
-                    out[key] = nan3()
+                    out[key] = new3(key)
                 target = out[key]
                 assert target is not None
                 target[:, col.axis] = v * col.scale if col.scale != 1.0 else v

@@ -1,7 +1,8 @@
 """A compiled parser for the plain case of a CSV block: numbers, one-byte separator.
 
 ``parse_plain(data, layout, n_lines)`` returns the used columns of a block of whole
-lines (bytes ending with a newline) as an (n_lines, used) float64 array, the same
+lines (bytes ending with a newline) as an (n_lines, used) float64 array (column-major:
+each column contiguous), the same
 doubles ``numpy.loadtxt`` gives bit for bit, or None when the block is anything but
 plain (then the caller parses it the usual way, with its messages). ``kernel()`` is
 the loop compiled with numba (``nogil``, cached on disk), or None: without numba, or
@@ -82,9 +83,11 @@ def parse_loop(
     spill: np.ndarray,
     info: np.ndarray,
 ) -> bool:
-    """Parse the block buf (bytes, ending with a newline) into out (n_lines, used).
+    """Parse the block buf (bytes, ending with a newline) into out (used, n_lines):
+    out[j] is the array's column j (column-major: the reader's checks then read
+    each column contiguously, several times faster than strided).
 
-    colmap (ncells,): the out column of each cell, -1 for a skipped cell. Cells the
+    colmap (ncells,): the out row of each cell, -1 for a skipped cell. Cells the
     loop cannot convert exactly: their flat index into out goes to marks, their bytes
     (one a line) to spill; info[0] = how many, info[1] = bytes of spill used.
     Returns False when the block is not plain (out is then garbage). (One function,
@@ -94,8 +97,7 @@ def parse_loop(
         return False
     # (every scan below stops at a newline at the latest: no end checks needed)
     ncells = colmap.shape[0]
-    rows = out.shape[0]
-    used = out.shape[1]
+    rows = out.shape[1]
     pos = 0
     row = 0
     nmark = 0
@@ -182,14 +184,14 @@ def parse_loop(
                     value *= 1.0 - 2.0 * minus
                 else:  # converted by loadtxt after the loop
                     value = 0.0
-                    marks[nmark] = row * used + j
+                    marks[nmark] = j * rows + row
                     nmark += 1
                     for q in range(start, end):
                         spill[nspill] = buf[q]
                         nspill += 1
                     spill[nspill] = _NL
                     nspill += 1
-                out[row, j] = value
+                out[j, row] = value
             c = buf[pos]
             if c == _CR:  # only as the line's end, CR LF
                 if buf[pos + 1] == _NL:
@@ -235,7 +237,7 @@ def parse_plain(
     if loop is None or not layout.usable or n_lines == 0:
         return None
     buf = np.frombuffer(data, dtype=np.uint8)
-    out = np.empty((n_lines, layout.used), dtype=np.float64)
+    out = np.empty((layout.used, n_lines), dtype=np.float64)  # returned as out.T
     # (np.empty: pages never written cost no memory; most blocks mark no cell)
     marks = np.empty(n_lines * layout.used, dtype=np.int64)
     spill = np.empty(buf.shape[0] + 1, dtype=np.uint8)
@@ -253,4 +255,4 @@ def parse_plain(
         if values.shape != (nmark,):
             return None
         out.reshape(-1)[marks[:nmark]] = values
-    return out
+    return out.T

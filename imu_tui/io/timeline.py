@@ -64,7 +64,10 @@ def spread_repeats(t: np.ndarray, end_dt: float | None) -> tuple[np.ndarray, int
     n = t.shape[0]
     if n == 0:
         return t, 0, 0
-    new = np.flatnonzero(np.diff(t) > 0) + 1  # first row of each run after the first
+    rises = np.diff(t) > 0
+    if rises.all():  # no repeat (host-clock stamps): every run is one row
+        return t, 0, n
+    new = np.flatnonzero(rises) + 1  # first row of each run after the first
     starts = np.concatenate([[0], new])
     lengths = np.diff(np.concatenate([starts, [n]]))
     settled = n if end_dt is not None or lengths[-1] == 1 else int(starts[-1])
