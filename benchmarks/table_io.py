@@ -7,19 +7,28 @@ Prints (best of ``--repeat`` runs, wall and CPU seconds):
 - reading them back with ``open_table`` (every chunk, SI + truth columns) vs
   ``numpy.loadtxt`` of the whole file (the I/O floor), as a ratio;
 - peak RSS of a process that only reads the file with ``open_table``, for N
-  and 4 N rows (memory must not grow with the file).
+  and 4 N rows (memory must not grow with the file);
+- the CSV block parser on a 7-column recording shaped like real ones
+  (``shapes.py``, ``%.6f``): the compiled parser (``imu_tui.io.fastparse``) beside
+  the ``numpy.loadtxt`` call it replaces, over the same 65536-row blocks, and
+  ``open_table`` with either beside ``numpy.loadtxt`` of the whole file; medians
+  of ``--repeat`` alternating runs (``--blocks-only``: this part alone).
 
-Usage: ``python benchmarks/table_io.py [--rows 1000000] [--repeat 3] [--no-rss]``
+Usage: ``python benchmarks/table_io.py [--rows 1000000] [--repeat 3] [--no-rss]
+[--blocks-only]``
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +36,9 @@ import numpy as np
 from imu_tui.io.recording import RecordingWriter
 from imu_tui.io.table import open_table
 from imu_tui.simulation import Simulator
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from shapes import write_recording as write_7_columns  # noqa: E402
 
 
 def timed(fn, repeat: int) -> tuple[float, float]:
@@ -83,14 +95,104 @@ def peak_rss_mb(path: Path) -> tuple[int, float]:
     return int(out[0]), int(out[1]) / 1024.0
 
 
+def alternating(fns: dict[str, Callable[[], object]], repeat: int) -> dict[str, float]:
+    """Median wall seconds of each ``fn`` over ``repeat`` rounds, the fns in turn
+    within a round (a load change on a shared machine hits all of them)."""
+    walls: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            w0 = time.perf_counter()
+            fn()
+            walls[name].append(time.perf_counter() - w0)
+    return {k: statistics.median(v) for k, v in walls.items()}
+
+
+def blocks_of(path: Path, rows: int = 65536) -> list[tuple[bytes, int]]:
+    """The data lines of ``path`` as (block, lines) of ``rows`` lines each, as the
+    reader cuts them (whole lines)."""
+    lines = path.read_bytes().split(b"\n")[1:-1]
+    return [
+        (b"\n".join(lines[i : i + rows]) + b"\n", len(lines[i : i + rows]))
+        for i in range(0, len(lines), rows)
+    ]
+
+
+def block_parsers(n: int, repeat: int, tmp: str) -> None:
+    """The compiled block parser vs loadtxt on the same blocks; open_table with each."""
+    import numba
+
+    from imu_tui.io import fastparse
+
+    path = Path(tmp) / "r7.csv"
+    write_7_columns(path, n)
+    blocks = blocks_of(path)
+    layout = fastparse.Layout(",", 7, tuple(range(7)))
+    w0 = time.perf_counter()
+    loop = fastparse.kernel()  # numba is loaded: the compiled loop (cached on disk)
+    assert loop is not None, "numba disabled (IMU_TUI_NO_NUMBA?): no compiled parser"
+    first = fastparse.parse_plain(blocks[0][0], layout, blocks[0][1], loop)
+    load_s = time.perf_counter() - w0
+    assert first is not None, "the recording's blocks did not take the fast path"
+
+    def compiled_blocks() -> None:
+        for data, k in blocks:
+            assert fastparse.parse_plain(data, layout, k, loop) is not None
+
+    def loadtxt_blocks() -> None:
+        for data, _ in blocks:
+            np.loadtxt(io.BytesIO(data), delimiter=",", dtype=np.float64, ndmin=2, comments=None)
+
+    def reader(with_kernel: bool) -> Callable[[], object]:
+        def run() -> None:
+            real = fastparse.kernel
+            if not with_kernel:
+                fastparse.kernel = lambda: None  # as a run without numba
+            try:
+                assert read_all(path) == n
+            finally:
+                fastparse.kernel = real
+
+        return run
+
+    med = alternating({"compiled": compiled_blocks, "loadtxt": loadtxt_blocks}, repeat)
+    size_mb = path.stat().st_size / 1e6
+    print(
+        f"CSV blocks of {n} rows, 7 columns of %.6f ({size_mb:.0f} MB), 65536-row blocks "
+        f"(median of {repeat} alternating; numpy {np.__version__}, numba {numba.__version__}):"
+    )
+    for name, label in (("compiled", "fastparse (numba)"), ("loadtxt", "numpy.loadtxt")):
+        rate = n / med[name] / 1e6
+        us = med[name] / n * 1e6
+        print(f"  {label:18s} {med[name]:6.3f} s {rate:6.2f} Mrows/s {us:6.3f} us/row")
+    print(f"  ratio              {med['loadtxt'] / med['compiled']:6.2f} x faster than loadtxt")
+    print(f"  (first call, loading the cached loop or compiling it: {load_s:.2f} s)")
+    med = alternating(
+        {
+            "compiled": reader(True),
+            "loadtxt": reader(False),
+            "whole": lambda: np.loadtxt(path, delimiter=",", skiprows=1),
+        },
+        repeat,
+    )
+    print("  open_table, whole file (in turn with numpy.loadtxt of it):")
+    for name, label in (("compiled", "compiled blocks"), ("loadtxt", "loadtxt blocks")):
+        ratio = med[name] / med["whole"]
+        print(f"    {label:16s} {med[name]:6.3f} s  {ratio:5.2f} x numpy.loadtxt of the file")
+    print(f"    numpy.loadtxt    {med['whole']:6.3f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-rss", action="store_true", help="skip the peak-memory runs")
+    ap.add_argument("--blocks-only", action="store_true", help="only the block parsers")
     opts = ap.parse_args()
     n = opts.rows
     with tempfile.TemporaryDirectory() as tmp:
+        block_parsers(n, opts.repeat, tmp)
+        if opts.blocks_only:
+            return
         path = Path(tmp) / "rec.csv"
         w_wall, w_cpu = timed(lambda: write_recording(path, n), 1)
         sim_wall, _ = timed(lambda: simulate_only(n), 1)

@@ -235,6 +235,7 @@ def test_layouts_the_fast_path_does_not_take():
     assert not Layout(" ", 3, (0, 1)).usable  # blank-separated: runs of blanks
     assert not Layout("µ", 3, (0, 1)).usable  # not one ASCII byte
     assert not Layout(",", 3, (0, 0)).usable  # one column used twice
+    assert not Layout(".", 3, (0, 1)).usable  # a byte of a number
     assert not Layout(",", 3, (0, 3)).usable  # beyond the header
     assert Layout("\t", 3, (2, 0)).usable
 

@@ -1,11 +1,14 @@
 """Parsing a block of CSV lines into numbers, fast or line by line.
 
 A :class:`BlockParser` turns a block of whole lines (bytes, as
-``LineStream.block`` returns them) into an (n, used columns) float array. The
-fast path checks the block with vectorised byte counts (separators, newlines,
-NUL bytes) and parses it with one ``numpy.loadtxt`` call; only a block that
-fails is parsed line by line, to name the offending line in a ``DataError``
-``file:line: what``. Checking the values (NaN, time order) is the reader's.
+``LineStream.block`` returns them) into an (n, used columns) float array. A plain
+numeric block goes through the compiled parser (``imu_tui.io.fastparse``) when
+the run has numba loaded: the same doubles as loadtxt, about four times faster.
+Otherwise, or when that parser declines the block, the fast path checks the block
+with vectorised byte counts (separators, newlines, NUL bytes) and parses it with
+one ``numpy.loadtxt`` call; only a block that fails is parsed line by line, to
+name the offending line in a ``DataError`` ``file:line: what``. Checking the
+values (NaN, time order) is the reader's.
 """
 
 from __future__ import annotations
@@ -88,11 +91,12 @@ class BlockParser:
         return values, lines, n_lines, None
 
     def _fast(self, data: bytes, n_lines: int) -> np.ndarray | None:
-        """loadtxt on a block; None when anything looks off (then the slow path).
+        """The block's values; None when anything looks off (then the slow path).
 
-        Every line must have exactly ``ncells`` cells. Mode "lean" parses the
-        used columns plus the last one (so every line has at least ``ncells``
-        cells) and checks that the block holds ``n_lines·(ncells−1)``
+        A plain block: the compiled parser (``fastparse.parse_plain``), when the
+        run has it. Else loadtxt: every line must have exactly ``ncells`` cells.
+        Mode "lean" parses the used columns plus the last one (so every line has
+        at least ``ncells`` cells) and checks that the block holds ``n_lines·(ncells−1)``
         separators in all (so none has more). When the last column is not
         numeric, mode "counted" parses the used columns only and counts the
         separators of every line with vectorised byte operations instead.

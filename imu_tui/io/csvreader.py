@@ -39,8 +39,10 @@ newline that does not parse (a recording killed mid-write) is dropped with a
 warning in ``reader.warnings``.
 
 Speed: each block (about ``chunk_rows`` whole lines of bytes) is parsed by one
-``numpy.loadtxt`` call (``imu_tui.io.csvblocks``); ``benchmarks/table_io.py``
-measures it against ``loadtxt``.
+call (``imu_tui.io.csvblocks``): the compiled parser of plain numeric blocks
+(``imu_tui.io.fastparse``) in a run that has numba loaded, else one
+``numpy.loadtxt`` call; ``benchmarks/table_io.py`` measures both against
+``loadtxt``.
 """
 
 from __future__ import annotations

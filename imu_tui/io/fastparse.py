@@ -2,13 +2,12 @@
 
 ``parse_plain(data, layout, n_lines)`` returns the used columns of a block of whole
 lines (bytes ending with a newline) as an (n_lines, used) float64 array (column-major:
-each column contiguous), the same
-doubles ``numpy.loadtxt`` gives bit for bit, or None when the block is anything but
-plain (then the caller parses it the usual way, with its messages). ``kernel()`` is
-the loop compiled with numba (``nogil``, cached on disk), or None: without numba, or
-in a run that has not loaded numba (a short ``--batch`` file runs uncompiled and
-never imports it), the caller keeps ``loadtxt``; the loop run as plain Python is
-correct but slow, and only the tests call it.
+each column contiguous), the same doubles ``numpy.loadtxt`` gives bit for bit, or
+None when the block is anything but plain (then the caller parses it the usual way,
+with its messages). ``kernel()`` is the loop compiled with numba (``nogil``, cached
+on disk), or None: without numba, or in a run that has not loaded numba (a short
+``--batch`` file runs uncompiled and never imports it), the caller keeps
+``loadtxt``. The loop run as plain Python is correct but slow; only the tests run it.
 
 Plain means: every line has exactly ``ncells`` cells; a used cell is
 ``[ ]*[+-]?digits[.digits][(e|E)[+-]?digits][ ]*`` (at least one digit; ``5.`` and
@@ -60,6 +59,7 @@ class Layout:
         self.usable = (
             len(sep) == 1
             and sep not in (b" ", b'"', b"\n", b"\r", b"\x00")
+            and sep not in b"0123456789.+-eE"  # (a byte of a number)
             and sep[0] < 128
             and ncells >= 1
             and len(set(usecols)) == len(usecols)
@@ -217,7 +217,9 @@ def kernel() -> Callable | None:
     """The compiled loop, or None: without numba (``IMU_TUI_NO_NUMBA``, a run that
     chose the uncompiled loops) or while numba is not loaded in this process (a run
     whose filters do not load it; importing it only to parse costs more than it
-    saves on all but huge files)."""
+    saves on all but huge files). A compiled ``--batch`` reads its first block
+    before the filters load numba (a bad file fails without that start-up): that
+    block goes through loadtxt, the rest through this loop."""
     import sys
 
     if "numba" not in sys.modules or not numba_available():
