@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from imu_tui import numfmt
 from imu_tui.numfmt import format_rows
 
 
@@ -61,6 +62,105 @@ def test_random_magnitudes_and_the_estimates_layout():
 def test_any_float_at_any_precision(values, p):
     t = np.array(values, dtype=float)[:, None]
     assert format_rows(t, [p]) == printf(t, [p])
+
+
+def plain_loop(table: np.ndarray, precisions: list[int]) -> bytes:
+    """format_rows through the very loop numba compiles, run as Python."""
+    fmt = ",".join("%d" if p == 0 else f"%.{p}g" for p in precisions) + "\n"
+    return numfmt._run(numfmt._rows_loop, table, np.array(precisions), fmt)
+
+
+def neighbours(x: float, steps: int) -> float:
+    """x moved by ``steps`` ulps (toward +inf when steps > 0)."""
+    for _ in range(abs(steps)):
+        x = float(np.nextafter(x, np.inf if steps > 0 else -np.inf))
+    return x
+
+
+_ulps = st.integers(min_value=-3, max_value=3)
+_digits = st.integers(min_value=1, max_value=15)
+# powers of ten (the nearest double to 10^k) and the doubles around them
+_powers = st.builds(lambda k, s: neighbours(float(f"1e{k}"), s), st.integers(-308, 308), _ulps)
+# d.ddd…d5 × 10^e with P digits before the 5: the decimal half-way cases (rarely a
+# double exactly, so y lands within an ulp of m + 1/2)
+_halfway = st.builds(
+    lambda d, lead, e, s: neighbours(float(f"{lead}.{d}5e{e}"), s),
+    st.text("0123456789", min_size=0, max_size=14),
+    st.integers(1, 9),
+    st.integers(-30, 30),
+    _ulps,
+)
+# m + 1/2 exactly, scaled by 2^-j: true ties at some precision (round half to even)
+_ties = st.builds(lambda m, j: (m + 0.5) * 2.0**-j, st.integers(0, 2**40), st.integers(0, 12))
+# 99…95 × 10^(e-P+1): rounds up to 10^(e+1) at P digits, across the fixed/scientific
+# switch (e near -5, -4 and P - 1, P)
+_switch = st.builds(
+    lambda p, e, s: neighbours(float(f"{'9' * p}5e{e - p}"), s),
+    _digits,
+    st.integers(-7, 17),
+    _ulps,
+)
+_subnormal = st.floats(min_value=5e-324, max_value=2.2250738585072014e-308)
+# 1e±15 .. 1e±308: where 10^k is no longer an exact double
+_huge_tiny = st.builds(
+    lambda f, k: f * 10.0**k,
+    st.floats(min_value=1.0, max_value=9.999999),
+    st.integers(15, 307) | st.integers(-308, -15),
+)
+_hard = _powers | _halfway | _ties | _switch | _subnormal | _huge_tiny | st.floats(allow_nan=True)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    st.lists(st.tuples(_hard, st.booleans()), min_size=1, max_size=40),
+    st.integers(min_value=0, max_value=15),
+)
+def test_hard_cases_compiled_and_plain(values, p):
+    v = np.array([-x if neg else x for x, neg in values], dtype=float)
+    if p == 0:  # Python's %d refuses nan and inf
+        v = v[np.isfinite(v)]
+        if v.size == 0:
+            return
+    t = v[:, None]
+    ref = printf(t, [p])
+    assert format_rows(t, [p]) == ref
+    assert plain_loop(t, [p]) == ref
+
+
+def test_the_binary_exponent_gives_the_decimal_one():
+    # _plan takes ⌊log10 2^b⌋ as (b·78913) >> 18: exact over the whole double range
+    for b in range(-1074, 1024):
+        exact = len(str(2**b)) - 1 if b >= 0 else len(str(5**-b)) - 1 + b
+        assert (b * 78913) >> 18 == exact, b
+
+
+def ordinary_table(n: int, seed: int) -> np.ndarray:
+    """Estimates-like columns: time, velocities and variances over many decades,
+    gains in (0, 1), λ exactly 1 or a bit above, NIS."""
+    rng = np.random.default_rng(seed)
+    t = np.empty((n, 8))
+    t[:, 0] = np.cumsum(0.01 + np.abs(rng.normal(0, 3e-4, n))) + 1.7e9
+    t[:, 1:3] = rng.normal(size=(n, 2)) * 10.0 ** rng.uniform(-8, 3, (n, 2))
+    t[:, 3] = 10.0 ** rng.uniform(-12, -2, n)
+    t[:, 4] = rng.uniform(0, 1, n)
+    t[:, 5] = np.where(rng.uniform(size=n) < 0.5, 1.0, 1.0 + rng.exponential(1, n))
+    t[:, 6] = rng.chisquare(1, n)
+    t[:, 7] = rng.integers(0, 2, n)
+    return t
+
+
+def test_ordinary_data_takes_the_fast_path():
+    # the fast loop decides almost every value itself: Python's % is the exception
+    t = ordinary_table(20000, 3)
+    prec = np.array([15, 10, 10, 10, 10, 10, 10, 0])
+    kernel = numfmt._kernel() or numfmt._rows_loop
+    cols = np.ascontiguousarray(t.T)
+    out = np.empty(t.size * numfmt._WIDTH, dtype=np.uint8)
+    bounds = np.empty(t.shape[0] + 1, dtype=np.int64)
+    kernel(cols, cols.view(np.int64), prec, out, bounds, numfmt._PAIRS)
+    undecided = int(np.count_nonzero(bounds[:-1] < 0))
+    assert undecided <= 2, undecided  # of 20000 rows
+    assert format_rows(t, prec) == printf(t, prec)
 
 
 def test_the_plain_python_loop_gives_the_same_bytes():
