@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError, UsageError
-from imu_tui.numfmt import format_columns
 from imu_tui.pipeline import AXES, EstimateChunk, Pipeline, PipelineConfig
 from imu_tui.report import Metrics, PlotData, build_summary, print_summary
 
@@ -121,7 +120,7 @@ class EstimatesWriter:
     bounds memory. A failure in the worker is raised by the next ``write`` or by
     ``commit``."""
 
-    BLOCK_ROWS = 16384
+    BLOCK_ROWS = 4096  # per call of the formatting loop (a 3 MB buffer at 27 columns)
     PENDING = 2
 
     def __init__(
@@ -136,35 +135,39 @@ class EstimatesWriter:
         from concurrent.futures import ThreadPoolExecutor
 
         from imu_tui.io.outfile import OutputFile
+        from imu_tui.numfmt import ColumnFormatter
 
         self.path = Path(path)
         self.axes, self.labels, self.model = axes, labels, model
         cols = estimate_columns(axes, labels, model)
-        # "%.12g" -> 12, "%d" -> 0: the precisions numfmt.format_rows takes
-        self._precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
+        # "%.12g" -> 12, "%d" -> 0: the precisions numfmt takes
+        precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
+        self._formatter = ColumnFormatter(precisions, block_rows=self.BLOCK_ROWS)
         self._out = OutputFile(path, inputs)
         self._out.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="imu-tui-out")
         self._pending: deque = deque()
 
     def write(self, est: EstimateChunk) -> None:
-        """Append one chunk of estimates (``numfmt.format_rows``: printf's digits, fast)."""
+        """Append one chunk of estimates (``numfmt``: printf's digits, fast)."""
         n = len(est)
         if n == 0:
             return
-        # (columns, n): one contiguous row per column (gathering the (n, columns) table
-        # from the filters' strided columns cost more than formatting it)
-        table = np.stack(estimate_series(est, self.axes, self.labels, self.model))
-        table += 0.0  # -0.0 -> 0.0, so the file never says "-0"
+        # (columns, n): one contiguous row per column, copied here (the worker must not
+        # read arrays the caller may reuse) in one pass per column that also turns
+        # -0.0 into 0.0 (x + 0.0), so the file never says "-0"
+        series = estimate_series(est, self.axes, self.labels, self.model)
+        table = np.empty((len(series), n))
+        for row, column in zip(table, series, strict=True):
+            np.add(column, 0.0, out=row)
         while len(self._pending) >= self.PENDING:
             self._pending.popleft().result()
         self._pending.append(self._pool.submit(self._write_table, table))
 
     def _write_table(self, table: np.ndarray) -> None:
-        # blocks of rows bound the Python floats alive at once (~25 MB per block)
-        for lo in range(0, table.shape[1], self.BLOCK_ROWS):
-            block = table[:, lo : lo + self.BLOCK_ROWS]
-            self._out.write(format_columns(block, self._precisions))
+        # the compiled formatter releases the GIL; each piece goes straight to the
+        # file (the buffer is reused, nothing copied)
+        self._formatter.write(table, self._out.write)
 
     def _drain(self) -> None:
         try:

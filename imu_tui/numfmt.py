@@ -143,18 +143,21 @@ def _rows_loop(
     cols: np.ndarray,
     bits: np.ndarray,
     precisions: np.ndarray,
+    r0: int,
+    r1: int,
     out: np.ndarray,
     bounds: np.ndarray,
     pairs: np.ndarray,
 ) -> int:
-    """Format every row of the table whose column j is cols[j] (cols (c, n); bits: the
-    same memory as uint64) into out; bounds[r] = start of row r (bounds[n] = end). A
-    row that needs Python gets an empty span and bounds[r] = -1 - start.
-    (One function: see _plan on why the writing calls no helper.)"""
-    c, n = cols.shape
+    """Format rows r0 <= r < r1 of the table whose column j is cols[j] (cols (c, n);
+    bits: the same memory as int64) into out; bounds[r - r0] = start of row r
+    (bounds[r1 - r0] = end). A row that needs Python gets an empty span and
+    bounds[r - r0] = -1 - start. (One function: see _plan on why the writing calls no
+    helper.)"""
+    c = cols.shape[0]
     pos = 0
     hundred = np.uint64(100)
-    for r in range(n):
+    for r in range(r0, r1):
         start = pos
         ok = True
         for j in range(c):
@@ -234,11 +237,11 @@ def _rows_loop(
             out[pos] = 44 if j < c - 1 else 10
             pos += 1
         if ok:
-            bounds[r] = start
+            bounds[r - r0] = start
         else:
             pos = start
-            bounds[r] = -1 - start
-    bounds[n] = pos
+            bounds[r - r0] = -1 - start
+    bounds[r1 - r0] = pos
     return pos
 
 
@@ -265,39 +268,81 @@ def format_rows(table: np.ndarray, precisions: list[int] | np.ndarray) -> bytes:
 def format_columns(cols: np.ndarray, precisions: list[int] | np.ndarray) -> bytes:
     """``format_rows`` of the table whose column j is cols[j] (cols (c, n)): the same
     bytes, from the layout a writer gathers its columns into without an (n, c) copy."""
-    cols = np.ascontiguousarray(cols, dtype=np.float64)
-    prec = np.ascontiguousarray(precisions, dtype=np.int64)
-    c, n = cols.shape
-    if c != prec.shape[0]:
-        raise ValueError(f"precisions: {prec.shape[0]} given for {c} columns")
-    if np.any((prec < 0) | (prec > 15)):
-        raise ValueError(f"precisions: each must be 0 (%d) or 1..15 (%.Pg), got {prec.tolist()}")
-    row_fmt = ",".join("%d" if p == 0 else f"%.{p}g" for p in prec.tolist()) + "\n"
-    kernel = _kernel()
-    if kernel is None:  # without numba, CPython's % is the fast way
-        return ((row_fmt * n) % tuple(cols.T.ravel().tolist())).encode("ascii")
-    return _run_columns(kernel, cols, prec, row_fmt)
+    cols = np.asarray(cols, dtype=np.float64)
+    pieces: list[bytes] = []
+    formatter = ColumnFormatter(precisions, block_rows=max(1, cols.shape[-1]))
+    formatter.write(cols, lambda piece: pieces.append(bytes(piece)))
+    return b"".join(pieces)
 
 
-def _run(kernel: Callable, table: np.ndarray, prec: np.ndarray, row_fmt: str) -> bytes:
+class ColumnFormatter:
+    """``format_columns`` for a stream of tables with the same precisions, block by
+    block into buffers it keeps (no allocation or copy per block): ``write(cols, sink)``
+    hands the text to ``sink`` piece by piece (``sink(bytes-like)``, e.g. a file's
+    ``write``; a piece is valid only during the call).
+
+    Args:
+        precisions: per column, 1..15 (``%.Pg``) or 0 (``%d``).
+        block_rows: rows formatted per call of the loop (its buffer holds
+            ``block_rows · columns · 26`` bytes).
+        loop: the formatting loop; default the compiled one, or none without numba
+            (then CPython's ``%`` formats everything); the tests pass the plain loop.
+    """
+
+    def __init__(
+        self,
+        precisions: list[int] | np.ndarray,
+        block_rows: int = 4096,
+        loop: Callable | None = None,
+    ) -> None:
+        prec = np.array(precisions, dtype=np.int64).reshape(-1)
+        if np.any((prec < 0) | (prec > 15)):
+            raise ValueError(
+                f"precisions: each must be 0 (%d) or 1..15 (%.Pg), got {prec.tolist()}"
+            )
+        self.precisions = prec
+        self.row_fmt = ",".join("%d" if p == 0 else f"%.{p}g" for p in prec.tolist()) + "\n"
+        self.block_rows = int(block_rows)
+        self._loop = loop if loop is not None else _kernel()
+        self._out = np.empty(0, dtype=np.uint8)
+        self._bounds = np.empty(self.block_rows + 1, dtype=np.int64)
+
+    def write(self, cols: np.ndarray, sink: Callable[[bytes | memoryview], object]) -> None:
+        """The CSV text of the table whose column j is cols[j] (cols (c, n)) to ``sink``."""
+        cols = np.ascontiguousarray(cols, dtype=np.float64)
+        c, n = cols.shape
+        if c != self.precisions.shape[0]:
+            raise ValueError(f"precisions: {self.precisions.shape[0]} given for {c} columns")
+        for r0 in range(0, n, self.block_rows):
+            r1 = min(n, r0 + self.block_rows)
+            if self._loop is None:  # without numba, CPython's % is the fast way
+                values = tuple(cols[:, r0:r1].T.ravel().tolist())
+                sink((self.row_fmt * (r1 - r0) % values).encode("ascii"))
+                continue
+            if self._out.size < self.block_rows * c * _WIDTH:
+                self._out = np.empty(self.block_rows * c * _WIDTH, dtype=np.uint8)
+            out, bounds = self._out, self._bounds
+            end = self._loop(
+                cols, cols.view(np.int64), self.precisions, r0, r1, out, bounds, _PAIRS
+            )
+            text = out.data
+            k = r1 - r0
+            bad = np.flatnonzero(bounds[:k] < 0)
+            prev = 0
+            for i in bad.tolist():  # rows the loop left to Python (rare; see the module doc)
+                start = -1 - int(bounds[i])
+                if start > prev:
+                    sink(text[prev:start])
+                sink((self.row_fmt % tuple(cols[:, r0 + i].tolist())).encode("ascii"))
+                prev = start
+            if end > prev:
+                sink(text[prev:end])
+
+
+def _run(loop: Callable, table: np.ndarray, prec: np.ndarray, row_fmt: str) -> bytes:
     """format_rows with a given loop (compiled, or plain ``_rows_loop`` in the tests)."""
-    return _run_columns(kernel, np.ascontiguousarray(table.T, dtype=np.float64), prec, row_fmt)
-
-
-def _run_columns(kernel: Callable, cols: np.ndarray, prec: np.ndarray, row_fmt: str) -> bytes:
-    c, n = cols.shape
-    out = np.empty(max(1, n * c * _WIDTH), dtype=np.uint8)
-    bounds = np.empty(n + 1, dtype=np.int64)
-    end = kernel(cols, cols.view(np.int64), prec, out, bounds, _PAIRS)
-    bad = np.flatnonzero(bounds[:n] < 0)
-    if bad.size == 0:
-        return out[:end].tobytes()
-    starts = np.where(bounds[:n] < 0, -1 - bounds[:n], bounds[:n])
-    pieces = []
-    prev = 0
-    for r in bad.tolist():
-        pieces.append(out[prev : starts[r]].tobytes())
-        pieces.append((row_fmt % tuple(cols[:, r].tolist())).encode("ascii"))
-        prev = starts[r]
-    pieces.append(out[prev:end].tobytes())
+    pieces: list[bytes] = []
+    formatter = ColumnFormatter(prec, block_rows=max(1, table.shape[0]), loop=loop)
+    assert formatter.row_fmt == row_fmt
+    formatter.write(np.asarray(table, dtype=np.float64).T, lambda b: pieces.append(bytes(b)))
     return b"".join(pieces)

@@ -157,7 +157,7 @@ def test_ordinary_data_takes_the_fast_path():
     cols = np.ascontiguousarray(t.T)
     out = np.empty(t.size * numfmt._WIDTH, dtype=np.uint8)
     bounds = np.empty(t.shape[0] + 1, dtype=np.int64)
-    kernel(cols, cols.view(np.int64), prec, out, bounds, numfmt._PAIRS)
+    kernel(cols, cols.view(np.int64), prec, 0, t.shape[0], out, bounds, numfmt._PAIRS)
     undecided = int(np.count_nonzero(bounds[:-1] < 0))
     assert undecided <= 2, undecided  # of 20000 rows
     assert format_rows(t, prec) == printf(t, prec)
