@@ -168,6 +168,23 @@ class EstimatesWriter:
         # the compiled formatter releases the GIL; each piece goes straight to the
         # file (the buffer is reused, nothing copied)
         self._formatter.write(table, self._out.write)
+        self._start_writeback()
+
+    def _start_writeback(self) -> None:
+        """Hand what the file has so far to the disk now, without waiting (Linux's
+        POSIX_FADV_DONTNEED starts the writeback of dirty pages, then drops the clean
+        ones from the page cache): commit's fsync then waits for the last chunk only,
+        not the whole file, and a long file does not crowd out the page cache (whose
+        reused pages are also cheaper to write into than fresh ones: measured 0.1 s
+        instead of 0.1-0.7 s of system time for 286 MB). Advice only: bytes still
+        in the file object's buffer go at the next write or at commit."""
+        file = self._out.file
+        if file is None or not hasattr(os, "posix_fadvise"):
+            return
+        try:
+            os.posix_fadvise(file.fileno(), 0, 0, os.POSIX_FADV_DONTNEED)
+        except OSError:
+            pass
 
     def _drain(self) -> None:
         try:

@@ -197,3 +197,50 @@ def test_bad_precisions_are_refused():
         format_rows(np.zeros((2, 2)), [10])
     with pytest.raises(ValueError, match="precisions"):
         format_rows(np.zeros((2, 1)), [16])
+
+
+@pytest.mark.parametrize("plain", [False, True])
+def test_blocks_with_rows_left_to_python(plain):
+    # rows the loop cannot format (subnormals, 1e300, 1e-300) among ordinary ones,
+    # across block edges: the pieces join to %'s text, in order
+    t = ordinary_table(101, 4)
+    t[[0, 6, 7, 50, 100], 2] = [5e-324, 1e300, -1e-300, 2.5e-310, 1.2345e250]
+    prec = [15, 10, 10, 10, 10, 10, 10, 0]
+    loop = numfmt._rows_loop if plain else None
+    formatter = numfmt.ColumnFormatter(prec, block_rows=7, loop=loop)
+    pieces: list[bytes] = []
+    for half in (t[:60], t[60:]):  # one formatter, two tables: its buffers reused
+        formatter.write(half.T, lambda piece: pieces.append(bytes(piece)))
+    assert b"".join(pieces) == printf(t, prec)
+
+
+def test_estimates_writer_file(tmp_path):
+    # two chunks through the worker thread into the committed file: the header, then
+    # %'s rows of the columns, -0.0 written as 0
+    from imu_tui.batch import EstimatesWriter, estimate_columns
+    from imu_tui.estimation.bank import FilterOutput
+    from imu_tui.pipeline import EstimateChunk
+
+    rng = np.random.default_rng(5)
+    tables = []
+    writer = EstimatesWriter(str(tmp_path / "est.csv"), ("x", "y"), ("kf",), "velocity")
+    for lo in (0, 3000):
+        n = 3000 + lo // 3
+        t = ordinary_table(n, lo)
+        x, lam, gain, nis = (t[:, 1:3], t[:, 4:6], t[:, 5:7], t[:, 2:4])
+        v_meas = rng.normal(size=(n, 2))
+        v_meas[::9] = -0.0
+        kf = FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
+        est = EstimateChunk(t[:, 0], np.diff(t[:, 0], prepend=0.0), v_meas, v_meas, {"kf": kf})
+        writer.write(est)
+        cols = [t[:, 0]]
+        for i in range(2):
+            cols += [v_meas[:, i], x[:, i], lam[:, i], gain[:, i], nis[:, i]]
+        tables.append(np.column_stack(cols))
+    writer.commit()
+    names, fmts = zip(*estimate_columns(("x", "y"), ("kf",), "velocity"), strict=True)
+    table = np.concatenate(tables) + 0.0
+    row = ",".join(fmts) + "\n"
+    expected = ",".join(names) + "\n" + (row * table.shape[0]) % tuple(table.ravel().tolist())
+    text = (tmp_path / "est.csv").read_bytes()
+    assert b"-0," not in text and text == expected.encode("ascii")
