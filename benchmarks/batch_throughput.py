@@ -12,7 +12,10 @@ run:
 - the same with ``--out`` (estimates CSV written) as the ratio to the run without;
 - FilterPy's ``KalmanFilter`` (one predict + update per sample per filter-axis,
   timed on a subset and scaled to 6 filter-axes × rows) beside our FilterBank
-  doing the same and beside the whole ``--batch``.
+  doing the same and beside the whole ``--batch``;
+- the estimates formatter (``numfmt``, compiled) against Python's ``%`` (what it
+  must equal byte for byte), ns per value, on the estimates ``--out`` writes for a
+  100k-row recording.
 
 Every figure is the median of ``--repeat`` alternating runs (ours, then the peer,
 in turn), so a load change on a shared machine hits both. The uncompiled install
@@ -111,6 +114,37 @@ def bank_step_seconds(steps: int, seed: int = 2) -> float:
     return (time.perf_counter() - start) / (rows * 6)
 
 
+def formatter_ns(workdir: Path, reps: int, rows: int = 100_000) -> tuple[float, float, int]:
+    """(ns per value of numfmt's compiled formatter, of Python's %, columns) on the
+    estimates CSV of a ``rows``-row recording (default filters); alternating runs."""
+    from imu_tui.numfmt import ColumnFormatter
+
+    rec, est = workdir / f"fmt_{rows}.csv", workdir / f"fmt_{rows}_est.csv"
+    write_recording(rec, rows, seed=3)
+    child(_CHILD, ["--batch", str(rec), "-q", "--out", str(est)], {})
+    with open(est) as fh:
+        header = fh.readline().strip().split(",")
+    table = np.loadtxt(est, delimiter=",", skiprows=1, ndmin=2)
+    rec.unlink()
+    est.unlink()
+    precisions = [15 if name == "t_s" else 10 for name in header]  # estimate_columns'
+    cols = np.ascontiguousarray(table.T)
+    formatter = ColumnFormatter(precisions)
+    formatter.write(cols[:, :100], lambda piece: None)  # compiled code loaded
+    row = ",".join(f"%.{p}g" for p in precisions) + "\n"
+    ours, pct = [], []
+    for _ in range(reps):
+        start = time.perf_counter()
+        formatter.write(cols, lambda piece: None)
+        ours.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        for lo in range(0, table.shape[0], 4096):  # as the uncompiled writer does
+            block = table[lo : lo + 4096]
+            (row * block.shape[0]) % tuple(block.ravel().tolist())
+        pct.append(time.perf_counter() - start)
+    return median(ours) / table.size * 1e9, median(pct) / table.size * 1e9, table.shape[1]
+
+
 def median(values: list[float]) -> float:
     return statistics.median(values)
 
@@ -134,6 +168,11 @@ def main() -> int:
     print(
         f"filter step (velocity, kf/afkf1/afkf2, numba): ours {t_bank * 1e9:.0f} ns, FilterPy "
         f"KalmanFilter {t_fp * 1e6:.1f} µs = {t_fp / t_bank:.0f}× ours"
+    )
+    f_ours, f_pct, n_cols = formatter_ns(workdir, reps)
+    print(
+        f"estimates formatter ({n_cols} columns, numba): ours {f_ours:.1f} ns/value, "
+        f"Python's % {f_pct:.0f} ns/value = {f_pct / f_ours:.0f}× ours"
     )
     for rows in opts.rows:
         path = workdir / f"rec7_{rows}.csv"
