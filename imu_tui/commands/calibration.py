@@ -265,7 +265,9 @@ def _read_source(
 
 
 #: the end of the reader's gap warning (for --batch), and what it says here instead
-_FILTER_GAP_TAIL = "; the filters predict across each in one step"
+_FILTER_GAP_TAIL = (
+    "; the filters predict across each in one step (--model ins: bridged as one interval)"
+)
 _GAP_TAIL = {
     "calibrate": "; a still stretch is cut at each (the poses on its two sides are kept apart)",
     "allan": "; the samples are treated as evenly spaced across each",

@@ -258,7 +258,7 @@ class TimeRules:
                 f"{self.where}:{st['longest_gap_line']}: {st['gaps']} gap(s) in time "
                 f"(Δt > {GAP_FACTOR:g} × the median {med * 1e3:.3g} ms: lost lines or "
                 f"reconnects), longest {float(st['longest_gap_s']):.6g} s ending here; "  # type: ignore[arg-type]
-                "the filters predict across each in one step"
+                "the filters predict across each in one step (--model ins: bridged as one interval)"
             )
             honest = rate_without_gaps(rows, st)
             span = float(st["span_s"])  # type: ignore[arg-type]
