@@ -278,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="headless: filter a recording (several files or a folder: one summary row "
         "each, --jobs N in parallel; - or a FIFO reads a pipe, named <stdin> or the FIFO's "
         "path in messages, given up after 10 s without a byte: IMU_TUI_PIPE_WAIT_S=SECONDS "
-        "sets the wait). Gaps in time are reported and predicted across in one step (no reset)",
+        "sets the wait). Gaps in time are reported and predicted across in one step (no reset; "
+        "--model ins bridges each as one sample interval)",
     )
     modes.add_argument("--record", metavar="FILE", help="headless: capture from --port to FILE")
     modes.add_argument(
