@@ -340,3 +340,46 @@ def test_runs_without_numba_loaded_keep_loadtxt_and_never_import_it(tmp_path):
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("seed", range(9))
+def test_limit_check_names_the_first_row_beyond_it(
+    compiled_loop, tmp_path, monkeypatch, seed, compiled
+):
+    """The reader's cheap min/max test before its per-row one (csvreader._validate)
+    names the row the per-row test alone names: gyro in deg/s (scaled), NaN cells
+    in it, values next to the ±1000 rad/s limit (57295.78 deg/s) on either side;
+    blocks from the compiled parser (column-major) or from loadtxt (row-major)."""
+    if not compiled:
+        monkeypatch.setattr(fastparse, "kernel", lambda: None)
+    rng = np.random.default_rng(seed)
+    n = 400
+    limit_dps = 1e3 / (np.pi / 180)
+    g = rng.normal(0, 100, (n, 3))
+    near = rng.integers(0, n, 20)
+    sign = -1 if seed % 2 else 1  # beyond on one side only: the other bound can't see it
+    g[near, rng.integers(0, 3, 20)] = sign * limit_dps * rng.choice([1 - 1e-15, 1, 1 + 1e-15], 20)
+    if seed % 3 == 0:  # NaN cells (the min/max are NaN then: the per-row test decides)
+        g[rng.integers(0, n, 30), rng.integers(0, 3, 30)] = np.nan
+    if seed % 2:
+        g[rng.integers(0, n), 1] = -limit_dps * 1.001  # a negative one beyond
+    scale = float(np.pi / 180)
+    if seed >= 6:  # none beyond, some exactly at the limit
+        g[np.abs(g * scale) > 1e3] = -limit_dps
+    t = np.arange(n) * 0.01
+    body = "".join(
+        f"{float(t[k])!r},0,0,9.8,{float(g[k, 0])!r},{float(g[k, 1])!r},{float(g[k, 2])!r}\n"
+        for k in range(n)
+    )
+    path = tmp_path / "g.csv"
+    path.write_text("t_s,ax_mps2,ay_mps2,az_mps2,gx_dps,gy_dps,gz_dps\n" + body)
+    with np.errstate(invalid="ignore"):
+        over = np.abs(g * scale) > 1e3  # the per-row test, NaN never beyond
+    rows = np.flatnonzero(over.any(axis=1))
+    _, error, _ = read(path, 64)
+    if rows.size:
+        assert error is not None and error.startswith(f"{path}:{rows[0] + 2}: g")
+        assert "beyond ±1000 rad/s" in error
+    else:
+        assert seed >= 6 and error is None
