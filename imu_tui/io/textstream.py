@@ -137,13 +137,12 @@ class LineStream:
                 break
             parts.append(piece)
             got += len(piece)
-        data = b"".join(parts)
-        if not data:
+        if not parts:
             self.eof = True
             return b""
-        if not data.endswith(b"\n"):
-            data += self.readline()
-        return data
+        if not parts[-1].endswith(b"\n"):
+            parts.append(self.readline())  # the rest of the cut line
+        return b"".join(parts)  # (one piece: that very object, no copy)
 
     def close(self) -> None:
         self.f.close()
