@@ -356,7 +356,12 @@ def parse_assignments(text: str | None, option: str) -> dict[str, str]:
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise ValueError(f"{option}: {item!r} is not key=value")
-        out[key.strip().lower()] = value.strip()
+        key = key.strip().lower()
+        if key in out:  # the last would win silently
+            raise ValueError(
+                f"{option}: {key} given twice ({key}={out[key]}, {key}={value.strip()})"
+            )
+        out[key] = value.strip()
     return out
 
 
@@ -380,6 +385,11 @@ def column_options(
         )
         given = units if isinstance(units, dict) else parse_assignments(units, "--units")
         if time_unit:
+            said = given.get("time")
+            if said is not None and check_units({"time": said}) != check_units({"time": time_unit}):
+                raise ValueError(
+                    f"--time-unit {time_unit} conflicts with --units time={said}: give one"
+                )
             given = {**given, "time": time_unit}
         return {k.lower(): v for k, v in overrides.items()}, check_units(given)
     except ValueError as exc:
@@ -416,9 +426,15 @@ def _find(header: list[str], spec: str) -> int:
     raise ValueError(f"--columns: no column {spec!r}; found {found_list(header)}")
 
 
-def found_list(header: list[str], limit: int = 16) -> str:
-    """The header's names for a message: ``Time, AccX, ... (40 in all)``."""
-    shown = ", ".join(header[:limit])
+def found_list(header: list[str], limit: int = 16, groups: list[str] | None = None) -> str:
+    """The header's names for a message: ``Time, AccX, ... (40 in all)``; an
+    empty name is ``(unnamed)``; with a two-row header's ``groups``
+    ``left_sensor/acc_x, ...``."""
+    names = [
+        f"{g}/{h}" if g and h else h or "(unnamed)"
+        for g, h in zip(groups or [""] * len(header), header, strict=True)
+    ]
+    shown = ", ".join(names[:limit])
     return shown + (f", ... ({len(header)} in all)" if len(header) > limit else "")
 
 
@@ -475,6 +491,104 @@ def _groups(header: list[str]) -> dict[str, list[tuple[int, int, str, str | None
     if "time" not in out and dates:
         out["time"] = dates[:1]
     return out
+
+
+_SHORT = {"time": "t", "accel": "a", "accel_raw": "a", "gyro": "g", "gyro_raw": "g"}
+
+
+def _check_distinct(cols: list[Column], header: list[str]) -> None:
+    """ValueError when ``--columns`` makes one column fill two slots (``ax=2,ay=2``,
+    or the accelerometer's columns named as the gyro)."""
+    keys: dict[int, list[str]] = {}
+    for c in cols:
+        short = _SHORT.get(c.kind)
+        if short is not None:
+            keys.setdefault(c.index, []).append("t" if short == "t" else short + AXES[c.axis])
+    for index, used in keys.items():
+        if len(used) > 1:
+            raise ValueError(
+                f"--columns: column {index + 1} ({header[index] or 'unnamed'}) is used for "
+                f"{', '.join(used)}: each needs a column of its own"
+            )
+
+
+def group_overrides(
+    header: list[str], groups: list[str] | None, overrides: dict[str, str]
+) -> tuple[dict[str, str], str]:
+    """``--columns`` values made unambiguous: (overrides, note for the mapping).
+
+    - ``GROUP/NAME`` (a two-row header's upper and lower row, e.g.
+      ``right_sensor/acc_x``) -> the column's 1-based position;
+    - a bare name that several columns have (``acc_x`` under both groups, or a
+      repeated name) is a ValueError asking for ``GROUP/NAME`` or a position;
+    - with groups, a quantity not named (the gyro when only ``ax..az`` are
+      named, or the other way round) follows the group of the named one: its
+      columns under that group are added by position and ``note`` says so
+      (``the gyro follows the accelerometer's group right_sensor``); ValueError
+      when the named columns are under several groups or that group has none
+      of the other quantity (a silent mix of two sensors otherwise).
+    """
+    out = dict(overrides)
+    glist = ", ".join(dict.fromkeys(g for g in (groups or [])[1:] if g))
+    for key, value in overrides.items():
+        group, sep, name = value.partition("/")
+        if groups and sep:
+            hits = [
+                i
+                for i, (g, h) in enumerate(zip(groups, header, strict=True))
+                if g.lower() == group.strip().lower() and h.lower() == name.strip().lower()
+            ]
+            if len(hits) != 1:
+                raise ValueError(
+                    f"--columns {key}={value}: {len(hits)} columns are {name.strip()!r} under "
+                    f"{group.strip()!r} (groups: {glist})"
+                )
+            out[key] = str(hits[0] + 1)
+            continue
+        if value.lstrip("#").isdigit() and value not in header:
+            continue  # a position
+        hits = [i for i, h in enumerate(header) if h.lower() == value.lower()]
+        if len(hits) > 1:
+            if groups:
+                under = ", ".join(groups[i] or "?" for i in hits)
+                how = f"write GROUP/NAME, e.g. {key}={groups[hits[-1]]}/{header[hits[-1]]}"
+            else:
+                under = "columns " + ", ".join(str(i + 1) for i in hits)
+                how = f"give its position, e.g. {key}={hits[-1] + 1}"
+            raise ValueError(
+                f"--columns {key}={value}: {len(hits)} columns are named {value!r} ({under}): {how}"
+            )
+    if not groups:
+        return out, ""
+    notes = []
+    for what, other, short in (("accel", "gyro", "g"), ("gyro", "accel", "a")):
+        keys = [f"{short}{a}" for a in AXES]
+        named = [k for k in out if k[0] == ("a" if short == "g" else "g") and k != "t"]
+        if not named or any(k in out for k in keys):
+            continue
+        idx = [_find(header, out[k]) for k in named]
+        under = list(dict.fromkeys(groups[i] for i in idx))
+        cols = [(i, r) for i, r in enumerate(map(recognise, header)) if r and r.what == other]
+        if not cols:
+            continue  # the file has none of the other quantity
+        label = {"accel": "accelerometer", "gyro": "gyro"}
+        if len(under) > 1:
+            raise ValueError(
+                f"--columns: the {label[what]} is under {', '.join(under)}: name the "
+                f"{label[other]} too ({'=GROUP/NAME,'.join(keys)}=GROUP/NAME)"
+            )
+        mine = [(i, r) for i, r in cols if groups[i] == under[0]]
+        first = (mine[0][1].prefix, mine[0][1].unit) if mine else None
+        picks = {r.axis: i for i, r in reversed(mine) if (r.prefix, r.unit) == first}
+        if len(picks) != 3:
+            raise ValueError(
+                f"--columns: the {label[what]} is under {under[0]}, which has no three "
+                f"{label[other]} axes: name them ({'=GROUP/NAME,'.join(keys)}=GROUP/NAME)"
+            )
+        for axis, i in picks.items():
+            out[keys[axis]] = str(i + 1)
+        notes.append(f"the {label[other]} follows the {label[what]}'s group {under[0]}")
+    return out, "; ".join(notes)
 
 
 def map_columns(
@@ -544,6 +658,8 @@ def map_columns(
         else:
             continue
         _add(m, what, sorted(picks, key=lambda p: p[1]), unit)
+    if overrides:
+        _check_distinct(m.cols, header)
     m.cols.sort(key=lambda c: _ORDER.get(c.kind, len(_ORDER)))
     for what, unit in units.items():  # the options override what the header says
         if what in m.labels:

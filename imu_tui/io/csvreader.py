@@ -61,6 +61,7 @@ from imu_tui.io.columns import (
     ColumnMap,
     column_options,
     found_list,
+    group_overrides,
     map_columns,
     recognise,
 )
@@ -68,7 +69,15 @@ from imu_tui.io.csvblocks import BlockParser
 from imu_tui.io.guess import iso_seconds
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
-from imu_tui.io.sniff import looks_like_raw_log, looks_numeric, metadata_rate
+from imu_tui.io.sniff import (
+    CP1252_NOTE,
+    comment_block,
+    decode_header,
+    is_header,
+    looks_like_raw_log,
+    looks_numeric,
+    metadata_rate,
+)
 from imu_tui.io.textstream import LINE_MAX, LineStream, is_binary, split_cells, split_header
 from imu_tui.io.timeline import TimeRules
 
@@ -154,7 +163,8 @@ class TableReader(ChunkReader):
             line = stream.readline(LINE_MAX)
         if not line:
             raise DataError.at(self._where, None, "empty file (no header row)")
-        if is_binary(line):
+        decoded = decode_header(line)  # UTF-8, or a header in cp1252 (°, ²: one byte)
+        if decoded is None:
             raise DataError.at(self._where, 1, "binary data, not a CSV text file")
         if len(line) >= LINE_MAX and not line.endswith(b"\n"):
             raise DataError.at(
@@ -163,7 +173,9 @@ class TableReader(ChunkReader):
                 f"the first line is longer than {LINE_MAX >> 20} MiB without a line end: "
                 "not a CSV header",
             )
-        text = line.decode("utf-8").lstrip("\ufeff").strip()
+        if decoded[1]:
+            self.warnings.append(f"{self._where}:1: {CP1252_NOTE}")
+        text = decoded[0].lstrip("\ufeff").strip()
         self.delimiter, self.header = split_header(text)
         if self._overrides and len(self.header) == 1 and len(text.split()) >= 2:
             self.delimiter, self.header = " ", text.split()  # blank-separated: --columns
@@ -171,14 +183,14 @@ class TableReader(ChunkReader):
         if self._overrides and all(looks_numeric(c) for c in self.header if c):
             # no header, but --columns names the columns by position
             self.header = [str(i + 1) for i in range(len(self.header))]
-            self._header_lines = 0
+            self._header_lines = self._comment_lines
             return
         if looks_like_raw_log(text):
             self._raw_log_hook()
         if all(looks_numeric(c) for c in self.header if c):
             raise DataError.at(
                 self._where,
-                1,
+                self._comment_lines + 1,
                 "no header row (the first line is numbers); "
                 "add one, e.g. t_s,ax_mps2,ay_mps2,az_mps2",
             )
@@ -190,6 +202,7 @@ class TableReader(ChunkReader):
         line in the preamble is kept (``file_rate_hz``). Returns the header's text."""
         self.file_rate_hz: float | None = metadata_rate(text)
         self.groups: list[str] | None = None  # a two-row header's upper row (gaitmap)
+        self._comment_lines = 0  # "#" lines before a headerless table
         if map_columns(self.header).accel is not None:
             return text
         if all(looks_numeric(c) for c in self.header if c):
@@ -204,6 +217,19 @@ class TableReader(ChunkReader):
                 continue
             delimiter, cells = split_header(cand)
             if all(looks_numeric(c) for c in cells if c):
+                if comment_block(seen, cand):  # "# logged by …" before a headerless table
+                    self._comment_lines = len(seen)
+                    rates = {r for r in map(metadata_rate, seen) if r is not None}
+                    self.file_rate_hz = rates.pop() if len(rates) == 1 else None
+                    self.delimiter, self.header = delimiter, cells
+                    return cand
+                if len(seen) == 2 and is_header(seen[1]):  # two rows of names, no accel
+                    lower = split_header(seen[1])
+                    groups = _groups(seen[0], lower[0], len(lower[1]))
+                    if groups is not None:  # (mocap: L_TOE,L_TOE,… over x,y,z,…)
+                        self.delimiter, self.header = lower
+                        self.groups, self._header_lines = groups, 2
+                        return seen[1]
                 break  # data before any header: the first line stays the header
             if map_columns(cells).accel is not None:
                 rates = {r for r in map(metadata_rate, seen) if r is not None}
@@ -272,27 +298,10 @@ class TableReader(ChunkReader):
         return out
 
     def _grouped_overrides(self) -> dict[str, str]:
-        """``--columns ax=right_sensor/acc_x`` on a two-row header: ``GROUP/NAME`` as
-        the column's 1-based position (other values as given)."""
-        if not self.groups:
-            return self._overrides
-        out = dict(self._overrides)
-        for key, value in self._overrides.items():
-            group, sep, name = value.partition("/")
-            if not sep:
-                continue
-            hits = [
-                i
-                for i, (g, h) in enumerate(zip(self.groups, self.header, strict=True))
-                if g.lower() == group.strip().lower() and h.lower() == name.strip().lower()
-            ]
-            if len(hits) != 1:
-                raise UsageError(
-                    f"--columns {key}={value}: {len(hits)} columns are {name.strip()!r} under "
-                    f"{group.strip()!r} (groups: {', '.join(dict.fromkeys(self.groups[1:]))})"
-                )
-            out[key] = str(hits[0] + 1)
-        return out
+        """``--columns`` with a two-row header's ``GROUP/NAME`` as positions, a
+        quantity not named following the named one's group (``group_overrides``)."""
+        overrides, self._group_note = group_overrides(self.header, self.groups, self._overrides)
+        return overrides
 
     def _map_columns(self, sensor: str | SensorProfile | None) -> None:
         try:
@@ -300,7 +309,7 @@ class TableReader(ChunkReader):
             m = map_columns(self.header, self.extras, overrides, self._units)
         except ValueError as exc:
             raise UsageError(str(exc)) from None
-        found = found_list(self.header)
+        found = found_list(self.header, groups=self.groups)
         if m.accel is None:
             raise DataError.at(
                 self._where,
@@ -316,7 +325,8 @@ class TableReader(ChunkReader):
         if m.time is None and self.rate_hz is None:
             first = self._peek_values([Column(0, self.header[0], "index")])[:, 0]
             counts = len(first) > 1 and bool(np.all(np.diff(first) == 1))
-            hint = f"; its first column {self.header[0]!r} counts samples" if counts else ""
+            name = repr(self.header[0]) if self.header[0] else "(unnamed: an index)"
+            hint = f"; its first column {name} counts samples" if counts else ""
             raise DataError.at(
                 self._where,
                 1,
@@ -373,7 +383,8 @@ class TableReader(ChunkReader):
             note = f"t=k/{self.rate_hz:g} Hz" + (", " + note if note else "")
         if self.groups:  # a two-row header: which group the used columns are under
             used = dict.fromkeys(self.groups[c.index] for c in self._cols if c.kind != "time")
-            note += f" under {', '.join(used)} (two-row header)"
+            follows = f"; {self._group_note}" if self._group_note else ""
+            note += f" under {', '.join(used)} (two-row header{follows})"
         return note + "".join(f" ({g})" for g in self._guessed)
 
     def _settle_units(self, m: ColumnMap, sensor: str | SensorProfile | None) -> None:

@@ -61,7 +61,14 @@ from imu_tui.errors import DataError, UsageError
 from imu_tui.io.chunk import ChunkReader, TableChunk
 from imu_tui.io.columns import UNIT_SCALES, column_options
 from imu_tui.io.framing import LineFramer
-from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
+from imu_tui.io.parsers import (
+    _RE_SPLIT,
+    DEFAULT_PROFILE,
+    LineParser,
+    ParsedLine,
+    count_values,
+    parse_line,
+)
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sniff import metadata_rate
 from imu_tui.io.textstream import HEADER_MAX, LineStream
@@ -274,14 +281,30 @@ class RawLogReader(ChunkReader):
         self.sensor = self._profile(self._sensor_arg)
         self._time_scale: float | None = None  # time divisor: 1000 for ms, 1 for s
         self._time_name: str | None = None
-        if first.time is not None and self.rate_hz is not None:
+        self._time_col: int | None = None  # 0-based: the time's column (None: col 1)
+        voters = [p for f, c, p, _ in found if (f, c) == (fmt, count)]
+        pololu = self.fmt == "csv" and self.n_values == 11 and pololu_stamps(voters)
+        if pololu and self.rate_hz is None:
+            # the pololu-sensors layout: ax ay az gx gy gz mx my mz t_accgyr_ms t_mag_ms
+            unit = self._units.get("time") or "ms"
+            self._time_scale = 1.0 / UNIT_SCALES["time"][unit]  # type: ignore[operator]
+            self._time_name, self._time_col = f"t_{unit}", POLOLU_TIME
+            stamps = np.array([_nth(p.text, POLOLU_TIME) for p in voters]) / self._time_scale
+            steps = np.diff(stamps)
+            steps = steps[steps > 0]
+            self._typical_dt = float(np.median(steps)) if steps.size else 0.01
+            self.warnings.append(
+                f"{self._where}: 11 numbers per line read as the pololu-sensors layout "
+                f"ax ay az gx gy gz mx my mz t_ms t_mag_ms: time from column 10 [{unit}] "
+                "(--rate HZ overrides it, --time-unit sets its unit)"
+            )
+        elif first.time is not None and self.rate_hz is not None:
             self.warnings.append(
                 f"{self._where}: --rate {self.rate_hz:g} Hz used, the lines' time column "
                 "ignored (an explicit --rate wins)"
             )
         elif first.time is not None:
             # ms when every voting line's time is an integer (millis()), else s
-            voters = [p for f, c, p, _ in found if (f, c) == (fmt, count)]
             is_int = all(_INT_TEXT.match(p.text) is not None for p in voters)
             unit = self._units.get("time") or ("ms" if is_int else "s")
             self._time_scale = 1.0 / UNIT_SCALES["time"][unit]  # type: ignore[operator]
@@ -296,12 +319,19 @@ class RawLogReader(ChunkReader):
                 f"{self._where}: rate {self.rate_hz:g} Hz from the file's own rate line"
             )
         elif self.rate_hz is None and self.fmt == "csv":
+            n = self.n_values or 0
+            hint = (
+                "; or, if a column holds the time, name it and the axes: --columns "
+                "t=N,ax=1,ay=2,az=3,gx=4,gy=5,gz=6 (the pololu-sensors layout: t=10)"
+                if n >= 11
+                else ""
+            )
             raise DataError.at(
                 self._where,
                 None,
-                f"no header row and no time column: plain numbers ({self.n_values} per line) "
+                f"no header row and no time column: plain numbers ({n} per line) "
                 "are read as a raw serial log and need --rate HZ (or add a CSV header row, "
-                "e.g. t_s,ax_mps2,ay_mps2,az_mps2)",
+                f"e.g. t_s,ax_mps2,ay_mps2,az_mps2){hint}",
             )
         elif self.rate_hz is None:
             raise DataError.at(
@@ -309,7 +339,7 @@ class RawLogReader(ChunkReader):
                 None,
                 f"raw serial log of {self.fmt} lines without a time column: give --rate HZ",
             )
-        if self.n_values is not None and self.n_values >= 11:
+        if self.n_values is not None and self.n_values >= 11 and self._time_col is None:
             self.warnings.append(
                 f"{self._where}: {self.n_values} numbers per line read as ax ay az gx gy gz "
                 f"mx my mz; columns 10-{self.n_values} ignored (time from --rate)"
@@ -346,7 +376,7 @@ class RawLogReader(ChunkReader):
         t = (
             f"t=k/{self.rate_hz:g} Hz"
             if self._time_scale is None
-            else f"t=col 1 [{self._time_name}]"
+            else f"t=col {(self._time_col or 0) + 1} [{self._time_name}]"
         )
         return f"{self.fmt} lines: {t}, profile {self.sensor.name}"
 
@@ -437,7 +467,8 @@ class RawLogReader(ChunkReader):
                 if scale is None:
                     rows.append((*item, None))
                 else:
-                    self._settle(*self._clock.feed(p.time / scale, item), rows)  # type: ignore[operator]
+                    stamp = p.time if self._time_col is None else _nth(p.text, self._time_col)
+                    self._settle(*self._clock.feed(stamp / scale, item), rows)  # type: ignore[operator]
             elif p.kind != "message" and metadata_rate(line) is not None:
                 self.metadata += 1
             elif p.kind == "message":
@@ -592,6 +623,32 @@ class RawLogReader(ChunkReader):
                 f"{sk.why()}: refusing to read the {self.rows} left (wrong line format, baud "
                 "rate or clock?)",
             )
+
+
+POLOLU_TIME = 9  # 0-based column of t_accgyr_ms in the pololu-sensors layout
+
+
+def _nth(text: str, i: int) -> float:
+    """The ``i``-th (0-based) number of a plain-number line."""
+    return float(_RE_SPLIT.split(text.strip())[i])
+
+
+def pololu_stamps(lines: list[ParsedLine]) -> bool:
+    """11 plain numbers per line whose last two are the pololu-sensors logger's
+    millisecond stamps (``ax ay az gx gy gz mx my mz t_accgyr_ms t_mag_ms``):
+    both integers that never go down, the accelerometer's advancing by a median
+    0.5-500 ms, and the two clocks within 1 s of each other."""
+    try:
+        t = np.array([[_nth(p.text, 9), _nth(p.text, 10)] for p in lines])
+    except (ValueError, IndexError):
+        return False
+    if t.shape[0] < 2 or not np.array_equal(t, np.round(t)):
+        return False
+    d = np.diff(t, axis=0)
+    if (d < 0).any():
+        return False
+    step = float(np.median(d[:, 0]))
+    return 0.5 <= step < 500.0 and float(np.median(np.abs(t[:, 1] - t[:, 0]))) < 1000.0
 
 
 class Skips:

@@ -39,12 +39,59 @@ def looks_like_raw_log(text: str) -> bool:
 
 
 def _csv_header(text: str, cells: list[str]) -> bool:
-    """A separated line of names (``Time,AccX,AccY``), not a device line."""
+    """A separated line of names (``Time,AccX,AccY``), not a device line.
+
+    Mostly names: at least two cells and half of them are non-empty, and no
+    non-empty cell is a number. Empty cells are unnamed columns: pandas'
+    ``to_csv`` writes ``,gyr_x,gyr_y,…`` for its index and ``,left_sensor,…``
+    over ``,acc_x,…`` for MultiIndex columns without level names."""
     if len(cells) < 2 or not any(sep in text for sep in ",;\t"):
+        return False
+    names = [c for c in cells if c]
+    if len(names) < 2 or 2 * len(names) < len(cells):
         return False
     if parse_line(text).kind == "data":
         return False
-    return all(c and _RE_NUMBER.fullmatch(c) is None for c in cells)
+    return all(_RE_NUMBER.fullmatch(c) is None for c in names)
+
+
+def is_header(text: str) -> bool:
+    """``text`` (one line, decoded) is a separated line of names (``_csv_header``)."""
+    text = text.lstrip("\ufeff").strip()
+    return _csv_header(text, split_header(text)[1])
+
+
+def decode_header(line: bytes) -> tuple[str, bool] | None:
+    """A first line's text: (UTF-8 text, False); else, when it is a header in
+    Windows-1252 / Latin-1 (``°``, ``²`` as single bytes, as Windows loggers write
+    them), (that text, True); else None (binary or garbled: NUL bytes, not UTF-8).
+
+    The fallback is strict, so a garbled line (a wrong baud rate) stays garbled:
+    no NUL or control byte, at most one byte in ten above 0x7F, every non-empty
+    cell holds an ASCII letter, and the line is a header (``_csv_header``)."""
+    if b"\x00" in line:
+        return None
+    try:
+        return line.decode("utf-8"), False
+    except UnicodeDecodeError:
+        pass
+    high = len(line.translate(None, bytes(range(0x80))))  # bytes above 0x7F
+    if 10 * high > len(line):
+        return None
+    try:
+        text = line.decode("cp1252")
+    except UnicodeDecodeError:  # 0x81, 0x8D, ... are undefined in cp1252
+        text = line.decode("latin-1")
+    text = text.rstrip("\r\n")
+    if any(ord(c) < 32 and c != "\t" or 0x7F <= ord(c) < 0xA0 for c in text):
+        return None
+    cells = split_header(text.strip())[1]
+    if not all(re.search("[A-Za-z]", c) for c in cells if c):
+        return None
+    return (text, True) if is_header(text) else None
+
+
+CP1252_NOTE = "the header is not UTF-8: read as Windows-1252 (°, ² as single bytes)"
 
 
 def _names_accel(line: bytes) -> bool:
@@ -81,6 +128,10 @@ def is_raw_log(path: str | os.PathLike) -> bool:
                 continue
             seen += 1
             line = line.rstrip(b"\r\n")
+            if first is None and seen == 1 and is_binary(line):
+                decoded = decode_header(line)
+                if decoded is not None:  # a Windows logger's header (°, ² in cp1252)
+                    return False
             if garbled == seen - 1 and is_binary(line):
                 garbled += 1
                 continue
@@ -139,3 +190,15 @@ def metadata_rate(line: bytes | str) -> float | None:
         return None
     rate = float(m.group(1))
     return rate if rate > 0 else None
+
+
+def comment_block(lines: list[str], data: str) -> bool:
+    """``lines`` (the non-blank lines before the first data line ``data``) are
+    comments, not a header: each starts with ``#`` (``# logged by foo``,
+    ``# rate 100 Hz``) and none splits into as many cells as ``data`` (a
+    ``#timestamp,ax,ay,az`` line with one name per column is a header)."""
+    if not lines or not all(s.lstrip().startswith("#") for s in lines):
+        return False
+    delimiter, cells = split_header(data)
+    n = len(cells) if delimiter != "," or "," in data else len(data.split())
+    return not any(n >= 2 and len(split_header(s)[1]) == n for s in lines)
