@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io.columns import map_columns, recognise
 from imu_tui.io.profiles import STANDARD_GRAVITY, get_profile
-from imu_tui.io.table import open_table
+from imu_tui.io.table import TableReader, open_table
 
 DEG = math.pi / 180.0
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -405,3 +405,298 @@ def test_batch_command_line_on_other_tools_files(tmp_path):
     proc = cli("--batch", str(bad), "--rate", "100")
     assert proc.returncode == 1 and "found when, foo, bar" in proc.stderr
     assert "--columns t=NAME" in proc.stderr
+
+
+# -- review 2: headers that were read as device lines, --columns checks ------------------
+
+FERRARIS = "imucal-ferraris/example_ferraris_session.csv"
+GAITMAP = "gaitmap-foot-imu-mocap/imu_sample.csv"
+POLOLU_LOG = "pololu-minimu9v5-raw/data_polulu.txt"
+
+
+def same_data(a, b) -> None:
+    """Two readers' data are the same samples (accel, gyro, time)."""
+    da, db = a.read_all(), b.read_all()
+    assert len(da) == len(db) > 0
+    np.testing.assert_array_equal(da.accel_mps2, db.accel_mps2)
+    np.testing.assert_array_equal(da.gyro_radps, db.gyro_radps)
+    np.testing.assert_array_equal(da.t_s, db.t_s)
+
+
+def batch_json(*args: str) -> dict:
+    proc = cli("--batch", *args, "--json")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_pandas_index_header_with_an_empty_first_cell_is_a_header(tmp_path):
+    # pandas' to_csv writes ",gyr_x,…" for its index: was read by position as a raw
+    # log, the gyro as the accelerometer (median |a| 0.71 m/s^2), exit 0
+    src = real(FERRARIS)
+    lines = src.read_text().splitlines(keepends=True)
+    assert lines[0].startswith("n_samples,gyr_x")
+    path = tmp_path / "fer_pd.csv"
+    path.write_text("," + lines[0].split(",", 1)[1] + "".join(lines[1:]))
+    r = open_table(path, rate_hz=102.4)
+    assert isinstance(r, TableReader) and r.mapping.labels["accel"] == ["acc_x", "acc_y", "acc_z"]
+    same_data(r, open_table(src, rate_hz=102.4))
+    ours, theirs = batch_json(str(path), "--rate", "102.4"), batch_json(str(src), "--rate", "102.4")
+    assert ours["results"] == theirs["results"] and ours["samples"] == theirs["samples"]
+    assert not any("device message" in w for w in ours["warnings"])
+    proc = cli("--batch", str(path))  # no rate: the index is named as such
+    assert proc.returncode == 1
+    assert "its first column (unnamed: an index) counts samples" in proc.stderr
+
+
+def test_synthetic_index_column_before_gyro_acc_mag_is_not_read_by_position(tmp_path):
+    rng = np.random.default_rng(7)
+    n = 400
+    acc = rng.normal(0, 0.05, (n, 3)) + [0.0, 0.0, 9.81]
+    gyr = rng.normal(0, 2.0, (n, 3))  # deg/s
+    mag = rng.normal(30, 1, (n, 3))
+    rows = np.column_stack([np.arange(n), gyr, acc, mag])
+    head = ",gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z,mag_x,mag_y,mag_z\n"
+    path = write(
+        tmp_path / "pd13.csv", head + "".join(",".join(map(repr, r)) + "\n" for r in rows.tolist())
+    )
+    d = open_table(path, rate_hz=100.0).read_all()
+    np.testing.assert_allclose(d.accel_mps2, acc, rtol=1e-15)
+    np.testing.assert_allclose(d.gyro_radps, gyr * DEG, rtol=1e-12)
+    assert np.median(np.linalg.norm(d.accel_mps2, axis=1)) == pytest.approx(9.81, abs=0.01)
+
+
+def test_two_row_header_without_level_names_reads_as_the_named_one(tmp_path):
+    src = real(GAITMAP)
+    lines = src.read_text().splitlines(keepends=True)
+    assert lines[0].startswith("sensor,") and lines[1].startswith("axis,")
+    path = tmp_path / "g_noname.csv"
+    path.write_text("".join("," + s.split(",", 1)[1] for s in lines[:2]) + "".join(lines[2:]))
+    r = open_table(path, rate_hz=204.8)
+    assert "under left_sensor (two-row header)" in r.mapping_note
+    same_data(r, open_table(src, rate_hz=204.8))
+    rest = r.read_all().accel_mps2[:200]  # standing still before the walk
+    assert np.median(np.linalg.norm(rest, axis=1)) == pytest.approx(9.8, abs=0.1)
+    with pytest.raises(DataError, match="no time column") as info:  # not "no header row"
+        open_table(path)
+    assert "left_sensor/acc_x, right_sensor/acc_x" in str(info.value)
+
+
+def test_mocap_positions_are_an_error_listing_the_columns_in_a_folder_batch(tmp_path):
+    folder = real(GAITMAP).parent
+    proc = cli("--batch", str(folder), "--rate", "204.8", "--json")
+    assert proc.returncode == 1  # one file failed
+    rows = {Path(j["file"]).name: j for j in map(json.loads, proc.stdout.splitlines())}
+    assert rows["imu_sample.csv"]["samples"] == 7928
+    err = rows["mocap_sample.csv"]["error"]
+    assert err.startswith(f"{folder / 'mocap_sample.csv'}:1: no acceleration column")
+    assert "found (unnamed), L_TOE/x, L_TOE/y, L_TOE/z, R_TOE/x" in err
+    assert "samples" not in rows["mocap_sample.csv"]
+
+
+def latin1_ferraris(tmp_path: Path) -> Path:
+    src = real(FERRARIS)
+    head = "n_samples,gyr_x (°/s),gyr_y (°/s),gyr_z (°/s),acc_x (m/s²),acc_y (m/s²),acc_z (m/s²)\n"
+    body = src.read_bytes().split(b"\n", 1)[1]
+    path = tmp_path / "fer_l1.csv"
+    path.write_bytes(head.encode("latin-1") + body)
+    return path
+
+
+def test_a_cp1252_header_is_read_with_a_note_not_skipped_as_garbled(tmp_path):
+    path = latin1_ferraris(tmp_path)
+    with pytest.raises(UnicodeDecodeError):
+        path.read_bytes().split(b"\n")[0].decode("utf-8")
+    r = open_table(path, rate_hz=102.4)
+    assert isinstance(r, TableReader)
+    assert r.mapping.units == {"accel": "m/s^2", "gyro": "deg/s"}  # from the header's units
+    assert r.mapping.labels["gyro"][0] == "gyr_x (°/s)"
+    same_data(r, open_table(real(FERRARIS), rate_hz=102.4))
+    assert any("not UTF-8: read as Windows-1252" in w for w in r.warnings)
+    # the UTF-8 spelling of the same header gives the same numbers, without the note
+    utf8 = tmp_path / "fer_u8.csv"
+    utf8.write_bytes(path.read_bytes().decode("latin-1").encode("utf-8"))
+    u = open_table(utf8, rate_hz=102.4)
+    same_data(u, r)
+    assert not any("Windows-1252" in w for w in u.warnings)
+
+
+def test_calibrate_on_a_pandas_header_matches_the_original(tmp_path):
+    src = real(FERRARIS)
+    lines = src.read_text().splitlines(keepends=True)
+    pd = tmp_path / "fer_pd.csv"
+    pd.write_text("," + lines[0].split(",", 1)[1] + "".join(lines[1:]))
+    outs = []
+    for i, path in enumerate((src, pd, latin1_ferraris(tmp_path))):
+        out = tmp_path / f"cal{i}.json"
+        proc = cli(
+            "--calibrate", str(path), "--rate", "102.4", "--gravity", "9.81", "--out", str(out)
+        )
+        assert proc.returncode == 0, proc.stderr
+        cal = json.loads(out.read_text())
+        outs.append({k: cal[k] for k in ("accel", "gyro") if k in cal})
+    assert outs[0] and outs[1] == outs[0] and outs[2] == outs[0]
+
+
+def test_a_garbled_first_line_still_starts_a_raw_log(tmp_path):
+    # a wrong baud rate at boot: high bytes, a comma, no letters: not a cp1252 header
+    log = b"\xf8\xe0\x80\xfe,\x9c\xff\xa7\n" + b"A: 10 20 16400  G: 1 2 3\n" * 60
+    path = tmp_path / "boot.txt"
+    path.write_bytes(log)
+    r = open_table(path, rate_hz=100.0)
+    assert not isinstance(r, TableReader) and r.fmt == "lsm6"
+    assert len(r.read_all()) == 60
+
+
+def test_comment_lines_before_a_headerless_table_are_skipped(tmp_path):
+    rng = np.random.default_rng(3)
+    acc = rng.normal(0, 0.02, (500, 3)) + [0.0, 0.0, 9.81]
+    body = "".join(f"{x!r},{y!r},{z!r}\n" for x, y, z in acc.tolist())
+    plain = write(tmp_path / "plain.csv", body)
+    cmt = write(tmp_path / "cmt2.csv", "# logged by foo\n# rate 100 Hz\n" + body)
+    cols = {"ax": "1", "ay": "2", "az": "3"}
+    r = open_table(cmt, rate_hz=100.0, columns=cols)
+    d = r.read_all()
+    np.testing.assert_array_equal(d.accel_mps2, acc)
+    assert d.lines[0] == 3  # file lines still count the comments
+    same_data(r, open_table(plain, rate_hz=100.0, columns=cols))
+    # the comment's rate line gives the rate
+    r = open_table(cmt, columns=cols)
+    np.testing.assert_allclose(r.read_all().t_s, np.arange(500) / 100.0)
+    assert any("rate 100 Hz from the file's own rate line" in w for w in r.warnings)
+    a = batch_json(str(cmt), "--rate", "100", "--columns", "ax=1,ay=2,az=3")
+    b = batch_json(str(plain), "--rate", "100", "--columns", "ax=1,ay=2,az=3")
+    assert a["results"] == b["results"] and a["samples"] == 500
+
+
+def test_a_hash_line_with_one_name_per_column_stays_the_header(tmp_path):
+    path = write(tmp_path / "h.csv", "# t,x,y,z\n0,0,0,9.81\n0.01,0,0,9.8\n0.02,0,0,9.82\n")
+    r = open_table(path, columns={"t": "1", "ax": "2", "ay": "3", "az": "4"})
+    d = r.read_all()
+    np.testing.assert_allclose(d.t_s, [0, 0.01, 0.02])
+    np.testing.assert_allclose(d.accel_mps2[:, 2], [9.81, 9.8, 9.82])
+
+
+def test_allantools_ocxo_file_names_the_first_data_line_not_a_comment(tmp_path):
+    path = real("allantools-ocxo-stable32-reference/ocxo_frequency.txt")
+    proc = cli("--allan", str(path), "--rate", "1")
+    assert proc.returncode == 1
+    assert proc.stderr.startswith(f"imu-tui: {path}:4: no header row (the first line is numbers)")
+    assert "# AW2015" not in proc.stderr
+
+
+def test_two_row_header_the_unnamed_quantity_follows_the_named_group(tmp_path):
+    src = real(GAITMAP)
+    raw = np.loadtxt(src, delimiter=",", skiprows=2)  # n, then (left, right) per axis
+    right_acc, right_gyr = raw[:, [2, 4, 6]], raw[:, [8, 10, 12]]
+    acc = {f"a{a}": f"right_sensor/acc_{a}" for a in "xyz"}
+    gyr = {f"g{a}": f"right_sensor/gyr_{a}" for a in "xyz"}
+    notes = (
+        "the gyro follows the accelerometer's group",
+        "the accelerometer follows the gyro's group",
+    )
+    for named, note in zip((acc, gyr), notes, strict=True):
+        r = open_table(src, rate_hz=204.8, columns=named)
+        d = r.read_all()
+        np.testing.assert_array_equal(d.accel_mps2, right_acc)
+        np.testing.assert_allclose(d.gyro_radps, right_gyr * DEG, rtol=1e-15)
+        assert f"under right_sensor (two-row header; {note} right_sensor)" in r.mapping_note
+    base = ["--rate", "204.8", "--model", "ins", "--filter", "kf"]
+    three = batch_json(str(src), *base, "--columns", ",".join(f"{k}={v}" for k, v in acc.items()))
+    six = {**acc, **gyr}
+    all6 = batch_json(str(src), *base, "--columns", ",".join(f"{k}={v}" for k, v in six.items()))
+    closure = three["model"]["ins"]["kf"]["loop_closure_m"]
+    assert closure == all6["model"]["ins"]["kf"]["loop_closure_m"] and closure < 2.0  # not 101 m
+    assert three["results"] == all6["results"]
+
+
+@pytest.mark.parametrize(
+    "columns, words",
+    [
+        ("ax=acc_x,ay=acc_y,az=acc_z", "--columns ax=acc_x: 2 columns are named 'acc_x' "
+         "(left_sensor, right_sensor): write GROUP/NAME, e.g. ax=right_sensor/acc_x"),
+        ("ax=right_sensor/acc_x,ay=left_sensor/acc_y,az=right_sensor/acc_z",
+         "--columns: the accelerometer is under right_sensor, left_sensor: name the gyro too"),
+        ("ax=right_sensor/acc_x,ay=right_sensor/acc_y,az=right_sensor/acc_q",
+         "--columns az=right_sensor/acc_q: 0 columns are 'acc_q' under 'right_sensor'"),
+    ],
+)  # fmt: skip
+def test_ambiguous_or_mixed_two_row_columns_are_usage_errors(columns, words):
+    src = real(GAITMAP)
+    proc = cli("--batch", str(src), "--rate", "204.8", "--columns", columns)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [
+        f"imu-tui: error: {words}" + proc.stderr.split(words)[1].rstrip("\n")
+    ]
+    with pytest.raises(UsageError, match=words.split(":")[0]):
+        open_table(src, rate_hz=204.8, columns=columns)
+
+
+def test_a_repeated_name_in_a_one_row_header_asks_for_a_position(tmp_path):
+    path = write(tmp_path / "d.csv", "t,X,X,Y,Z\n0,1,0,0,9.8\n0.01,1,0,0,9.8\n")
+    with pytest.raises(UsageError, match=r"2 columns are named 'X' \(columns 2, 3\): give its "
+                       r"position, e.g. ax=3"):  # fmt: skip
+        open_table(path, columns={"ax": "X", "ay": "Y", "az": "Z"})
+    d = open_table(path, columns={"ax": "3", "ay": "Y", "az": "Z"}).read_all()
+    np.testing.assert_allclose(d.accel_mps2[0], [0, 0, 9.8])
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--columns", "t=1,ax=2,ay=2,az=2"],
+         "--columns: column 2 (ax_mps2) is used for ax, ay, az: each needs a column of its own"),
+        (["--columns", "ax=2,ax=3,ay=3,az=4"], "--columns: ax given twice (ax=2, ax=3)"),
+        (["--units", "time=ms,time=s"], "--units: time given twice (time=ms, time=s)"),
+        (["--units", "time=ms", "--time-unit", "us"],
+         "--time-unit us conflicts with --units time=ms: give one"),
+        (["--columns", "ax=ax_mps2,ay=ay_mps2,az=az_mps2,gx=ax_mps2,gy=ay_mps2,gz=az_mps2"],
+         "--columns: column 2 (ax_mps2) is used for ax, gx: each needs a column of its own"),
+        (["--columns", "t=t_s,ax=t_s,ay=ay_mps2,az=az_mps2"],
+         "--columns: column 1 (t_s) is used for t, ax: each needs a column of its own"),
+    ],
+)  # fmt: skip
+def test_column_options_that_contradict_themselves_are_usage_errors(tmp_path, args, words):
+    rows = "".join(f"{k / 100},0.1,-0.2,9.81\n" for k in range(50))
+    path = write(tmp_path / "c4.csv", "t_s,ax_mps2,ay_mps2,az_mps2\n" + rows)
+    proc = cli("--batch", str(path), *args)
+    assert proc.returncode == 2
+    assert proc.stderr == f"imu-tui: error: {words}\n"
+    ok = cli("--batch", str(path), "--units", "time=ms", "--time-unit", "ms", "--json")
+    assert ok.returncode == 0, ok.stderr  # the same unit twice is no conflict
+
+
+def test_pololu_log_times_come_from_its_own_millisecond_column():
+    path = real(POLOLU_LOG)
+    ref = np.loadtxt(path)
+    profile = "minimu9v5:accel=2g,gyro=125dps"
+    r = open_table(path, sensor=profile)  # no --rate: column 10 is the time
+    d = r.read_all()
+    assert r.columns["time"] == "t_ms" and r.mapping_note.startswith("csv lines: t=col 10 [t_ms]")
+    assert any("pololu-sensors layout" in w and "column 10" in w for w in r.warnings)
+    np.testing.assert_array_equal(d.accel_raw, ref[:, 0:3])
+    assert d.t_s[-1] - d.t_s[0] == pytest.approx((ref[-1, 9] - ref[0, 9]) / 1000.0, abs=0.01)
+    named = open_table(
+        path, sensor=profile, columns={"t": "10", "ax": "1", "ay": "2", "az": "3",
+                                       "gx": "4", "gy": "5", "gz": "6"})  # fmt: skip
+    np.testing.assert_allclose(d.t_s, named.read_all().t_s, atol=1e-9)
+    s = batch_json(str(path), "--sensor", "minimu9v5")
+    assert s["samples"] == 3653 and s["duration_s"] == pytest.approx(24.415, abs=1e-3)
+    assert s["rate_hz"] == pytest.approx(149.6, abs=0.1)  # not the 143 Hz a --rate assumes
+
+
+def test_eleven_numbers_without_stamps_suggest_naming_the_time_column(tmp_path):
+    rng = np.random.default_rng(5)
+    v = rng.normal(0, 1, (100, 11))
+    v[:, 2] += 9.8
+    path = write(tmp_path / "n11.txt", "".join(" ".join(f"{x:.4f}" for x in r) + "\n" for r in v))
+    with pytest.raises(DataError, match=r"need --rate HZ .*--columns t=N,ax=1,ay=2,az=3,gx=4,"
+                       r"gy=5,gz=6 \(the pololu-sensors layout: t=10\)"):  # fmt: skip
+        open_table(path)
+    r = open_table(path, rate_hz=100.0)
+    assert any("columns 10-11 ignored (time from --rate)" in w for w in r.warnings)
+
+
+def test_a_banner_with_an_empty_cell_in_the_middle_still_starts_a_raw_log(tmp_path):
+    path = write(tmp_path / "b.txt", "Init,,ok\n" + "A: 10 20 16400  G: 1 2 3\n" * 60)
+    r = open_table(path, rate_hz=100.0)
+    assert not isinstance(r, TableReader) and len(r.read_all()) == 60

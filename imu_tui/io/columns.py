@@ -38,7 +38,10 @@ wins. ``overrides`` (``--columns t=Time,ax=AccX,...``: a name or a 1-based
 ``#N``) name columns outright and ``units`` (``--units accel=g,gyro=dps,time=ms``)
 set units (over what a header states); a unit still unknown is left to the
 reader (``ColumnMap.unknown``), which guesses it from the data or refuses.
-``ColumnMap.note`` says in one line what was chosen.
+``ColumnMap.note`` says in one line what was chosen. One column in two slots
+(``ax=2,ay=2``), a key given twice and ``--time-unit`` against ``--units
+time=…`` are ValueErrors (usage errors); ``group_overrides`` resolves a two-row
+header's ``GROUP/NAME`` and refuses a name that several columns have.
 """
 
 from __future__ import annotations

@@ -391,7 +391,8 @@ class TableReader(ChunkReader):
         """Units neither the header nor --units state, from the peeked rows."""
         self._guessed: list[str] = []
         tcol = next((c for c in m.cols if c.kind == "time"), None)
-        if tcol is not None and self._peek and not looks_numeric(self._peek[0][tcol.index]):
+        first = self._peek[0] if self._peek else []  # (a short first row: ragged, later)
+        if tcol is not None and tcol.index < len(first) and not looks_numeric(first[tcol.index]):
             cell = self._peek[0][tcol.index]
             try:
                 iso_seconds(cell)

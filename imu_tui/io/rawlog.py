@@ -30,10 +30,12 @@ Rules:
   :class:`~imu_tui.io.timeline.DeviceClock` (one garbled value or a wrap does not
   drop the rest). Else a rate line of the log (``Fs,100``, ``# rate: 100``:
   ``imu_tui.io.sniff.metadata_rate``) when all such lines agree. Eleven or more
-  numbers are read as a, g, m and the rest ignored (with a warning): the
-  pololu-sensors layout ``ax ay az gx gy gz mx my mz t_ms t_ms``, so such a log
-  needs a rate. Then the time rules of ``imu_tui.io.timeline`` (repeats, bursts,
-  gaps) as for tables.
+  numbers are read as a, g, m and the rest ignored (with a warning); exactly
+  11 whose last two are the pololu-sensors logger's millisecond stamps
+  (``ax ay az gx gy gz mx my mz t_accgyr_ms t_mag_ms``, ``pololu_stamps``) take
+  their time from column 10 (ms, or ``time_unit``), with a warning; other such
+  logs need a rate (the message suggests ``--columns t=N,…``). Then the time
+  rules of ``imu_tui.io.timeline`` (repeats, bursts, gaps) as for tables.
 - **units**: plain numbers are m/s^2 and rad/s, or ``units`` (``--units
   accel=g,gyro=deg/s``); a first chunk that is not about 1 g warns.
 - **bad lines**: device messages (banners, ``Failed to …``) are skipped and

@@ -2,7 +2,11 @@
 
 ``is_raw_log(path)`` decides which reader ``open_table`` uses;
 ``looks_like_raw_log(text)`` and ``looks_numeric(text)`` let the CSV reader
-explain a first line that is no header.
+explain a first line that is no header. A first line of names is a header,
+never a device line: an empty first cell (pandas' index) or two such rows
+(pandas' MultiIndex columns) included, and a header that is not UTF-8 is read
+as Windows-1252 (``decode_header``). ``comment_block`` tells ``#`` lines before
+a headerless table from a ``#``-prefixed header.
 """
 
 from __future__ import annotations
@@ -41,14 +45,15 @@ def looks_like_raw_log(text: str) -> bool:
 def _csv_header(text: str, cells: list[str]) -> bool:
     """A separated line of names (``Time,AccX,AccY``), not a device line.
 
-    Mostly names: at least two cells and half of them are non-empty, and no
-    non-empty cell is a number. Empty cells are unnamed columns: pandas'
-    ``to_csv`` writes ``,gyr_x,gyr_y,…`` for its index and ``,left_sensor,…``
-    over ``,acc_x,…`` for MultiIndex columns without level names."""
+    Names: at least two, none a number, and at least half the cells. Empty
+    cells only in front, unnamed index columns: pandas' ``to_csv`` writes
+    ``,gyr_x,gyr_y,…`` for its index and ``,left_sensor,…`` over ``,acc_x,…``
+    for MultiIndex columns without level names (a banner's ``Init,,ok`` is no header)."""
     if len(cells) < 2 or not any(sep in text for sep in ",;\t"):
         return False
-    names = [c for c in cells if c]
-    if len(names) < 2 or 2 * len(names) < len(cells):
+    lead = next((i for i, c in enumerate(cells) if c), len(cells))
+    names = cells[lead:]
+    if len(names) < 2 or 2 * len(names) < len(cells) or not all(names):
         return False
     if parse_line(text).kind == "data":
         return False
