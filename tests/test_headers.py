@@ -700,3 +700,15 @@ def test_a_banner_with_an_empty_cell_in_the_middle_still_starts_a_raw_log(tmp_pa
     path = write(tmp_path / "b.txt", "Init,,ok\n" + "A: 10 20 16400  G: 1 2 3\n" * 60)
     r = open_table(path, rate_hz=100.0)
     assert not isinstance(r, TableReader) and len(r.read_all()) == 60
+
+
+def test_comment_lines_before_a_blank_separated_log_with_columns(tmp_path):
+    src = real(POLOLU_LOG)
+    path = tmp_path / "pc.txt"
+    path.write_bytes(b"# pololu log\n# rate 143\n" + src.read_bytes())
+    cols = "t=10,ax=1,ay=2,az=3,gx=4,gy=5,gz=6"
+    sensor = "minimu9v5:accel=2g,gyro=125dps"
+    r = open_table(path, columns=cols, sensor=sensor)
+    assert r.header == [str(i) for i in range(1, 12)]
+    same_data(r, open_table(src, columns=cols, sensor=sensor))
+    assert r.read_all().lines[0] == 3

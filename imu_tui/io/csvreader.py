@@ -216,8 +216,10 @@ class TableReader(ChunkReader):
             if not cand:
                 continue
             delimiter, cells = split_header(cand)
+            if self._overrides and len(cells) == 1 and len(cand.split()) >= 2:
+                delimiter, cells = " ", cand.split()  # blank-separated: --columns
             if all(looks_numeric(c) for c in cells if c):
-                if comment_block(seen, cand):  # "# logged by …" before a headerless table
+                if comment_block(seen, len(cells)):  # "# logged by …" before a headerless table
                     self._comment_lines = len(seen)
                     rates = {r for r in map(metadata_rate, seen) if r is not None}
                     self.file_rate_hz = rates.pop() if len(rates) == 1 else None

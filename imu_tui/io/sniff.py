@@ -197,13 +197,11 @@ def metadata_rate(line: bytes | str) -> float | None:
     return rate if rate > 0 else None
 
 
-def comment_block(lines: list[str], data: str) -> bool:
-    """``lines`` (the non-blank lines before the first data line ``data``) are
-    comments, not a header: each starts with ``#`` (``# logged by foo``,
-    ``# rate 100 Hz``) and none splits into as many cells as ``data`` (a
+def comment_block(lines: list[str], ncells: int) -> bool:
+    """``lines`` (the non-blank lines before the first data line, of ``ncells``
+    cells) are comments, not a header: each starts with ``#`` (``# logged by
+    foo``, ``# rate 100 Hz``) and none splits into ``ncells`` cells (a
     ``#timestamp,ax,ay,az`` line with one name per column is a header)."""
     if not lines or not all(s.lstrip().startswith("#") for s in lines):
         return False
-    delimiter, cells = split_header(data)
-    n = len(cells) if delimiter != "," or "," in data else len(data.split())
-    return not any(n >= 2 and len(split_header(s)[1]) == n for s in lines)
+    return not any(ncells >= 2 and len(split_header(s)[1]) == ncells for s in lines)
