@@ -357,7 +357,7 @@ def _run_file(
     if args.out:  # a refused --out fails before any work
         from imu_tui.io.outfile import check_target
 
-        check_target(args.out, _inputs(args))
+        check_target(args.out, _inputs(args), bool(getattr(args, "force", False)))
     smoother = _smoother(args, config)  # --smooth (zupt): hold, smooth, then consume
     from imu_tui.io.spool import open_input
     from imu_tui.io.table import open_table

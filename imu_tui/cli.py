@@ -81,7 +81,7 @@ _ESTIMATION = frozenset(
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed", "raw"},
-    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth", "jobs"},
+    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth", "jobs", "force"},
     "record": frozenset({"port", "baud", "sensor", "duration", "force"}),
     "calibrate": frozenset(
         {
@@ -91,6 +91,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
             "out",
             "json",
             "fit",
+            "force",
             "still_window",
             "still_threshold",
             "min_still",
@@ -107,6 +108,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
             "still_window",
             "still_threshold",
             "kalibr",
+            "force",
         }
     ),
     "emulate": frozenset(
@@ -124,7 +126,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
             "gravity",
         }
     ),
-    "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity"}),
+    "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity", "force"}),
     "list_ports": frozenset(),
 }
 # the table readers' options (imu_tui.batch.table_options), which --batch reads
@@ -309,8 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument(
         "--force",
         action="store_true",
-        help="--record: overwrite an existing FILE and FILE.meta.json "
-        "(default: refuse them); never one another --record is writing",
+        help="--record, --simulate, --batch/--calibrate/--allan --out: overwrite an existing "
+        "recording (a file with FILE.meta.json, a sidecar, or a table naming IMU columns; "
+        "default: refuse it) and for --record any existing FILE; never an input, a device, "
+        "or a file another --record is writing",
     )
     dev.add_argument(
         "--duration",

@@ -61,9 +61,12 @@ def test_the_sidecar_check_follows_links_and_other_names(tmp_path):
     sym.symlink_to("rec.csv.meta.json")
     with pytest.raises(DataError, match="sidecar name of input"):
         outfile.check_target(sym, [rec])
-    # another file beside it, and the sidecar of a file that is no input, are fine
+    # another file beside it is fine; the sidecar of a file that is no input is an
+    # existing recording's: refused without force, fine with it
     assert outfile.check_target(tmp_path / "est.csv", [rec]) == tmp_path / "est.csv"
-    assert outfile.check_target(side, [tmp_path / "other.csv"]) == side
+    with pytest.raises(DataError, match="sidecar of recording rec.csv; --force"):
+        outfile.check_target(side, [tmp_path / "other.csv"])
+    assert outfile.check_target(side, [tmp_path / "other.csv"], force=True) == side
 
 
 def test_stdin_has_no_sidecar_name(tmp_path, monkeypatch):

@@ -361,3 +361,51 @@ def test_two_records_started_together_leave_one_valid_file(tmp_path):
     rows = out.read_bytes().count(b"\n") - 1
     assert json.loads(out.with_name("cap.csv.meta.json").read_text())["samples"] == rows > 0
     assert run("--batch", out, "-q").returncode == 0
+
+
+@pytest.mark.parametrize(
+    "mode",
+    [
+        ["--batch", "IN", "--out", "TARGET", "-q"],
+        ["--simulate", "static", "--duration", "1", "--out", "TARGET", "-q"],
+        ["--calibrate", "IN", "--out", "TARGET", "-q"],
+        ["--allan", "IN", "--out", "TARGET", "-q"],
+    ],
+    ids=["batch", "simulate", "calibrate", "allan"],
+)
+@pytest.mark.parametrize("kind", ["with-sidecar", "sidecar", "third-party"])
+def test_no_output_replaces_an_existing_recording_without_force(tmp_path, mode, kind):
+    """Every output refuses an existing recording (a file with a sidecar, a recording's
+    sidecar, another tool's table naming IMU columns) unless --force, and leaves it as
+    it was; an existing estimates file is replaced as before."""
+    rec_dir = Path(__file__).resolve().parents[1] / "recordings"
+    src = tmp_path / "in.csv"
+    shutil.copy(rec_dir / "static.csv", src)
+    keep = tmp_path / "keep.csv"
+    shutil.copy(rec_dir / "bench.csv", keep)
+    if kind == "with-sidecar":
+        shutil.copy(rec_dir / "bench.csv.meta.json", tmp_path / "keep.csv.meta.json")
+        target = keep
+    elif kind == "sidecar":
+        target = tmp_path / "keep.csv.meta.json"
+        shutil.copy(rec_dir / "bench.csv.meta.json", target)
+    else:  # a table another tool wrote: its header names IMU axes
+        keep.write_text("time,acc_x,acc_y,acc_z\n0,0,0,9.8\n0.01,0,0,9.8\n")
+        target = keep
+    before = target.read_bytes()
+    args = [str(src) if a == "IN" else str(target) if a == "TARGET" else a for a in mode]
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", *args], capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "--force overwrites it" in proc.stderr and "Traceback" not in proc.stderr
+    assert target.read_bytes() == before
+    forced = subprocess.run([sys.executable, "-m", "imu_tui", *args, "--force"],
+                            capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert forced.returncode == 0, forced.stderr
+    assert target.read_bytes() != before
+    est = tmp_path / "est.csv"
+    for _ in range(2):  # an estimates file is no recording: replaced without --force
+        again = subprocess.run([sys.executable, "-m", "imu_tui", "--batch", str(src),
+                                "--out", str(est), "-q"], capture_output=True, text=True,
+                               timeout=300)  # fmt: skip
+        assert again.returncode == 0, again.stderr

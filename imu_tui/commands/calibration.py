@@ -506,12 +506,13 @@ def _inputs(files: list[str], calibration: str | None = None) -> list[str]:
     return [*files, *(str(sidecar_path(f)) for f in files), *([calibration] if calibration else [])]
 
 
-def _check_out(out: str | None, inputs: list[str]) -> None:
-    """A refused ``--out`` (no folder, an input, a device...) fails before any work."""
+def _check_out(out: str | None, inputs: list[str], force: bool = False) -> None:
+    """A refused ``--out`` (no folder, an input, a device, without ``force`` an existing
+    recording...) fails before any work."""
     if out:
         from imu_tui.io.outfile import check_target
 
-        check_target(out, inputs)
+        check_target(out, inputs, force)
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -520,7 +521,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     files = list(args.calibrate)
     inputs = _inputs(files)
-    _check_out(args.out, inputs)
+    _check_out(args.out, inputs, bool(getattr(args, "force", False)))
     captures = [read_capture(f, args.rate, args.sensor, table=_table(args)) for f in files]
     _check_same(captures)
     segments: list[tuple[Capture, StaticSegment]] = []
@@ -1223,14 +1224,14 @@ def run_allan(args: argparse.Namespace) -> int:
     code."""
     _check_still_options(args)
     inputs = _inputs([args.allan], args.calibration)
-    _check_out(args.out, inputs)
+    _check_out(args.out, inputs, bool(getattr(args, "force", False)))
     kalibr = getattr(args, "kalibr", None)
     if kalibr is not None and not kalibr.strip():
         raise UsageError("--kalibr needs a file name (got an empty one)")
     if kalibr:
         if args.out and Path(args.out).resolve() == Path(kalibr).resolve():
             raise UsageError("--kalibr and --out name the same file")
-        _check_out(kalibr, inputs)
+        _check_out(kalibr, inputs, bool(getattr(args, "force", False)))
     cap = _allan_capture(args)
     res = allan_deviation(cap.accel_mps2, cap.rate_hz)
     gyro = cap.gyro_radps

@@ -65,7 +65,7 @@ def check_recording_target(path: Path, force: bool) -> None:
     from imu_tui.io.recording import IN_USE, in_use, sidecar_path
 
     for p in (path, sidecar_path(path)):
-        outfile.check_target(p)
+        outfile.check_target(p, force=True)  # (an existing one: refused below, after in_use)
     if in_use(path):
         raise DataError.at(str(path), None, IN_USE)
     if not force:

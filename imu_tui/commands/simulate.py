@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--duration {duration:g} s at --rate {rate:g} Hz gives no samples")
     out = Path(args.out)
     for path in (out, sidecar_path(out)):  # a refused --out fails before any work
-        check_target(path)
+        check_target(path, force=bool(getattr(args, "force", False)))
     meta = sidecar_meta(sim, duration)
     try:
         nav = scenario in NAV_SCENARIOS  # the turning scenarios add rate, position, attitude

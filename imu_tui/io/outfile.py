@@ -164,14 +164,58 @@ def _checked(user: str, inputs: Iterable[StrPath]) -> tuple[Path, os.stat_result
     return target, st
 
 
-def check_target(path: StrPath, inputs: Iterable[StrPath] = ()) -> Path:
+def check_target(path: StrPath, inputs: Iterable[StrPath] = (), force: bool = False) -> Path:
     """The file to write for the user's ``path`` (symlinks followed), or DataError.
 
     Refused: a folder that does not exist or cannot be written, and a target that
-    is a directory, a device, a FIFO, a socket or one of ``inputs``. Call it before
+    is a directory, a device, a FIFO, a socket or one of ``inputs``; without
+    ``force`` also an existing recording (``existing_recording``). Call it before
     the work, so a run fails at once, not after an hour.
     """
-    return _checked(os.fspath(path), inputs)[0]
+    user = os.fspath(path)
+    target, st = _checked(user, inputs)
+    if not force and st is not None:
+        what = existing_recording(target)
+        if what is not None:
+            raise DataError.at(user, None, f"is {what}; --force overwrites it")
+    return target
+
+
+def existing_recording(target: Path) -> str | None:
+    """What makes the existing file ``target`` a recording (a capture would be lost if
+    it were replaced), or None: it has a sidecar (``FILE.meta.json``: every
+    ``--record``, TUI or ``--simulate`` recording), it is the sidecar of an existing
+    file, or its first line names acceleration or gyro columns (another tool's
+    capture). Estimates, summaries and calibration files are none of these."""
+    from imu_tui.io.sidecar import sidecar_path
+
+    name = str(target)
+    if os.path.lexists(sidecar_path(name)):
+        return f"an existing recording (it has {os.path.basename(sidecar_path(name))})"
+    if name.endswith(".meta.json") and os.path.lexists(name[: -len(".meta.json")]):
+        return f"the sidecar of recording {os.path.basename(name[: -len('.meta.json')])}"
+    try:
+        with open(target, "rb") as fh:
+            first = fh.read(65536).split(b"\n", 1)[0]
+    except OSError:
+        return None
+    return "an existing recording (its header names IMU columns)" if _imu_header(first) else None
+
+
+def _imu_header(line: bytes) -> bool:
+    """Whether a file's first line names three accelerometer or gyro axes."""
+    from imu_tui.io.columns import recognise
+
+    try:
+        text = line.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    axes: dict[str, set[int]] = {}
+    for cell in text.replace(";", ",").replace("\t", ",").split(","):
+        r = recognise(cell)
+        if r is not None and r.what in ("accel", "gyro"):
+            axes.setdefault(r.what, set()).add(r.axis)
+    return any(len(v) == 3 for v in axes.values())
 
 
 @contextlib.contextmanager
