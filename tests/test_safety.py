@@ -409,3 +409,42 @@ def test_no_output_replaces_an_existing_recording_without_force(tmp_path, mode, 
                                 "--out", str(est), "-q"], capture_output=True, text=True,
                                timeout=300)  # fmt: skip
         assert again.returncode == 0, again.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--batch", "IN", "--out", "est.csv.gz"],
+        ["--simulate", "static", "--duration", "1", "--out", "sim.csv.gz"],
+        ["--calibrate", "IN", "--out", "cal.json.xz"],
+    ],
+    ids=["batch", "simulate", "calibrate"],
+)
+def test_a_compressed_output_name_is_refused(tmp_path, args):
+    """Other tools trust a .gz name: plain text under it would be unreadable to them."""
+    src = Path(__file__).resolve().parents[1] / "recordings" / "static.csv"
+    args = [str(src) if a == "IN" else a for a in args]
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", *args], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "compressed output is not written" in proc.stderr
+    assert os.listdir(tmp_path) == []
+
+
+def test_simulate_refuses_a_file_larger_than_the_free_space(tmp_path):
+    """A typo in --duration (1e9 s: 1e11 rows) is refused before any work, naming the
+    size and the free space; a normal duration in the same folder is written."""
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", "--simulate", "bench",
+                           "--duration", "1e9", "--out", str(tmp_path / "s.csv")],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    free = shutil.disk_usage(tmp_path).free
+    assert 1e11 * 220 > free  # (the premise: no disk holds this)
+    assert proc.returncode == 2, proc.stderr
+    assert "rows need up to" in proc.stderr and "GB free" in proc.stderr
+    assert os.listdir(tmp_path) == []
+    ok = subprocess.run([sys.executable, "-m", "imu_tui", "--simulate", "bench",
+                         "--duration", "2", "--out", str(tmp_path / "s.csv"), "-q"],
+                        capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert ok.returncode == 0, ok.stderr
+    rows = (tmp_path / "s.csv").read_text().splitlines()[1:]
+    assert max(len(r) + 1 for r in rows) < 220  # the bound holds for real rows

@@ -27,6 +27,25 @@ from imu_tui.simulation import (
 )
 
 CHUNK_ROWS = 65536
+#: bytes a row takes at most in the file (a wide row of the turning scenarios)
+ROW_BYTES = {False: 220, True: 400}
+
+
+def _check_space(out: Path, rows: int, nav: bool) -> None:
+    """A usage error when the file would not fit in its folder's free space (a typo
+    in --duration would otherwise fill the disk for hours before failing)."""
+    import shutil
+
+    need = rows * ROW_BYTES[nav]
+    try:
+        free = shutil.disk_usage(out.resolve().parent).free
+    except OSError:
+        return  # the writer reports what it cannot do
+    if need > free:
+        raise UsageError(
+            f"--duration: {rows:,} rows need up to {need / 1e9:.3g} GB; "
+            f"{out.resolve().parent} has {free / 1e9:.3g} GB free"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,9 +71,10 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     for path in (out, sidecar_path(out)):  # a refused --out fails before any work
         check_target(path, force=bool(getattr(args, "force", False)))
+    nav = scenario in NAV_SCENARIOS  # the turning scenarios add rate, position, attitude
+    _check_space(out, total, nav)
     meta = sidecar_meta(sim, duration)
     try:
-        nav = scenario in NAV_SCENARIOS  # the turning scenarios add rate, position, attitude
         columns = TRUTH_COLUMNS + (NAV_TRUTH_COLUMNS if nav else ())
         with RecordingWriter(out, meta, truth=columns, flush_interval_s=None, atomic=True) as w:
             done = 0

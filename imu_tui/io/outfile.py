@@ -168,11 +168,19 @@ def check_target(path: StrPath, inputs: Iterable[StrPath] = (), force: bool = Fa
     """The file to write for the user's ``path`` (symlinks followed), or DataError.
 
     Refused: a folder that does not exist or cannot be written, and a target that
-    is a directory, a device, a FIFO, a socket or one of ``inputs``; without
+    is a directory, a device, a FIFO, a socket or one of ``inputs``, a compressed
+    file's name (``.gz``...: the data would be plain text); without
     ``force`` also an existing recording (``existing_recording``). Call it before
     the work, so a run fails at once, not after an hour.
     """
     user = os.fspath(path)
+    if user.endswith((".gz", ".bz2", ".xz", ".zst", ".zip")):  # other tools trust the name
+        raise DataError.at(
+            user,
+            None,
+            "compressed output is not written (the file would be plain text "
+            "under a compressed name); write it without the suffix, then compress it",
+        )
     target, st = _checked(user, inputs)
     if not force and st is not None:
         what = existing_recording(target)
