@@ -130,6 +130,26 @@ def test_quarter_turns_about_body_axes_only_give_bias_only_and_say_why():
     assert "do not fix scale and misalignment" in fit.reason and "full turn" in fit.reason
     np.testing.assert_allclose(fit.gyro.bias_array, sensor.vec("gyro_bias_radps"), atol=BIAS_TOL)
     assert np.array_equal(fit.gyro.matrix_array, np.eye(3))
+    # the angles reported are those of the block applied (bias only), not of the
+    # rejected matrix: the simulated quarter turns read 90° within the gyro's 2 % scale
+    assert fit.motions and "opposite" not in fit.reason
+    for m in fit.motions:
+        assert abs(m.angle_deg - 90.0) < 5.0 or m.angle_deg > 170.0, m
+
+
+def test_a_board_that_never_turns_reports_no_rotation(tmp_path):
+    """bench.csv: still poses joined by strokes, no turn: bias only, every motion
+    between poses reads under 1° (the rejected fit's matrix gave 38-65°), and no note
+    on the gyro's sense."""
+    from pathlib import Path
+
+    rec = Path(__file__).resolve().parents[1] / "recordings" / "bench.csv"
+    proc = run("--calibrate", rec, "--json", "--out", tmp_path / "cal.json")
+    assert proc.returncode == 0, proc.stderr
+    gyro = json.loads(proc.stdout)["gyro_fit"]
+    assert gyro["kind"] == "bias-only" and len(gyro["rotations"]) > 5
+    assert max(r["angle_deg"] for r in gyro["rotations"]) < 1.0
+    assert "opposite" not in gyro["reason_bias_only"]
 
 
 def tumble(rng, steps, K, bias, rate=100.0, hold_s=3.0, turn_s=2.0):

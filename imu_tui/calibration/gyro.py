@@ -155,7 +155,7 @@ class MotionReport:
     """One motion between poses, as the output reports it (angles in degrees)."""
 
     where: str
-    angle_deg: float  # the calibrated rotation angle
+    angle_deg: float  # the rotation angle with the block applied (bias only: M = I), deg
     turn: str  # "" | "turn" (a whole turn) | "vertical turn" (about the vertical)
     before_deg: float  # gravity misfit with the bias only (M = I), deg
     after_deg: float  # gravity misfit with the fit, deg
@@ -439,10 +439,12 @@ def fit_rotations(
         gain = float(np.max(np.sqrt(np.abs(np.diag(np.linalg.inv(J.T @ J))))))
     except np.linalg.LinAlgError:
         gain = float("inf")
+    accepted = np.isfinite(cost) and np.isfinite(gain) and gain <= MAX_NOISE_GAIN
+    applied = M if accepted else np.eye(3)  # a rejected fit is not applied: bias only
     reports = [
         MotionReport(
             m.where,
-            float(np.degrees(np.linalg.norm(M @ m.raw_rotation))),
+            float(np.degrees(np.linalg.norm(applied @ m.raw_rotation))),
             "" if m.turn is None else ("vertical turn" if m.turn[2] else "turn"),
             _misfit_deg(M0, m),
             _misfit_deg(M, m),
@@ -451,7 +453,8 @@ def fit_rotations(
     ]
     n_turns = sum(m.turn is not None and m.turn[2] for m in motions)
     bias_only.motions, bias_only.turns, bias_only.gain = reports, n_turns, gain
-    if not (np.isfinite(cost) and np.isfinite(gain) and gain <= MAX_NOISE_GAIN):
+    if not accepted:
+        # (no note on the gyro's sense here: motions that fix no matrix fix no sign)
         bias_only.reason = (
             f"the {len(motions)} rotation(s) between poses do not fix scale and misalignment "
             f"(noise gain {gain:.3g} > {MAX_NOISE_GAIN:g}); quarter turns about "
@@ -459,8 +462,6 @@ def fit_rotations(
             "also turn it about a diagonal, or make one full turn about each of x, y and z "
             "held vertical (flat on a table, against an edge)"
         )
-        if not np.all(np.diag(M0) > 0):
-            bias_only.reason += "; note: the gyro turns opposite to the accelerometer"
         return bias_only
     try:
         full = GyroCalibration("full", tuple(bias), M)
