@@ -489,7 +489,7 @@ def _notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:
 def _zupt_notes(pipe: Pipeline, config: PipelineConfig) -> list[str]:
     det = getattr(pipe, "detector", None)
     if det is None:
-        return []
+        return [*config.notes]  # (velocity, joint: a --gravity note at most)
     return [
         *config.notes,
         f"zupt: {100 * det.fraction:.1f} % of the samples still ({det.periods} still periods)",

@@ -20,7 +20,7 @@ from typing import NoReturn
 from imu_tui import __version__
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io import outfile
-from imu_tui.units import STANDARD_GRAVITY
+from imu_tui.units import STANDARD_GRAVITY, DefaultFloat
 
 # options only --model zupt uses: (dest, flag); one that differs from its default was given
 ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
@@ -391,8 +391,9 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument(
         "--gravity",
         type=float,
-        default=STANDARD_GRAVITY,
-        help=f"gravity magnitude, m/s^2 (default {STANDARD_GRAVITY:g}, standard)",
+        default=DefaultFloat(STANDARD_GRAVITY),
+        help=f"gravity magnitude, m/s^2 (default {STANDARD_GRAVITY:g}, standard; with "
+        "--calibration, the file's gravity_mps2)",
     )
 
     zupt = p.add_argument_group(

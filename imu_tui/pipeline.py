@@ -39,6 +39,7 @@ with the length of the stream.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -132,10 +133,13 @@ class PipelineConfig:
         filters = _parse_filters(args, FilterConfig)
         gravity = _positive("--gravity", args.gravity)
         calibration = None
+        gravity_note: tuple[str, ...] = ()
         if getattr(args, "calibration", None):
             calibration = load_calibration(args.calibration)
+            gravity, gravity_note = _calibration_gravity(args, gravity, calibration)
         if args.model == "ins":
-            return cls._ins(args, filters, gravity, calibration)
+            cfg = cls._ins(args, filters, gravity, calibration)
+            return dataclasses.replace(cfg, notes=(*gravity_note, *cfg.notes))
         axes = parse_axes(args.axes)
         try:
             error = ModelError.parse(args.model_error) if args.model_error else ModelError()
@@ -150,6 +154,7 @@ class PipelineConfig:
             qa, qb, stillness, notes = _zupt_options(args, axes, gravity)
             stance = getattr(args, "stance", None) or "still"
             shoe = _shoe_options(args, gravity) if stance == "shoe" else None
+        notes = (*gravity_note, *notes)
         try:
             p0_bias = getattr(args, "p0_bias", None)
             if p0_bias is not None:
@@ -209,6 +214,25 @@ class PipelineConfig:
             nav=nav,
             stance=stance,
         )
+
+
+def _calibration_gravity(
+    args: argparse.Namespace, gravity: float, calibration: Any
+) -> tuple[float, tuple[str, ...]]:
+    """The gravity to remove with a calibration file: its own ``gravity_mps2`` (its
+    matrix scales |a| to it) unless ``--gravity`` was given; then a note when the two
+    differ. Returns (gravity m/s^2, notes)."""
+    from imu_tui.units import DefaultFloat
+
+    cal_g = float(calibration.gravity_mps2)
+    if isinstance(args.gravity, DefaultFloat):
+        return cal_g, ()
+    if abs(gravity - cal_g) > 1e-9 * cal_g:
+        return gravity, (
+            f"--gravity {gravity:g} m/s^2 differs from the calibration's {cal_g:g} m/s^2 "
+            f"(its matrix scales |a| to {cal_g:g}): {gravity:g} is removed",
+        )
+    return gravity, ()
 
 
 def _parse_filters(args: argparse.Namespace, FilterConfig: Any) -> tuple[Any, ...]:

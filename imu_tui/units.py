@@ -12,9 +12,24 @@ from __future__ import annotations
 import math
 
 STANDARD_GRAVITY = 9.80665  # m/s²
+
+
+class DefaultFloat(float):
+    """A float option's default, told apart from the same value given by the user
+    (``isinstance``): e.g. ``--gravity`` not given lets a calibration file's own
+    gravity apply."""
+
+
 MPS2_PER_G = STANDARD_GRAVITY
 MPS2_PER_MG = STANDARD_GRAVITY * 1e-3
 RAD_PER_DEG = math.pi / 180.0
 RAD_PER_MDEG = RAD_PER_DEG / 1000.0
 
-__all__ = ["MPS2_PER_G", "MPS2_PER_MG", "RAD_PER_DEG", "RAD_PER_MDEG", "STANDARD_GRAVITY"]
+__all__ = [
+    "DefaultFloat",
+    "MPS2_PER_G",
+    "MPS2_PER_MG",
+    "RAD_PER_DEG",
+    "RAD_PER_MDEG",
+    "STANDARD_GRAVITY",
+]

@@ -282,3 +282,33 @@ def test_raw_counts_need_and_use_the_sensor_profile(tmp_path):
     proc = run("--calibrate", f, "--out", out, "--sensor", "minimu9v5")
     assert proc.returncode == 0, proc.stderr
     assert np.max(np.abs(Calibration.load(out).bias_array - BIAS)) < 1 * MG
+
+
+def test_batch_removes_the_gravity_the_calibration_was_fitted_to(tmp_path):
+    """A CAL.json fitted with --gravity 9.81 scales |a| to 9.81: --batch with it removes
+    9.81 unless --gravity is given; a --gravity that differs gets a note. The velocity of
+    a still board then stays near 0 (removing 9.80665 would leave 3.4 mm/s² of bias)."""
+    from pathlib import Path
+
+    static = Path(__file__).resolve().parents[1] / "recordings" / "static.csv"
+    cal = tmp_path / "cal.json"
+    run = [sys.executable, "-m", "imu_tui"]
+    fit = subprocess.run([*run, "--calibrate", str(static), "--gravity", "9.81", "--out", str(cal),
+                   "-q"], capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert fit.returncode == 0, fit.stderr
+    assert json.loads(cal.read_text())["gravity_mps2"] == 9.81
+    out = {}
+    for extra in ([], ["--gravity", "9.80665"]):
+        est = tmp_path / f"est{len(extra)}.csv"
+        proc = subprocess.run([*run, "--batch", str(static), "--calibration", str(cal), "--axes",
+                        "x,y,z", "--out", str(est), *extra], capture_output=True, text=True,
+                       timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        out[len(extra)] = proc.stdout
+        v = np.loadtxt(est, delimiter=",", skiprows=1, usecols=[
+            est.read_text().split("\n", 1)[0].split(",").index("v_meas_z_mps")])  # fmt: skip
+        out[f"v{len(extra)}"] = abs(v[-1])
+    assert "gravity: +9.81 m/s^2 removed from z" in out[0] and "differs" not in out[0]
+    assert "differs from the calibration's 9.81 m/s^2" in out[2]
+    # 120 s still: the calibration's own gravity leaves far less drift than 9.80665's
+    assert out["v0"] < 0.05 and out["v2"] > 0.3, (out["v0"], out["v2"])
