@@ -517,6 +517,12 @@ def _warnings(
             "the recording's sidecar says a calibration was applied when it was recorded; "
             "--calibration applies another on top"
         )
+    t0 = metrics.t_first or 0.0
+    for label, t in metrics.diverged.items():
+        out.append(
+            f"{label} diverged: its estimates are not finite from t = {t - t0:.3f} s "
+            "(an unstable model, e.g. --model-error phi > 1 over a long file)"
+        )
     caps = {f.label: f.lambda_max for f in config.filters}
     for axis, per_filter in metrics.results().items():
         for label, r in per_filter.items():

@@ -114,6 +114,7 @@ class Metrics:
         self._sums = {f: _Sums(len(axes)) for f in labels}
         self._has_truth = False
         self._nav: dict[str, _NavSums] = {}  # the strapdown model's per-filter figures
+        self.diverged: dict[str, float] = {}  # filter -> first time its x was ±inf or NaN, s
 
     def update(self, est: EstimateChunk) -> None:
         """Add one chunk of estimates."""
@@ -129,6 +130,10 @@ class Metrics:
         for f in self.labels:
             out, s = est.filters[f], self._sums[f]
             x = np.asarray(out.x, dtype=float)
+            if f not in self.diverged:
+                bad = ~np.isfinite(x).all(axis=1) & np.isfinite(est.v_meas).all(axis=1)
+                if bad.any():  # (rows with no estimate at all, e.g. before alignment, skipped)
+                    self.diverged[f] = float(est.t_s[int(np.argmax(bad))])
             _add(s.sse_meas, s.n_meas, (x - est.v_meas) ** 2)
             if est.v_true is not None:
                 _add(s.sse_true, s.n_true, (x - est.v_true) ** 2)

@@ -316,6 +316,7 @@ def test_bad_row_after_the_first_chunks_leaves_no_partial_out(tmp_path):
         ("--filter", "kf,bogus"),
         ("--model-error", "phi=0.9,q"),
         ("--model-error", "colour=red"),
+        ("--model-error", "phi=1e308"),  # every estimate would be inf
         ("--axes", "x,w"),
         ("--c0", "sometimes"),
         ("--q", "-1"),

@@ -383,3 +383,19 @@ def test_ideal_simulated_sensor_measures_the_true_velocity():
     assert np.abs(rec.vel_true_mps).max() > 0.2  # the board did move
     np.testing.assert_allclose(v, rec.vel_true_mps, atol=1e-9)
     np.testing.assert_array_equal(stack(outs, "v_true"), rec.vel_true_mps)
+
+
+def test_metrics_note_the_first_time_a_filter_diverges():
+    """An estimate that overflows (±inf, NaN where the measurement is finite) is noted
+    with its time, once per filter; rows without a measurement are not divergence."""
+    rng = np.random.default_rng(14)
+    a, b = fake_chunk(rng, 50, 0.0), fake_chunk(rng, 50, 0.5)
+    a.v_meas[10] = np.nan  # no measurement: no estimate expected there
+    a.filters["kf"].x[10] = np.nan
+    b.filters["kf"].x[20:, 1] = np.inf
+    b.filters["kf"].x[30:, 0] = np.nan
+    m = Metrics(("x", "y"), ("kf",))
+    m.update(a)
+    assert m.diverged == {}
+    m.update(b)
+    assert m.diverged == {"kf": pytest.approx(float(b.t_s[20]))}

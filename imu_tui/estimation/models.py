@@ -53,6 +53,11 @@ __all__ = [
 ]
 
 
+#: the largest factor on Φ a model error may take: Φ = φ with φ > 1 grows every step
+#: (1.01^100000 overflows), so a larger one could only turn every estimate into inf
+PHI_MAX = 2.0
+
+
 @dataclass(frozen=True)
 class ModelError:
     """Deliberate mis-specification: Φ × phi, Q × q, R × r; bias added to the data.
@@ -78,8 +83,10 @@ class ModelError:
             if not math.isfinite(value):
                 raise ValueError(f"model error {key}: must be finite, got {value}")
             object.__setattr__(self, key, float(value))
-        if self.phi <= 0:
-            raise ValueError(f"model error phi: the factor on Phi must be > 0, got {self.phi}")
+        if not 0 < self.phi <= PHI_MAX:
+            raise ValueError(
+                f"model error phi: the factor on Phi must be in (0, {PHI_MAX:g}], got {self.phi}"
+            )
         if self.q < 0:
             raise ValueError(f"model error q: the factor on Q must be >= 0, got {self.q}")
         if self.r <= 0:
