@@ -175,8 +175,8 @@ class EstimatesWriter:
         POSIX_FADV_DONTNEED starts the writeback of dirty pages, then drops the clean
         ones from the page cache): commit's fsync then waits for the last chunk only,
         not the whole file, and a long file does not crowd out the page cache (whose
-        reused pages are also cheaper to write into than fresh ones: measured 0.1 s
-        instead of 0.1-0.7 s of system time for 286 MB). Advice only: bytes still
+        reused pages are also cheaper to write into than fresh ones: 0.07 s instead
+        of 0.3 s of system time for the 286 MB of 1M rows, measured). Advice only: bytes still
         in the file object's buffer go at the next write or at commit."""
         file = self._out.file
         if file is None or not hasattr(os, "posix_fadvise"):
