@@ -64,7 +64,10 @@ def spread_repeats(t: np.ndarray, end_dt: float | None) -> tuple[np.ndarray, int
     n = t.shape[0]
     if n == 0:
         return t, 0, 0
-    new = np.flatnonzero(np.diff(t) > 0) + 1  # first row of each run after the first
+    rises = np.diff(t) > 0
+    if rises.all():  # no repeat (host-clock stamps): every run is one row
+        return t, 0, n
+    new = np.flatnonzero(rises) + 1  # first row of each run after the first
     starts = np.concatenate([[0], new])
     lengths = np.diff(np.concatenate([starts, [n]]))
     settled = n if end_dt is not None or lengths[-1] == 1 else int(starts[-1])
@@ -255,7 +258,7 @@ class TimeRules:
                 f"{self.where}:{st['longest_gap_line']}: {st['gaps']} gap(s) in time "
                 f"(Δt > {GAP_FACTOR:g} × the median {med * 1e3:.3g} ms: lost lines or "
                 f"reconnects), longest {float(st['longest_gap_s']):.6g} s ending here; "  # type: ignore[arg-type]
-                "the filters predict across each in one step"
+                "the filters predict across each in one step (--model ins: bridged as one interval)"
             )
             honest = rate_without_gaps(rows, st)
             span = float(st["span_s"])  # type: ignore[arg-type]
