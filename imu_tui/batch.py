@@ -117,7 +117,9 @@ class EstimatesWriter:
     The rows are formatted and written by one worker thread, in order, while the
     caller goes on reading and filtering (the compiled formatter releases the GIL,
     so the two share the machine's cores); at most ``PENDING`` chunks wait, which
-    bounds memory. A failure in the worker is raised by the next ``write`` or by
+    bounds memory. When the worker is behind (``PENDING`` chunks wait already), the
+    caller formats its chunk itself instead of waiting idle, and the worker writes
+    the text in turn. A failure in the worker is raised by the next ``write`` or by
     ``commit``."""
 
     BLOCK_ROWS = 4096  # per call of the formatting loop (a 3 MB buffer at 27 columns)
@@ -143,6 +145,8 @@ class EstimatesWriter:
         # "%.12g" -> 12, "%d" -> 0: the precisions numfmt takes
         precisions = [0 if fmt == "%d" else int(fmt[2:-1]) for _, fmt in cols]
         self._formatter = ColumnFormatter(precisions, block_rows=self.BLOCK_ROWS)
+        self._own = ColumnFormatter(precisions, block_rows=self.BLOCK_ROWS)  # the caller's
+        self.formatted_here = 0  # chunks the caller formatted (the worker was behind)
         self._out = OutputFile(path, inputs)
         self._out.write((",".join(name for name, _ in cols) + "\n").encode("ascii"))
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="imu-tui-out")
@@ -160,14 +164,29 @@ class EstimatesWriter:
         table = np.empty((len(series), n))
         for row, column in zip(table, series, strict=True):
             np.add(column, 0.0, out=row)
+        while self._pending and self._pending[0].done():
+            self._pending.popleft().result()
+        if len(self._pending) >= self.PENDING:
+            # the worker is behind: format here (both cores format) rather than wait
+            pieces: list[bytes] = []
+            self._own.write(table, lambda piece: pieces.append(bytes(piece)))
+            self.formatted_here += 1
+            task, arg = self._write_pieces, pieces
+        else:
+            task, arg = self._write_table, table
         while len(self._pending) >= self.PENDING:
             self._pending.popleft().result()
-        self._pending.append(self._pool.submit(self._write_table, table))
+        self._pending.append(self._pool.submit(task, arg))
 
     def _write_table(self, table: np.ndarray) -> None:
         # the compiled formatter releases the GIL; each piece goes straight to the
         # file (the buffer is reused, nothing copied)
         self._formatter.write(table, self._out.write)
+        self._start_writeback()
+
+    def _write_pieces(self, pieces: list[bytes]) -> None:
+        for piece in pieces:
+            self._out.write(piece)
         self._start_writeback()
 
     def _start_writeback(self) -> None:

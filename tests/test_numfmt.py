@@ -214,9 +214,13 @@ def test_blocks_with_rows_left_to_python(plain):
     assert b"".join(pieces) == printf(t, prec)
 
 
-def test_estimates_writer_file(tmp_path):
-    # two chunks through the worker thread into the committed file: the header, then
-    # %'s rows of the columns, -0.0 written as 0
+@pytest.mark.parametrize("behind", [False, True])
+def test_estimates_writer_file(tmp_path, behind):
+    # three chunks through the worker thread into the committed file: the header,
+    # then %'s rows of the columns, -0.0 written as 0. behind: the worker is held
+    # busy, so the caller formats the later chunks itself (the worker writes them)
+    import threading
+
     from imu_tui.batch import EstimatesWriter, estimate_columns
     from imu_tui.estimation.bank import FilterOutput
     from imu_tui.pipeline import EstimateChunk
@@ -224,7 +228,18 @@ def test_estimates_writer_file(tmp_path):
     rng = np.random.default_rng(5)
     tables = []
     writer = EstimatesWriter(str(tmp_path / "est.csv"), ("x", "y"), ("kf",), "velocity")
-    for lo in (0, 3000):
+    if behind:
+        gate = threading.Event()
+        for _ in range(writer.PENDING):  # the queue full of tasks that wait for the gate
+            writer._pending.append(writer._pool.submit(gate.wait))
+        own = writer._own.write
+
+        def own_then_open(cols, sink):  # the caller formats, then lets the worker go
+            own(cols, sink)
+            gate.set()
+
+        writer._own.write = own_then_open
+    for lo in (0, 3000, 7000):
         n = 3000 + lo // 3
         t = ordinary_table(n, lo)
         x, lam, gain, nis = (t[:, 1:3], t[:, 4:6], t[:, 5:7], t[:, 2:4])
@@ -233,11 +248,15 @@ def test_estimates_writer_file(tmp_path):
         kf = FilterOutput(x=x, lam=lam, gain=gain, nis=nis)
         est = EstimateChunk(t[:, 0], np.diff(t[:, 0], prepend=0.0), v_meas, v_meas, {"kf": kf})
         writer.write(est)
+        if not behind:  # the worker done before the next chunk: it formats them all
+            for task in writer._pending:
+                task.result()
         cols = [t[:, 0]]
         for i in range(2):
             cols += [v_meas[:, i], x[:, i], lam[:, i], gain[:, i], nis[:, i]]
         tables.append(np.column_stack(cols))
     writer.commit()
+    assert (writer.formatted_here > 0) == behind
     names, fmts = zip(*estimate_columns(("x", "y"), ("kf",), "velocity"), strict=True)
     table = np.concatenate(tables) + 0.0
     row = ",".join(fmts) + "\n"
