@@ -134,6 +134,7 @@ READER_OPTIONS = frozenset({"columns", "units", "time_unit"})
 MODE_OPTIONS["batch"] |= READER_OPTIONS
 MODE_OPTIONS["calibrate"] |= READER_OPTIONS  # a headerless or grouped capture too
 MODE_OPTIONS["allan"] |= READER_OPTIONS
+MODE_OPTIONS["tui"] |= READER_OPTIONS  # --replay of a file --batch reads with them
 _ALWAYS = frozenset({"quiet", "debug"})
 _MODE_FLAGS = {
     "tui": "the TUI",
@@ -604,7 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument(
         "--columns",
         metavar="MAP",
-        help="--batch: which columns are which where the header does not say: "
+        help="--batch, --calibrate, --allan, --replay: which columns are which where the "
+        "header does not say: "
         "t=NAME,ax=NAME,ay=NAME,az=NAME[,gx=NAME,gy=NAME,gz=NAME] (names, 1-based "
         "positions, then a file without a header row works too, or GROUP/NAME under a "
         "two-row header: ax=right_sensor/acc_x); all three axes of each",
@@ -612,13 +614,15 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument(
         "--units",
         metavar="MAP",
-        help="--batch: units over what the header says: accel=g|mg|m/s2|counts, "
+        help="--batch, --calibrate, --allan, --replay: units over what the header says: "
+        "accel=g|mg|m/s2|counts, "
         "gyro=deg/s|rad/s|mdps|counts, time=s|ms|us|ns",
     )
     out.add_argument(
         "--time-unit",
         choices=["s", "ms", "us", "ns"],
-        help="--batch: unit of the time column (over what the header says)",
+        help="--batch, --calibrate, --allan, --replay: unit of the time column (over what "
+        "the header says)",
     )
     out.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     out.add_argument(
@@ -680,6 +684,12 @@ def _check_options_fit_mode(args: argparse.Namespace, mode: str) -> None:
             raise UsageError(f"{flag} does not apply to {_MODE_FLAGS[mode]}")
     if args.speed != parser.get_default("speed") and args.replay is None:
         raise UsageError("--speed applies to --replay only")
+    if args.replay is None:
+        if mode == "tui":
+            for dest in sorted(READER_OPTIONS):
+                if getattr(args, dest, None) is not None:
+                    flag = "--" + dest.replace("_", "-")
+                    raise UsageError(f"{flag} applies to a file (--replay), not a live device")
 
 
 #: ranges of numeric options, checked before any mode runs: dest -> (low, high, unit,

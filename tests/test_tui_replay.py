@@ -115,3 +115,47 @@ async def test_replay_keys_seek_step_and_change_speed_live(tmp_path):
         p0 = app.source.position_s
         await wait_for(pilot, lambda: app.source.position_s > p0 + 8.0, "8 s at ×8")
         assert time.monotonic() - start < 15.0  # (×1 would take 8 s plus load: not asserted tight)
+
+
+def test_replay_reads_a_headerless_file_with_columns_as_batch_does(tmp_path):
+    """--replay takes --columns/--units/--time-unit like --batch (a headerless third-party
+    file): the samples released are the table reader's, time in ms converted to s."""
+    import argparse
+
+    from imu_tui.tui.sources import make_source
+
+    rng = np.random.default_rng(3)
+    n = 300
+    t_ms = np.arange(n) * 10.0  # 100 Hz in ms
+    a = rng.normal([0.1, -0.2, 9.8], 0.01, (n, 3))
+    path = tmp_path / "log.csv"
+    np.savetxt(path, np.c_[a, t_ms], delimiter=",", fmt="%.6f")
+    args = argparse.Namespace(replay=str(path), speed=1.0, rate=None, sensor=None,
+                              columns="ax=1,ay=2,az=3,t=4", units="time=ms",
+                              time_unit=None)  # fmt: skip
+    wall = [0.0]
+    src = make_source(args)
+    src._now = lambda: wall[0]
+    src.start()
+    got_t, got_a = [], []
+    while wall[0] < 10.0 and len(got_t) < n:
+        b = src.read_batch(0.0)
+        if len(b):
+            got_t += list(b.t_s)
+            got_a.append(np.asarray(b.accel_mps2))
+        wall[0] += 0.05
+    src.stop()
+    assert len(got_t) == n
+    np.testing.assert_allclose(np.diff(got_t), 0.01, rtol=1e-9)
+    np.testing.assert_allclose(np.vstack(got_a), a, atol=1e-6)
+
+
+@pytest.mark.parametrize("option", [["--columns", "t=1,ax=2,ay=3,az=4"], ["--time-unit", "ms"]])
+def test_reader_options_on_a_live_device_are_usage_errors(option):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", "--demo", *option],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 2
+    assert f"{option[0]} applies to a file (--replay)" in proc.stderr

@@ -78,6 +78,7 @@ class ReplaySource:
         speed: replay speed factor (> 0; 2 = twice real time).
         rate_hz: sample rate for files without a time column.
         sensor: sensor profile for files with raw counts only.
+        table: further ``open_table`` keywords (``columns``, ``units``, ``time_unit``).
         clock: the wall clock, s (``time.monotonic``; tests pass a fake one).
     """
 
@@ -90,11 +91,13 @@ class ReplaySource:
         rate_hz: float | None = None,
         sensor: str | None = None,
         clock: Callable[[], float] = time.monotonic,
+        table: dict | None = None,
     ):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
         self._now = clock
         self.path, self.speed, self.rate_hz, self.sensor = path, float(speed), rate_hz, sensor
+        self.table = dict(table or {})  # --columns, --units, --time-unit (open_table's)
         self.label = f"replay {path}"
         self._stats = Stats()
         self._data: Batch | None = None  # the whole file, t_s from 0
@@ -123,8 +126,9 @@ class ReplaySource:
         from imu_tui.io.table import open_table
 
         reader = open_table(
-            self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=REPLAY_CHUNK_ROWS
-        )
+            self.path, rate_hz=self.rate_hz, sensor=self.sensor, chunk_rows=REPLAY_CHUNK_ROWS,
+            **self.table,
+        )  # fmt: skip
         self.meta = dict(getattr(reader, "meta", {}) or {})
         parts = []
         try:
@@ -339,7 +343,13 @@ def make_source(args: argparse.Namespace, url: str | None = None) -> Source | No
     (or ``url``) -> SerialSource.
     """
     if getattr(args, "replay", None):
-        return ReplaySource(args.replay, speed=args.speed, rate_hz=args.rate, sensor=args.sensor)
+        from imu_tui.batch import table_options
+
+        table = {k: v for k, v in table_options(args).items() if k in ("columns", "units",
+                                                                        "time_unit")}  # fmt: skip
+        return ReplaySource(
+            args.replay, speed=args.speed, rate_hz=args.rate, sensor=args.sensor, table=table
+        )
     if getattr(args, "demo", False) and url is None:
         return DemoSource(seed=args.seed, rate_hz=args.rate or 100.0, scenario="bench")
     url = url or getattr(args, "port", None)
