@@ -684,6 +684,13 @@ def _check_options_fit_mode(args: argparse.Namespace, mode: str) -> None:
             raise UsageError(f"{flag} does not apply to {_MODE_FLAGS[mode]}")
     if args.speed != parser.get_default("speed") and args.replay is None:
         raise UsageError("--speed applies to --replay only")
+    if args.replay == "-" or (args.replay and os.path.exists(args.replay)
+                              and not os.path.isfile(args.replay)
+                              and not os.path.isdir(args.replay)):  # fmt: skip
+        raise UsageError(
+            f"--replay {args.replay}: a replay seeks in a file; save the stream first "
+            "(e.g. cat > run.csv), then --replay run.csv"
+        )
     if args.replay is None:
         if mode == "tui":
             for dest in sorted(READER_OPTIONS):

@@ -159,3 +159,17 @@ def test_reader_options_on_a_live_device_are_usage_errors(option):
                           capture_output=True, text=True, timeout=60)  # fmt: skip
     assert proc.returncode == 2
     assert f"{option[0]} applies to a file (--replay)" in proc.stderr
+
+
+def test_replay_of_a_pipe_is_a_usage_error(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "f"
+    os.mkfifo(fifo)
+    for target in ("-", str(fifo)):
+        proc = subprocess.run([sys.executable, "-m", "imu_tui", "--replay", target],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert proc.returncode == 2, proc.stderr
+        assert "a replay seeks in a file" in proc.stderr
