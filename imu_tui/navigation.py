@@ -33,6 +33,8 @@ LONG_MOVE_S = 5.0
 EVERYTHING_STILL = 0.98
 #: |mean f| at the alignment may differ from --gravity by this fraction before a warning
 GRAVITY_TOLERANCE = 0.02
+#: samples whose |f| and |ω| are kept for the unit hint of a failed alignment
+HINT_SAMPLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,8 @@ class Navigator:
         self._gaps = 0  # gaps bridged
         self._gap_s = 0.0  # their total length, s
         self._gap_first: float | None = None  # the time the first one ended, s
+        self._f_seen: list[np.ndarray] = []  # |f| and |ω| of the first samples (hints)
+        self._n_seen = 0
 
     def _bridge(self, t: np.ndarray, dt: np.ndarray) -> np.ndarray:
         """The intervals the navigation steps by: dt (n,) s with each gap replaced by
@@ -139,6 +143,10 @@ class Navigator:
         dt[1:] = np.diff(t)
         self._t_prev = float(t[-1])
         self._check_saturation(t, w)
+        if self._n_seen < HINT_SAMPLES:  # for a unit hint when no rest is found
+            k = min(HINT_SAMPLES - self._n_seen, n)
+            self._f_seen.append(np.c_[np.linalg.norm(f[:k], axis=1), np.linalg.norm(w[:k], axis=1)])
+            self._n_seen += k
         step = self._bridge(t, dt)
         still = self._detect(t, f, w, step)
         self._track(still, step)
@@ -196,7 +204,7 @@ class Navigator:
             raise DataError(
                 f"--model ins: no rest of {cfg.ins.align_s:g} s (--align) to align on: "
                 f"the board must be still for a moment, ideally at the start "
-                f"({self._stances} shorter still period(s) found)"
+                f"({self._stances} shorter still period(s) found){self._unit_hint()}"
             )
         out = []
         if self._gaps:
@@ -246,6 +254,27 @@ class Navigator:
                 "the drift grows unchecked there"
             )
         return out
+
+    def _unit_hint(self) -> str:
+        """A hint when the first samples' median |f| is far from gravity or the median
+        |ω| is large: units the header misstates make every sample look moving."""
+        if not self._f_seen:
+            return ""
+        seen = np.vstack(self._f_seen)
+        f_med, w_med = (float(v) for v in np.median(seen, axis=0))
+        g = self.config.ins.gravity_mps2
+        if not 0.5 * g < f_med < 1.5 * g:
+            guess = "g (--units accel=g)" if 0.5 < f_med < 1.5 else "another unit (--units accel=…)"
+            return (
+                f"; the median |f| of the first samples is {f_med:.3g} m/s^2, not about "
+                f"{g:g}: is the accelerometer in {guess}?"
+            )
+        if w_med > 1.0:
+            return (
+                f"; the median |ω| of the first samples is {w_med:.3g} rad/s: is the gyro in "
+                "deg/s (--units gyro=deg/s)?"
+            )
+        return ""
 
     def _rate(self) -> float:
         det = self._detector

@@ -229,3 +229,25 @@ def test_a_gap_in_time_is_bridged_not_integrated(recordings, tmp_path):
             end = np.array(s["model"]["ins"][f]["end_position_m"])
             # the cut's displacement is missing, plus the drift of a different stride
             assert np.linalg.norm(end - full_end) < lost + 2.0, (f, start_s, end, full_end)
+
+
+@pytest.mark.parametrize("which", ["accel-in-g", "gyro-in-dps"])
+def test_no_rest_because_of_units_says_which_unit(recordings, tmp_path, which):
+    """Accelerometer values in g under _mps2 headers, or deg/s under _radps: every sample
+    looks moving and no rest is found; the error names the likely unit and option."""
+    rows = list(csv.reader(recordings["walk"].open()))
+    head = rows[0]
+    cols = ("ax_mps2", "ay_mps2", "az_mps2") if which == "accel-in-g" else (
+        "gx_radps", "gy_radps", "gz_radps")  # fmt: skip
+    scale = 1 / 9.80665 if which == "accel-in-g" else 180 / np.pi
+    idx = [head.index(c) for c in cols]
+    bad = tmp_path / "bad.csv"
+    with bad.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(head)
+        for r in rows[1:]:
+            w.writerow([f"{float(v) * scale:.9g}" if i in idx else v for i, v in enumerate(r)])
+    proc = cli("--batch", bad, "--model", "ins")
+    assert proc.returncode == 1, proc.stderr
+    want = "--units accel=g" if which == "accel-in-g" else "--units gyro=deg/s"
+    assert "no rest" in proc.stderr and want in proc.stderr, proc.stderr
