@@ -153,10 +153,14 @@ class ChunkReader:
             with np.errstate(over="ignore"):  # |a| of 1e200 cells: inf, no warning
                 med = float(np.median(np.linalg.norm(a, axis=1))) / STANDARD_GRAVITY
             if not PLAUSIBLE_G[0] <= med <= PLAUSIBLE_G[1]:
+                shift = (
+                    " (lsm303 reads counts already shifted to 12 bits)"
+                    if prof.name.startswith("lsm303")
+                    else ""
+                )
                 self.warnings.append(
                     f"{self._where}:{line_no}: median |a| = {med:.3g} g with profile {prof.name} "
-                    "(about 1 g expected): wrong --sensor, range or shift? (lsm303 reads "
-                    "counts already shifted to 12 bits)"
+                    f"(about 1 g expected): wrong --sensor, range or shift?{shift}"
                 )
 
     def __iter__(self) -> Iterator[TableChunk]:
