@@ -11,6 +11,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from test_record import CMD, record_dropped_link  # (tests/ is on sys.path)
 
 from imu_tui.io import recording
@@ -223,3 +224,19 @@ def test_replay_holds_a_marked_gap_for_one_second_not_eleven(tmp_path):
         wall[0] += 0.05
     src.stop()
     assert n == 1100
+
+
+@pytest.mark.parametrize("unit, warned", [("us", True), ("s", False)])
+def test_an_implausible_rate_from_the_time_column_is_warned(tmp_path, unit, warned):
+    """bench.csv's seconds read as µs give 1e8 Hz: a warning names the time unit."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "recordings" / "bench.csv"
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", "--batch", str(src), "--json",
+                           "--time-unit", unit], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    hit = [w for w in json.loads(proc.stdout)["warnings"] if "a wrong time unit?" in w]
+    assert bool(hit) == warned, hit

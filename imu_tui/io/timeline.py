@@ -37,6 +37,8 @@ from imu_tui.io.chunk import TableChunk, concat_chunks
 
 GAP_FACTOR = 5.0  # Δt above this many median Δt is a gap ...
 GAP_MIN_S = 0.05  # ... when it is also at least this long, s (recordings mark the same)
+#: sample rates an IMU recording plausibly has, Hz: outside, the time unit is likely wrong
+PLAUSIBLE_RATE_HZ = (0.01, 1e5)
 BURST_MEDIAN = 0.5  # bursty: median Δt below this fraction of the mean Δt ...
 BURST_LONG = 0.05  # ... and more than this fraction of Δt above twice the mean
 BURST_MIN_ROWS = 200  # fewer rows than this in the window: no burst test
@@ -246,6 +248,13 @@ class TimeRules:
 
     def _report(self, rows: int) -> None:
         st = self.stats
+        med_dt = st["median_dt_s"]
+        if med_dt and not PLAUSIBLE_RATE_HZ[0] <= 1.0 / float(med_dt) <= PLAUSIBLE_RATE_HZ[1]:
+            self.warnings.append(
+                f"{self.where}: the time column gives {1.0 / float(med_dt):.3g} Hz, outside "
+                f"{PLAUSIBLE_RATE_HZ[0]:g}-{PLAUSIBLE_RATE_HZ[1]:g} Hz: a wrong time unit? "
+                "(--units time=s|ms|us|ns, or --rate HZ)"
+            )
         if st["repeats"]:
             share = 100.0 * st["repeats"] / max(rows, 1)  # type: ignore[operator]
             self.warnings.append(
