@@ -83,6 +83,13 @@ def _variances(name: str, value: float | tuple[float, ...]) -> float | tuple[flo
     return _positive(name, value)
 
 
+#: a chunk without any acceleration value (a gyro-only board's recording)
+NO_ACCEL = (
+    "no accelerometer data: every acceleration cell is empty or nan "
+    "(a gyro-only recording? --allan characterises its gyro)"
+)
+
+
 @dataclass(frozen=True)
 class PipelineConfig:
     """Everything the pipeline needs, fixed for a run.
@@ -672,6 +679,8 @@ class Pipeline:
             self._t_first = float(t[0])
         for name, values in (("acceleration", a), ("gyro rate", w)):
             gone = np.isnan(values).all(axis=0)
+            if name == "acceleration" and gone.all():
+                raise DataError(NO_ACCEL)
             if gone.any():
                 missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
                 raise DataError(f"--model ins needs x, y and z {name}; missing: {missing}")
@@ -738,6 +747,8 @@ class Pipeline:
         if n == 0:
             return self._empty()
         a = a_full[:, self._cols] - self._gravity[self._cols] + self.config.bias_mps2
+        if np.isnan(a_full).all():  # e.g. a gyro-only board's recording
+            raise DataError(NO_ACCEL)
         if np.isnan(a).all(axis=0).any():
             missing = [
                 ax for ax, bad in zip(self.config.axes, np.isnan(a).all(axis=0), strict=True) if bad

@@ -258,7 +258,8 @@ BAD_FILES = {
     "no_accel": ("t_s,temp_c\n0.0,21\n0.01,21\n", None),
     "text_cell": ("\n".join([HDR, *GOOD[:3], "0.03,abc,0.2,9.8", *GOOD[4:]]) + "\n", 5),
     "time_backwards": ("\n".join([HDR, *GOOD[:3], "0.01,0.1,0.2,9.8"]) + "\n", 5),
-    "nan_cell": ("\n".join([HDR, *GOOD[:2], "0.02,nan,0.2,9.8", *GOOD[3:]]) + "\n", 4),
+    # (a nan data cell is a missing value: tests/test_missing_values.py)
+    "nan_time": ("\n".join([HDR, *GOOD[:2], "nan,0.1,0.2,9.8", *GOOD[3:]]) + "\n", 4),
     "inf_cell": ("\n".join([HDR, *GOOD[:4], "0.04,0.1,inf,9.8"]) + "\n", 6),
     "ragged": ("\n".join([HDR, GOOD[0], "0.01,0.1,0.2", *GOOD[2:]]) + "\n", 3),
     "binary": (bytes(range(256)) * 8, None),

@@ -158,7 +158,8 @@ def test_crlf_blank_lines_and_a_last_line_without_newline(tmp_path):
     data = r.read_all()
     np.testing.assert_array_equal(data.accel_mps2[:, 0], [1, 2, 3])
     np.testing.assert_array_equal(data.lines, [2, 4, 5])
-    assert r.warnings == []
+    # the last line is used, but said (it may be cut inside its last cell)
+    assert r.warnings == [f"{path}:5: the last line has no newline (cut short?): used as it is"]
 
 
 def test_truncated_last_line_is_dropped_with_a_warning(tmp_path):
@@ -264,11 +265,13 @@ def test_text_cell_names_line_and_column(tmp_path):
 
 
 def test_empty_cell(tmp_path):
-    path = write(tmp_path / "a.csv", "t_s,ax_mps2,ay_mps2\n0,1,2\n1,,2\n")
-    assert error_of(path) == f"{path}:3: empty cell in column ax_mps2"
+    # the time cell is required (an empty data cell is a missing value:
+    # tests/test_missing_values.py)
+    path = write(tmp_path / "a.csv", "t_s,ax_mps2,ay_mps2\n0,1,2\n,1,2\n")
+    assert error_of(path) == f"{path}:3: empty cell in column t_s"
 
 
-@pytest.mark.parametrize("bad", ["nan", "inf", "-inf", "NaN"])
+@pytest.mark.parametrize("bad", ["inf", "-inf"])
 def test_nan_and_inf_cells(tmp_path, bad):
     path = write(tmp_path / "a.csv", f"t_s,ax_mps2\n0,1\n1,{bad}\n2,3\n")
     msg = error_of(path)

@@ -7,8 +7,11 @@ the run has numba loaded: the same doubles as loadtxt, about four times faster.
 Otherwise, or when that parser declines the block, the fast path checks the block
 with vectorised byte counts (separators, newlines, NUL bytes) and parses it with
 one ``numpy.loadtxt`` call; only a block that fails is parsed line by line, to
-name the offending line in a ``DataError`` ``file:line: what``. Checking the
-values (NaN, time order) is the reader's.
+name the offending line in a ``DataError`` ``file:line: what``. An empty data
+cell (any used column but time and the sample counter: :func:`missing_ok`) is a
+missing value and reads as NaN, as a ``nan`` cell does; such blocks take the
+loadtxt or line-by-line path (the compiled parser declines them). Checking the
+values (NaN, time order, rows with no value) is the reader's.
 """
 
 from __future__ import annotations
@@ -22,6 +25,13 @@ from imu_tui.io.columns import Column
 from imu_tui.io.fastparse import Layout, parse_plain
 from imu_tui.io.guess import iso_seconds
 from imu_tui.io.textstream import split_cells
+
+
+def missing_ok(col: Column) -> bool:
+    """A cell of this column may be missing (empty or ``nan``: NaN in the chunk):
+    every data column (acceleration, gyro, counts, truth, temperature), not the
+    time and the sample counter, which every row needs."""
+    return col.kind not in ("time", "seq")
 
 
 class BlockParser:
@@ -44,6 +54,7 @@ class BlockParser:
         self.cols = cols
         self.warnings = warnings
         self.usecols = tuple(c.index for c in cols)
+        self.optional = tuple(missing_ok(c) for c in cols)  # an empty cell reads as NaN
         self.mode = "lean"  # "counted" once a block's last column is not numeric
         self.padding = 0  # lines of NUL bytes only, skipped
         # the last column makes loadtxt refuse a short line (when it is not used anyway)
@@ -65,7 +76,9 @@ class BlockParser:
 
         ``error`` is the DataError of the first bad line, or None; the rows
         returned are then those before it. ``cut``: the stream ended early (a
-        last line without newline is then dropped with a warning).
+        last line without newline is then dropped with a warning). A last line
+        without newline that parses is used, with a warning (it may be cut inside
+        its last cell).
         """
         tail = b""
         if not data.endswith(b"\n"):  # only at the end of the file
@@ -85,6 +98,12 @@ class BlockParser:
             if cut:
                 self._warn_cut(first_line + n_lines)
             if row is not None:
+                note = (
+                    f"{self.where}:{first_line + n_lines}: the last line has no newline "
+                    "(cut short?): used as it is"
+                )
+                if note not in self.warnings:  # (once, however often the file is read)
+                    self.warnings.append(note)
                 values = np.vstack([values, row[None, :]])
                 lines = np.append(lines, first_line + n_lines)
             n_lines += 1
@@ -157,6 +176,9 @@ class BlockParser:
         out = np.empty(len(self.cols))
         for j, col in enumerate(self.cols):
             cell = cells[col.index].strip().strip('"')
+            if not cell and self.optional[j]:
+                out[j] = np.nan  # a missing value (an interleaved record, a lost axis)
+                continue
             if not cell:
                 raise DataError.at(self.where, line_no, f"empty cell in column {col.name}")
             try:
@@ -215,6 +237,6 @@ class BlockParser:
             return None
 
     def _warn_cut(self, line_no: int) -> None:
-        self.warnings.append(
-            f"{self.where}:{line_no}: last line is cut short (no newline); dropped"
-        )
+        note = f"{self.where}:{line_no}: last line is cut short (no newline); dropped"
+        if note not in self.warnings:
+            self.warnings.append(note)

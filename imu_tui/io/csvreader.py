@@ -64,7 +64,7 @@ from imu_tui.io.columns import (
     map_columns,
     recognise,
 )
-from imu_tui.io.csvblocks import BlockParser
+from imu_tui.io.csvblocks import BlockParser, missing_ok
 from imu_tui.io.guess import iso_seconds
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sidecar import sidecar_path
@@ -101,6 +101,12 @@ def _groups(line: str, delimiter: str, ncells: int) -> list[str] | None:
     if len(cells) != ncells or not named or any(looks_numeric(c) for c in named):
         return None
     return cells if len(set(named)) < len(named) else None
+
+
+def _has_value(cells: list[str], index: int) -> bool:
+    """Cell ``index`` of a peeked row holds a value (not empty, not ``nan``)."""
+    cell = cells[index] if index < len(cells) else ""
+    return bool(cell) and cell.lower().lstrip("+-") != "nan"
 
 
 class TableReader(ChunkReader):
@@ -426,14 +432,18 @@ class TableReader(ChunkReader):
                 )
 
     def _time_origin(self) -> float:
-        """The time subtracted from every stamp (s): the first one when it is
+        """The time subtracted from every stamp (s): the first sample's when it is
         text (ISO 8601, a clock time) or epoch-like (> ``EPOCH_S``, e.g. ns since
         1970), else 0."""
         tcol = next((c for c in self._cols if c.kind == "time"), None)
         if tcol is None or not self._peek:
             return 0.0
+        data = [c.index for c in self._cols if missing_ok(c)]
+        first = next(  # the first row with a sample (rows without one are skipped)
+            (r for r in self._peek if any(_has_value(r, i) for i in data)), self._peek[0]
+        )
         try:
-            cell = self._peek[0][tcol.index]
+            cell = first[tcol.index]
             t = iso_seconds(cell) if tcol.iso else float(cell) * tcol.scale
         except (ValueError, IndexError):
             return 0.0
@@ -472,10 +482,12 @@ class TableReader(ChunkReader):
         parser = BlockParser(
             self._where, self.delimiter, len(self.header), self._cols, self.warnings
         )
+        self._empty_rows, self._empty_first = 0, 0
         while True:
             data = stream.block(block_bytes)
             self.bytes_read = stream.raw.tell()
             if not data:
+                self._note_empty()
                 if parser.padding:
                     self.warnings.append(
                         f"{self._where}: {parser.padding} line(s) of NUL bytes only skipped "
@@ -484,6 +496,8 @@ class TableReader(ChunkReader):
                 return
             values, lines, n_lines, error = parser.parse(data, line_no + 1, stream.cut)
             line_no += n_lines
+            if values.shape[0] and not np.isfinite(values).all():
+                values, lines = self._drop_empty(values, lines)
             if values.shape[0]:
                 good, bad = self._validate(values, lines)
                 if bad is not None:  # NaN/inf or time going backwards: earlier than `error`
@@ -492,12 +506,40 @@ class TableReader(ChunkReader):
                     # the rows before a bad line are delivered; the error comes next
                     yield self._make_chunk(values, lines)
             if error is not None:
+                self._note_empty()
                 raise error
+
+    def _drop_empty(self, values: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rows that carry a sample: a row whose data cells (every used column
+        but time and the counter) are all missing (NaN: empty or ``nan``) is left
+        out and counted (the airbrakes CX5 logs interleave such records: RAW rows
+        with the accelerometer, ESTIMATED rows without). A row missing some cells
+        keeps NaN there (a lost axis: the filters only predict at it)."""
+        data = [j for j, c in enumerate(self._cols) if missing_ok(c)]
+        empty = np.isnan(values[:, data]).all(axis=1)
+        if not empty.any():
+            return values, lines
+        if not self._empty_rows:
+            self._empty_first = int(lines[np.argmax(empty)])
+        self._empty_rows += int(np.count_nonzero(empty))
+        return values[~empty], lines[~empty]
+
+    def _note_empty(self) -> None:
+        """The warning of the rows ``_drop_empty`` left out (once per file)."""
+        if not self._empty_rows:
+            return
+        note = (
+            f"{self._where}: {self._empty_rows} rows with no value in the used columns skipped "
+            f"(first at line {self._empty_first}; interleaved records?)"
+        )
+        if note not in self.warnings:
+            self.warnings.append(note)
 
     def _validate(self, values: np.ndarray, lines: np.ndarray) -> tuple[int, DataError | None]:
         """(number of leading good rows, DataError of the first bad row or None).
 
-        Bad: NaN/inf in a column that does not allow NaN, an SI value beyond
+        Bad: inf anywhere, NaN in the time or counter column (NaN in a data
+        column is a missing value: ``csvblocks.missing_ok``), an SI value beyond
         ``PHYSICAL_LIMITS`` (1e308 is no acceleration), time going backwards
         (also across chunks; a repeated stamp is fine: ``imu_tui.io.timeline``
         spreads it). Only the first bad row is named.
@@ -507,7 +549,7 @@ class TableReader(ChunkReader):
         if not np.isfinite(values).all():
             bad = ~np.isfinite(values)
             for j, col in enumerate(self._cols):
-                if col.allow_nan:
+                if col.allow_nan or missing_ok(col):
                     bad[:, j] &= ~np.isnan(values[:, j])
             if bad.any():
                 i, j = np.argwhere(bad)[0]
