@@ -19,12 +19,13 @@ from imu_tui.errors import DataError
 AXES = "xyz"
 
 
-def allan_plot(doc: dict, res: AllanResult) -> str:
+def allan_plot(doc: dict, res: AllanResult, key: str = "axes", unit: str = "m/s^2") -> str:
     """Log-log plot of ``--allan``'s result with −½ and +½ reference slopes.
 
     ``doc`` is the Allan summary (interfaces.md "Allan summary"), ``res`` the
-    deviations (tau_s (k,), adev (k, 3) m/s^2). Returns the plot as text; colour
-    codes only when stdout is a terminal.
+    deviations (tau_s (k,), adev (k, 3) in ``unit``) of the summary's block ``key``
+    (``axes``, or ``gyro_axes`` with ``unit`` rad/s for a gyro-only capture).
+    Returns the plot as text; colour codes only when stdout is a terminal.
     """
 
     plt.clear_figure()
@@ -38,14 +39,15 @@ def allan_plot(doc: dict, res: AllanResult) -> str:
         keep = shown[:, i]
         plt.plot(tau[keep].tolist(), res.adev[keep, i].tolist(), label=f"adev {a}", marker="dot")
     lo, hi = float(res.adev[shown].min()) / 2.0, float(res.adev[shown].max()) * 1.2
-    ax = doc["axes"]["x"]
+    name = "x" if "x" in doc[key] else next(iter(doc[key]))  # (gyro: a constant axis is left out)
+    ax, i = doc[key][name], AXES.index(name)
     k = ax["random_walk"]
     if k is None:  # a +1/2 reference through the minimum, for the eye
-        j = int(np.argmin(np.where(shown[:, 0], res.adev[:, 0], np.inf)))
-        k = res.adev[j, 0] / math.sqrt(tau[j] / 3.0)
+        j = int(np.argmin(np.where(shown[:, i], res.adev[:, i], np.inf)))
+        k = res.adev[j, i] / math.sqrt(tau[j] / 3.0)
     refs = (
-        ("slope -1/2 (N, x)", ax["white_noise_density"] / np.sqrt(tau)),
-        ("slope +1/2 (K, x)", k * np.sqrt(tau / 3.0)),
+        (f"slope -1/2 (N, {name})", ax["white_noise_density"] / np.sqrt(tau)),
+        (f"slope +1/2 (K, {name})", k * np.sqrt(tau / 3.0)),
     )
     for label, line in refs:
         keep = (line >= lo) & (line <= hi)  # only where it meets the data's range
@@ -53,7 +55,7 @@ def allan_plot(doc: dict, res: AllanResult) -> str:
             plt.plot(tau[keep].tolist(), line[keep].tolist(), label=label, marker="-")
     plt.xscale("log")
     plt.yscale("log")
-    plt.title("Allan deviation (m/s^2) vs tau (s)")
+    plt.title(f"Allan deviation ({unit}) vs tau (s)")
     plt.xlabel("tau s")
     plt.plotsize(100, 30)
     text = plt.build()

@@ -49,6 +49,8 @@ def noise_from_doc(
         raise ValueError('not an Allan summary: no "axes" object')
     if key != "axes" and not isinstance(doc.get(key), dict):
         raise LookupError(f'no "{key}" in the Allan summary')
+    if key == "axes" and not doc["axes"] and doc.get("accelerometer"):
+        raise ValueError(f"no accelerometer axes: {doc['accelerometer']}")
     qa_all: list[float] = []
     qb_all: list[float] = []
     notes: list[str] = []

@@ -82,7 +82,8 @@ GAP_WARN_S = 1.0  # a time step longer than this (and 100 intervals) is named in
 @dataclass
 class Capture:
     """One file read whole: time (n,) s, acceleration (n, 3) m/s^2, file lines (n,),
-    and the gyro rate (n, 3) rad/s (NaN without a gyro); with ``temperature`` the
+    and the gyro rate (n, 3) rad/s (NaN without a gyro; ``has_accel`` False and the
+    acceleration NaN: a gyro-only capture, for --allan); with ``temperature`` the
     temperature column (n,) as written (``temp_column`` its name), else None.
     ``rate_hz`` is 1 / the median Δt; ``mean_rate_hz`` (n − 1) / duration;
     ``bursty_rate_hz`` the reader's honest rate when it found bursty stamps."""
@@ -99,6 +100,7 @@ class Capture:
     mean_rate_hz: float | None = None
     bursty_rate_hz: float | None = None
     gap_warned: bool = False
+    has_accel: bool = True  # False: --allan of a gyro-only capture (accel_mps2 all NaN)
 
     @property
     def duration_s(self) -> float:
@@ -237,15 +239,33 @@ def _read_source(
     if not n:
         raise DataError.at(path, None, "no data rows")
     t, a, lines = buf.t[:n], buf.a[:n], buf.lines[:n]
-    missing = [AXES[i] for i in range(3) if np.isnan(a[:, i]).all()]
+    g = buf.g[:n] if buf.g is not None else None
+    temp = None if buf.temp is None else buf.temp[:n]
+    has_accel = not (mode == "allan" and g is not None and np.isnan(a).all())
+    missing = [AXES[i] for i in range(3) if has_accel and np.isnan(a[:, i]).all()]
     if missing:
         raise DataError.at(
-            path, None, f"no a{missing[0]} column: --calibrate and --allan need all three axes"
+            path,
+            None,
+            f"no a{missing[0]} values (no column, or every cell empty or nan): "
+            "--calibrate and --allan need all three axes",
         )
+    keep = _complete_rows(a if has_accel else None, g)
+    if keep is not None:  # rows missing an axis: left out, said
+        _warn(
+            f"{path}: {int(np.count_nonzero(~keep))} rows missing an axis left out (first at "
+            f"line {int(lines[np.argmin(keep)])}){_DROP_TAIL[mode]}"
+        )
+        t, a, lines = t[keep], a[keep], lines[keep]
+        g = None if g is None else g[keep]
+        temp = None if temp is None else temp[keep]
+        n = len(t)
+        if not n:
+            raise DataError.at(path, None, "no row with every axis")
     rate = 1.0 / _median_inplace(np.diff(t)) if len(t) > 1 else float("nan")
     if not gap_warned:
         gap_warned = _warn_gap(path, t, lines, mode)
-    gyro = buf.g[:n] if buf.g is not None else np.full((n, 3), np.nan)
+    gyro = g if g is not None else np.full((n, 3), np.nan)
     rules = getattr(reader, "time_rules", None)
     bursty = rules.stats.get("bursty_rate_hz") if rules is not None else None
     return Capture(
@@ -256,12 +276,34 @@ def _read_source(
         str(reader.columns.get("accel")),
         rate,
         gyro,
-        temp=None if buf.temp is None else buf.temp[:n],
+        temp=temp,
         temp_column=getattr(reader, "temperature_column", None),
         mean_rate_hz=(n - 1) / float(t[-1] - t[0]) if n > 1 and t[-1] > t[0] else None,
         bursty_rate_hz=None if bursty is None else float(bursty),
         gap_warned=gap_warned,
+        has_accel=has_accel,
     )
+
+
+#: what the warning about rows missing an axis adds, per mode
+_DROP_TAIL = {
+    "calibrate": " of the still detection and the fits",
+    "allan": "; the Allan deviation treats the rest as evenly spaced",
+}
+
+
+def _complete_rows(a: np.ndarray | None, g: np.ndarray | None) -> np.ndarray | None:
+    """(n,) True where a row has every axis of the acceleration ``a`` (n, 3) and the
+    gyro ``g`` (n, 3) (each when given): the rows the still detection, the fits and
+    the Allan deviation use (a cut device line left the rest NaN); None when all do."""
+    nan = None
+    for x in (a, g):
+        if x is not None:
+            row = np.isnan(x).any(axis=1)
+            nan = row if nan is None else nan | row
+    if nan is None or not nan.any():
+        return None
+    return ~nan
 
 
 #: the end of the reader's gap warning (for --batch), and what it says here instead
@@ -800,9 +842,16 @@ def _allan_capture(args: argparse.Namespace) -> Capture:
             "(minutes for the white noise, hours for the bias instability)",
         )
     irregular = _honest_rate(cap)
-    still, thr = still_mask(
-        cap.t_s, cap.accel_mps2, args.still_window, args.still_threshold, rate_hz=cap.rate_hz
-    )
+    if not cap.has_accel:  # the motion check reads the accelerometer
+        _warn(
+            f"{cap.path}: no accelerometer values (every cell empty or nan): the gyro alone, "
+            "not checked for motion (keep the board still)"
+        )
+        still = np.ones(len(cap.t_s), dtype=bool)
+    else:
+        still, thr = still_mask(
+            cap.t_s, cap.accel_mps2, args.still_window, args.still_threshold, rate_hz=cap.rate_hz
+        )
     if not still.all():
         j = int(np.argmin(still))
         raise DataError.at(
@@ -891,19 +940,23 @@ def accel_axes(cap: Capture, res: AllanResult) -> dict:
 
 def allan_summary(
     cap: Capture,
-    res: AllanResult,
+    res: AllanResult | None,
     gyro_res: AllanResult | None = None,
     temperature: dict | None = None,
 ) -> dict:
     """The contract's ``--allan --json`` document; with ``gyro_res`` also ``gyro_axes``
     and ``gyro_units``; with ``temperature`` (:func:`temperature_block`) a
-    ``temperature`` block."""
+    ``temperature`` block. ``res`` None (a gyro-only capture): ``axes`` is empty and
+    ``accelerometer`` says it is absent (``gyro_res`` is then required)."""
+    first = res if res is not None else gyro_res
+    assert first is not None
     doc = {
         "file": cap.path,
-        "samples": int(res.n_samples),
+        "samples": int(first.n_samples),
         "duration_s": cap.duration_s,
-        "rate_hz": res.rate_hz,
-        "axes": accel_axes(cap, res),
+        "rate_hz": first.rate_hz,
+        "axes": accel_axes(cap, res) if res is not None else {},
+        **({} if res is not None else {"accelerometer": NO_ACCEL_NOTE}),
         "units": UNITS,
         "confidence": "68.3 % chi-squared interval, white-noise edf (NIST SP 1065 Table 5)",
         "fit": FIT_NOTE,
@@ -915,6 +968,9 @@ def allan_summary(
         doc["temperature"] = temperature
     return doc
 
+
+#: ``accelerometer`` of a gyro-only capture's summary (its ``axes`` is empty)
+NO_ACCEL_NOTE = "absent: every accelerometer cell is empty or nan (a gyro-only capture)"
 
 FIT_NOTE = (
     "N, B, K: weighted least squares of sigma^2 = N^2/tau + 0.4413 B^2 + K^2 tau/3 "
@@ -1032,6 +1088,8 @@ def temperature_block(cap: Capture, gyro_ok: bool) -> dict | None:
     for key, data, names in (("axes", cap.accel_mps2, AXES), ("gyro_axes", cap.gyro_radps, AXES)):
         if key == "gyro_axes" and (not gyro_ok or data is None):
             continue
+        if key == "axes" and not cap.has_accel:
+            continue
         slopes_doc, slopes = _bias_slopes(data, tc, names)
         corrected = data - tc[:, None] * slopes[None, :]  # y − s (T − T̄)
         res = allan_deviation(corrected, rate)
@@ -1070,6 +1128,10 @@ def kalibr_yaml(doc: dict, source: str) -> str:
             None,
             "--kalibr needs the gyroscope's noise too, and the capture has no gyro "
             "columns (gx_radps, gx_dps, ...)",
+        )
+    if not doc.get("axes"):
+        raise DataError.at(
+            source, None, "--kalibr needs the accelerometer's noise too, and the capture has none"
         )
     qa, qb, notes_a = noise_from_doc(doc, tuple(AXES), "axes", Path(source).name)
     qg, qbg, notes_g = noise_from_doc(doc, tuple(doc["gyro_axes"]), "gyro_axes", Path(source).name)
@@ -1123,13 +1185,28 @@ def _pm(v: float | None, err: float | None) -> str:
     return f"{v:.3e}" + ("" if err is None else f" ±{err:.1e}")
 
 
-def _allan_table(doc: dict, res: AllanResult) -> str:
+def _allan_table(doc: dict, res: AllanResult | None) -> str:
     gaps_s = doc["duration_s"] - (doc["samples"] - 1) / doc["rate_hz"]  # span not sampled
     gap_text = f" ({gaps_s:.1f} s of it in gaps)" if gaps_s > 10.0 / doc["rate_hz"] else ""
+    head = f"{doc['file']}: {doc['samples']} samples, {doc['duration_s']:.1f} s{gap_text} at "
+    if res is None:  # a gyro-only capture
+        lines = [head + f"{doc['rate_hz']:.4g} Hz; accelerometer {doc['accelerometer']}"]
+    else:
+        lines = [
+            head + f"{doc['rate_hz']:.4g} Hz; overlapping Allan deviation (m/s^2), "
+            "68.3 % bounds in the JSON",
+            *_accel_lines(doc, res),
+        ]
+    lines += _gyro_lines(doc)
+    temp = doc.get("temperature")
+    if temp:
+        lines += _temperature_lines(temp)
+    return "\n".join(lines)
+
+
+def _accel_lines(doc: dict, res: AllanResult) -> list[str]:
+    """The accelerometer part of the --allan text: deviations, N B K, filter settings."""
     lines = [
-        f"{doc['file']}: {doc['samples']} samples, {doc['duration_s']:.1f} s{gap_text} at "
-        f"{doc['rate_hz']:.4g} Hz; overlapping Allan deviation (m/s^2), "
-        "68.3 % bounds in the JSON",
         f"{'tau_s':>10} {'terms':>9} " + " ".join(f"{'adev_' + a:>11}" for a in AXES),
     ]
     for j in range(len(res.tau_s)):
@@ -1181,6 +1258,12 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
         lines.append("  (K '-': no rate random walk seen within the capture; record longer)")
     if any(doc["axes"][a]["bias_instability_is_bound"] for a in AXES):
         lines.append("  (B '<': no flicker floor seen, an upper bound; record longer)")
+    return lines
+
+
+def _gyro_lines(doc: dict) -> list[str]:
+    """The gyro part of the --allan text (none without a gyro)."""
+    lines: list[str] = []
     gyro = doc.get("gyro_axes")
     if gyro:
         lines.append("")
@@ -1193,10 +1276,16 @@ def _allan_table(doc: dict, res: AllanResult) -> str:
                 f"{_pm(ds['bias_instability_deg_per_h'], ds['bias_instability_err_deg_per_h'])}"
                 f"  K {_k_text(g)} rad/s^2/sqrt(Hz)"
             )
-    temp = doc.get("temperature")
-    if temp:
-        lines += _temperature_lines(temp)
-    return "\n".join(lines)
+    return lines
+
+
+def _gyro_plot(doc: dict, gyro_res: AllanResult | None) -> str:
+    """--plot of a gyro-only capture: the gyro's deviations (rad/s)."""
+    from imu_tui.termplot import allan_plot
+
+    if gyro_res is None or not doc.get("gyro_axes"):
+        raise DataError.at(doc["file"], None, "--plot: the gyro channels do not change")
+    return allan_plot(doc, gyro_res, key="gyro_axes", unit="rad/s")
 
 
 def _temperature_lines(temp: dict) -> list[str]:
@@ -1232,12 +1321,14 @@ def run_allan(args: argparse.Namespace) -> int:
             raise UsageError("--kalibr and --out name the same file")
         _check_out(kalibr, inputs)
     cap = _allan_capture(args)
-    res = allan_deviation(cap.accel_mps2, cap.rate_hz)
     gyro = cap.gyro_radps
     gyro_res = None
     gyro_ok = gyro is not None and bool(np.isfinite(gyro).all())
     if gyro_ok:
         gyro_res = allan_deviation(gyro, cap.rate_hz)
+    res = allan_deviation(cap.accel_mps2, cap.rate_hz) if cap.has_accel else None
+    if res is None and gyro_res is None:
+        raise DataError.at(cap.path, None, "no accelerometer and no gyro values")
     doc = allan_summary(cap, res, gyro_res, temperature_block(cap, gyro_ok))
     yaml_text = kalibr_yaml(doc, cap.path) if kalibr else None  # (a refusal writes nothing)
     if args.out:
@@ -1257,5 +1348,6 @@ def run_allan(args: argparse.Namespace) -> int:
     if args.plot:  # with --json the plot goes to stderr, keeping stdout JSON
         from imu_tui.termplot import allan_plot  # plotext only when --plot asks
 
-        print(allan_plot(doc, res), file=sys.stderr if args.json else sys.stdout)
+        plot = allan_plot(doc, res) if res is not None else _gyro_plot(doc, gyro_res)
+        print(plot, file=sys.stderr if args.json else sys.stdout)
     return 0
