@@ -21,8 +21,12 @@ file is (a 1 GB file is never loaded whole). Accepted (interfaces.md
   (then t_k = k / rate_hz, k from 0);
 - acceleration in m/s^2, g, or raw counts with a sensor profile (argument,
   else the sidecar's ``sensor``); a missing axis reads as NaN;
-- gyro (optional) in rad/s, °/s or counts; NaN cells are accepted in gyro
-  columns (a profile without a gyro records NaN);
+- gyro (optional) in rad/s, °/s or counts;
+- missing values: an empty or ``nan`` cell of a data column (every used column
+  but time and ``seq``) is NaN in the chunk (``--record`` writes ``nan`` for an
+  axis a device line lacked); a row with no value in any data column carries no
+  sample and is skipped, counted in one warning (the airbrakes CX5 logs interleave
+  such ESTIMATED rows with their RAW rows);
 - truth (optional): ``ax_true_mps2``..., ``vx_true_mps``...;
 - with ``temperature=True``, the first ``temp``/``temperature`` column (any unit;
   empty cells NaN) as ``chunk.temp``, its name in ``reader.temperature_column``;
@@ -31,12 +35,13 @@ file is (a 1 GB file is never loaded whole). Accepted (interfaces.md
 
 Bad input raises ``DataError`` ``file:line: what``: missing or unreadable
 file, empty file, header only, no acceleration column, raw counts without a
-profile, text (or an empty cell) in a used numeric column, NaN/inf, binary
-data, a ragged row, time going backwards. Nothing before a bad
+profile, text in a used numeric column, an empty or NaN time (or ``seq``), inf,
+binary data, a ragged row, time going backwards. Nothing before a bad
 line is lost: the iteration yields the rows before it (as a last, shorter
 chunk) and raises the DataError on the next step. A last line without its
 newline that does not parse (a recording killed mid-write) is dropped with a
-warning in ``reader.warnings``.
+warning in ``reader.warnings``; one that parses is used, with a warning (it may
+be cut inside its last cell).
 
 Speed: each block (about ``chunk_rows`` whole lines of bytes) is parsed by one
 call (``imu_tui.io.csvblocks``): the compiled parser of plain numeric blocks

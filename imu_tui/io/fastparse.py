@@ -13,7 +13,7 @@ Plain means: every line has exactly ``ncells`` cells; a used cell is
 ``[ ]*[+-]?digits[.digits][(e|E)[+-]?digits][ ]*`` (at least one digit; ``5.`` and
 ``.5`` too), a ``\\r`` only just before the ``\\n``; an unused cell is any bytes but
 the separator, a newline, ``"``, ``\\r``, NUL or non-ASCII. Anything else (text,
-quotes, blank lines, NaN, ragged rows) falls back.
+quotes, blank lines, NaN or empty cells (missing values), ragged rows) falls back.
 
 Exactness (Clinger's fast path): the digits give an integer m (leading zeros not
 counted) and a decimal exponent e with value = m · 10^e. When m ≤ 2^53 and
