@@ -12,16 +12,16 @@ from __future__ import annotations
 
 import gzip
 import json
-import socket
 import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
 import allantools
 import numpy as np
 import pytest
+from test_first_line import TcpBoard  # (tests/ is on sys.path)
+from test_simulation import _cli
+from test_zupt_data import THRESHOLDS
 
 from imu_tui.io.fastparse import Layout, parse_loop, parse_plain
 from imu_tui.io.recording import RecordingWriter
@@ -34,14 +34,8 @@ CUT_EVERY = 50  # one Serial Plotter line in 50 cut to its first two pairs
 RATE_HZ = 100.0  # the --rate the modes read the recording at (its stamps are the host's)
 
 
-def imu_tui(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "imu_tui", *args],
-        capture_output=True,
-        text=True,
-        timeout=180,
-        cwd=cwd,
-    )
+def imu_tui(*args: str) -> subprocess.CompletedProcess:
+    return _cli(*args, cwd=None)
 
 
 def no_nan(text: str):
@@ -74,19 +68,12 @@ def plotter_lines(n: int, seed: int = 3) -> list[bytes]:
     return out
 
 
-class PlotterBoard:
+class PlotterBoard(TcpBoard):
     """One TCP client served ``lines`` at about 500 lines/s (then it waits)."""
 
     def __init__(self, lines: list[bytes]):
         self.lines = lines
-        self.server = socket.socket()
-        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.server.bind(("127.0.0.1", 0))
-        self.server.listen(1)
-        self.url = f"socket://127.0.0.1:{self.server.getsockname()[1]}"
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-        self.thread.start()
+        super().__init__()
 
     def _serve(self) -> None:
         self.server.settimeout(30.0)
@@ -104,11 +91,6 @@ class PlotterBoard:
                     return
                 time.sleep(0.01)
             self.stop.wait(30.0)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.server.close()
-        self.thread.join(5.0)
 
 
 @pytest.fixture(scope="module")
@@ -397,22 +379,7 @@ def prefiltered(src: Path, dst: Path) -> Path:
     return dst
 
 
-ZUPT = [
-    "--axes",
-    "x,y,z",
-    "--model",
-    "zupt",
-    "--zupt-window",
-    "0.05",
-    "--zupt-std",
-    "0.2",
-    "--zupt-atol",
-    "1.0",
-    "--zupt-hold",
-    "0",
-    "--units",
-    "gyro=rad/s",
-]
+ZUPT = ["--axes", "x,y,z", "--model", "zupt", *THRESHOLDS, "--units", "gyro=rad/s"]
 #: the README's final vertical velocities with zupt (kf, the file's up axis), m/s
 README_ZUPT = {"xminus": 0.0004, "zplus": 0.0016, "zminus": -0.0005, "yplus": 0.272}
 
