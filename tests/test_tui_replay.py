@@ -173,3 +173,20 @@ def test_replay_of_a_pipe_is_a_usage_error(tmp_path):
                               capture_output=True, text=True, timeout=60)  # fmt: skip
         assert proc.returncode == 2, proc.stderr
         assert "a replay seeks in a file" in proc.stderr
+
+
+def test_replay_of_a_file_no_reader_takes_fails_before_the_tui(tmp_path):
+    """A header-only file, a binary one, a folder: exit 1 with `file:line: what`, no TUI."""
+    import subprocess
+    import sys
+
+    hdr = tmp_path / "hdr.csv"
+    hdr.write_text("t_s,ax_mps2,ay_mps2,az_mps2\n")
+    binary = tmp_path / "bin.csv"
+    binary.write_bytes(b"\x00\x01\x02binary")
+    for target, words in ((hdr, "hdr.csv:1: header only"), (binary, "bin.csv:1: binary"),
+                          (tmp_path, "is a directory")):  # fmt: skip
+        proc = subprocess.run([sys.executable, "-m", "imu_tui", "--replay", str(target)],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert proc.returncode == 1, proc.stderr
+        assert words in proc.stderr and "Traceback" not in proc.stderr

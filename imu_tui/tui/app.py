@@ -947,10 +947,27 @@ class ImuApp(App[int]):
             self.apply_settings(replace(self.settings, filters=new))
 
 
+def _check_replay(args: argparse.Namespace) -> None:
+    """Open the replay file as ``--batch`` would and read its first chunk: a DataError
+    (``file:line: what``, exit 1) before the TUI starts."""
+    from imu_tui.batch import table_options
+    from imu_tui.io.table import open_table
+
+    reader = open_table(args.replay, **table_options(args))
+    try:
+        next(iter(reader), None)
+    finally:
+        close = getattr(reader, "close", None)
+        if close is not None:
+            close()
+
+
 def run(args: argparse.Namespace) -> int:
     """The TUI mode: returns the exit code (``--out DIR``: where the record key writes)."""
     if args.replay and not Path(args.replay).exists():
         raise DataError.at(args.replay, None, "replay file not found")
+    if args.replay:  # a file no reader takes fails here, not in a TUI that waits on it
+        _check_replay(args)
     if not math.isfinite(args.speed):
         raise UsageError(f"--speed must be finite, got {args.speed}")
     app = ImuApp(args, recordings=args.out or "recordings")
