@@ -20,7 +20,7 @@ from typing import NoReturn
 from imu_tui import __version__
 from imu_tui.errors import DataError, UsageError
 from imu_tui.io import outfile
-from imu_tui.units import STANDARD_GRAVITY
+from imu_tui.units import STANDARD_GRAVITY, DefaultFloat
 
 # options only --model zupt uses: (dest, flag); one that differs from its default was given
 ZUPT_OPTIONS: tuple[tuple[str, str], ...] = (
@@ -81,7 +81,7 @@ _ESTIMATION = frozenset(
 )
 MODE_OPTIONS: dict[str, frozenset[str]] = {
     "tui": _ESTIMATION | {"port", "baud", "speed", "out", "rate", "seed", "raw"},
-    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth", "jobs"},
+    "batch": _ESTIMATION | {"rate", "out", "json", "plot", "smooth", "jobs", "force"},
     "record": frozenset({"port", "baud", "sensor", "duration", "force"}),
     "calibrate": frozenset(
         {
@@ -91,6 +91,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
             "out",
             "json",
             "fit",
+            "force",
             "still_window",
             "still_threshold",
             "min_still",
@@ -107,6 +108,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
             "still_window",
             "still_threshold",
             "kalibr",
+            "force",
         }
     ),
     "emulate": frozenset(
@@ -124,7 +126,7 @@ MODE_OPTIONS: dict[str, frozenset[str]] = {
             "gravity",
         }
     ),
-    "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity"}),
+    "simulate": frozenset({"out", "duration", "rate", "seed", "sensor", "gravity", "force"}),
     "list_ports": frozenset(),
 }
 # the table readers' options (imu_tui.batch.table_options), which --batch reads
@@ -132,6 +134,7 @@ READER_OPTIONS = frozenset({"columns", "units", "time_unit"})
 MODE_OPTIONS["batch"] |= READER_OPTIONS
 MODE_OPTIONS["calibrate"] |= READER_OPTIONS  # a headerless or grouped capture too
 MODE_OPTIONS["allan"] |= READER_OPTIONS
+MODE_OPTIONS["tui"] |= READER_OPTIONS  # --replay of a file --batch reads with them
 _ALWAYS = frozenset({"quiet", "debug"})
 _MODE_FLAGS = {
     "tui": "the TUI",
@@ -309,8 +312,10 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument(
         "--force",
         action="store_true",
-        help="--record: overwrite an existing FILE and FILE.meta.json "
-        "(default: refuse them); never one another --record is writing",
+        help="--record, --simulate, --batch/--calibrate/--allan --out: overwrite an existing "
+        "recording (a file with FILE.meta.json, a sidecar, or a table naming IMU columns; "
+        "default: refuse it) and for --record any existing FILE; never an input, a device, "
+        "or a file another --record is writing",
     )
     dev.add_argument(
         "--duration",
@@ -387,8 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument(
         "--gravity",
         type=float,
-        default=STANDARD_GRAVITY,
-        help=f"gravity magnitude, m/s^2 (default {STANDARD_GRAVITY:g}, standard)",
+        default=DefaultFloat(STANDARD_GRAVITY),
+        help=f"gravity magnitude, m/s^2 (default {STANDARD_GRAVITY:g}, standard; with "
+        "--calibration, the file's gravity_mps2)",
     )
 
     zupt = p.add_argument_group(
@@ -599,7 +605,8 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument(
         "--columns",
         metavar="MAP",
-        help="--batch: which columns are which where the header does not say: "
+        help="--batch, --calibrate, --allan, --replay: which columns are which where the "
+        "header does not say: "
         "t=NAME,ax=NAME,ay=NAME,az=NAME[,gx=NAME,gy=NAME,gz=NAME] (names, 1-based "
         "positions, then a file without a header row works too, or GROUP/NAME under a "
         "two-row header: ax=right_sensor/acc_x); all three axes of each",
@@ -607,13 +614,15 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument(
         "--units",
         metavar="MAP",
-        help="--batch: units over what the header says: accel=g|mg|m/s2|counts, "
+        help="--batch, --calibrate, --allan, --replay: units over what the header says: "
+        "accel=g|mg|m/s2|counts, "
         "gyro=deg/s|rad/s|mdps|counts, time=s|ms|us|ns",
     )
     out.add_argument(
         "--time-unit",
         choices=["s", "ms", "us", "ns"],
-        help="--batch: unit of the time column (over what the header says)",
+        help="--batch, --calibrate, --allan, --replay: unit of the time column (over what "
+        "the header says)",
     )
     out.add_argument("--speed", type=float, default=1.0, help="replay speed factor (default 1)")
     out.add_argument(
@@ -675,6 +684,19 @@ def _check_options_fit_mode(args: argparse.Namespace, mode: str) -> None:
             raise UsageError(f"{flag} does not apply to {_MODE_FLAGS[mode]}")
     if args.speed != parser.get_default("speed") and args.replay is None:
         raise UsageError("--speed applies to --replay only")
+    if args.replay == "-" or (args.replay and os.path.exists(args.replay)
+                              and not os.path.isfile(args.replay)
+                              and not os.path.isdir(args.replay)):  # fmt: skip
+        raise UsageError(
+            f"--replay {args.replay}: a replay seeks in a file; save the stream first "
+            "(e.g. cat > run.csv), then --replay run.csv"
+        )
+    if args.replay is None:
+        if mode == "tui":
+            for dest in sorted(READER_OPTIONS):
+                if getattr(args, dest, None) is not None:
+                    flag = "--" + dest.replace("_", "-")
+                    raise UsageError(f"{flag} applies to a file (--replay), not a live device")
 
 
 #: ranges of numeric options, checked before any mode runs: dest -> (low, high, unit,

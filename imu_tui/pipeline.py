@@ -39,6 +39,7 @@ with the length of the stream.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -81,6 +82,13 @@ def _variances(name: str, value: float | tuple[float, ...]) -> float | tuple[flo
     if isinstance(value, tuple):
         return tuple(_positive(name, v) for v in value)
     return _positive(name, value)
+
+
+#: a chunk without any acceleration value (a gyro-only board's recording)
+NO_ACCEL = (
+    "no accelerometer data: every acceleration cell is empty or nan "
+    "(a gyro-only recording? --allan characterises its gyro)"
+)
 
 
 @dataclass(frozen=True)
@@ -132,10 +140,13 @@ class PipelineConfig:
         filters = _parse_filters(args, FilterConfig)
         gravity = _positive("--gravity", args.gravity)
         calibration = None
+        gravity_note: tuple[str, ...] = ()
         if getattr(args, "calibration", None):
             calibration = load_calibration(args.calibration)
+            gravity, gravity_note = _calibration_gravity(args, gravity, calibration)
         if args.model == "ins":
-            return cls._ins(args, filters, gravity, calibration)
+            cfg = cls._ins(args, filters, gravity, calibration)
+            return dataclasses.replace(cfg, notes=(*gravity_note, *cfg.notes))
         axes = parse_axes(args.axes)
         try:
             error = ModelError.parse(args.model_error) if args.model_error else ModelError()
@@ -150,6 +161,7 @@ class PipelineConfig:
             qa, qb, stillness, notes = _zupt_options(args, axes, gravity)
             stance = getattr(args, "stance", None) or "still"
             shoe = _shoe_options(args, gravity) if stance == "shoe" else None
+        notes = (*gravity_note, *notes)
         try:
             p0_bias = getattr(args, "p0_bias", None)
             if p0_bias is not None:
@@ -209,6 +221,25 @@ class PipelineConfig:
             nav=nav,
             stance=stance,
         )
+
+
+def _calibration_gravity(
+    args: argparse.Namespace, gravity: float, calibration: Any
+) -> tuple[float, tuple[str, ...]]:
+    """The gravity to remove with a calibration file: its own ``gravity_mps2`` (its
+    matrix scales |a| to it) unless ``--gravity`` was given; then a note when the two
+    differ. Returns (gravity m/s^2, notes)."""
+    from imu_tui.units import DefaultFloat
+
+    cal_g = float(calibration.gravity_mps2)
+    if isinstance(args.gravity, DefaultFloat):
+        return cal_g, ()
+    if abs(gravity - cal_g) > 1e-9 * cal_g:
+        return gravity, (
+            f"--gravity {gravity:g} m/s^2 differs from the calibration's {cal_g:g} m/s^2 "
+            f"(its matrix scales |a| to {cal_g:g}): {gravity:g} is removed",
+        )
+    return gravity, ()
 
 
 def _parse_filters(args: argparse.Namespace, FilterConfig: Any) -> tuple[Any, ...]:
@@ -672,6 +703,8 @@ class Pipeline:
             self._t_first = float(t[0])
         for name, values in (("acceleration", a), ("gyro rate", w)):
             gone = np.isnan(values).all(axis=0)
+            if name == "acceleration" and gone.all():
+                raise DataError(NO_ACCEL)
             if gone.any():
                 missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
                 raise DataError(f"--model ins needs x, y and z {name}; missing: {missing}")
@@ -738,6 +771,8 @@ class Pipeline:
         if n == 0:
             return self._empty()
         a = a_full[:, self._cols] - self._gravity[self._cols] + self.config.bias_mps2
+        if np.isnan(a_full).all():  # e.g. a gyro-only board's recording
+            raise DataError(NO_ACCEL)
         if np.isnan(a).all(axis=0).any():
             missing = [
                 ax for ax, bad in zip(self.config.axes, np.isnan(a).all(axis=0), strict=True) if bad
