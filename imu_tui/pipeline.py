@@ -161,6 +161,7 @@ class PipelineConfig:
             qa, qb, stillness, notes = _zupt_options(args, axes, gravity)
             stance = getattr(args, "stance", None) or "still"
             shoe = _shoe_options(args, gravity) if stance == "shoe" else None
+        _check_shoe_options(args, stance)
         notes = (*gravity_note, *notes)
         try:
             p0_bias = getattr(args, "p0_bias", None)
@@ -201,6 +202,7 @@ class PipelineConfig:
             raise UsageError("--r: --model ins takes one zero-velocity variance")
         ins, notes = _ins_options(args, gravity, r)
         stance = getattr(args, "stance", None) or "shoe"
+        _check_shoe_options(args, stance)
         stillness = None
         if stance == "still":
             _, _, stillness, _ = _zupt_options(args, AXES, gravity)
@@ -919,6 +921,16 @@ def _allan_noise(
         return None
     except ValueError as exc:
         raise DataError.at(source, None, str(exc)) from None
+
+
+def _check_shoe_options(args: argparse.Namespace, stance: str) -> None:
+    """``--shoe-gamma``/``--shoe-window`` without the SHOE detector would do nothing: a
+    usage error naming the option."""
+    if stance == "shoe":
+        return
+    for flag, attr in (("--shoe-gamma", "shoe_gamma"), ("--shoe-window", "shoe_window")):
+        if getattr(args, attr, None) is not None:
+            raise UsageError(f"{flag} applies to the SHOE detector (--stance shoe); it is off here")
 
 
 def _shoe_options(args: argparse.Namespace, gravity_mps2: float) -> Any:

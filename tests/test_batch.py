@@ -485,3 +485,14 @@ def test_out_in_a_missing_folder_names_the_users_file(tmp_path):
     assert proc.returncode == 1
     assert proc.stderr.count("\n") == 1 and str(out) in proc.stderr
     assert "partial" not in proc.stderr
+
+
+@pytest.mark.parametrize("model", ["zupt", "ins"])
+def test_shoe_options_without_the_shoe_detector_are_usage_errors(model):
+    """--shoe-gamma with --stance still would change nothing: exit 2 naming it."""
+    from pathlib import Path
+
+    rec = Path(__file__).resolve().parents[1] / "recordings" / "walk.csv"
+    proc = run_batch(str(rec), "--model", model, "--stance", "still", "--shoe-gamma", "1e4")
+    assert proc.returncode == 2, proc.stderr
+    assert "--shoe-gamma applies to the SHOE detector (--stance shoe)" in proc.stderr
