@@ -326,6 +326,17 @@ def test_time_stays_required_and_inf_an_error(tmp_path, row, what):
     assert str(info.value) == f"{path}:{what}"
 
 
+def test_a_table_whose_rows_all_lack_a_value_is_refused(tmp_path):
+    path = tmp_path / "a.csv"
+    path.write_text("t_s,ax_mps2,ay_mps2,az_mps2\n0,,,\n0.01,nan,,\n")
+    proc = imu_tui("--batch", str(path))
+    assert proc.returncode == 1
+    assert proc.stderr.strip() == (
+        f"imu-tui: {path}:2: no sample: none of the 2 rows has a value in the used "
+        "columns (ax_mps2, ay_mps2, az_mps2)"
+    )
+
+
 def test_missing_cells_fall_back_from_the_compiled_parser_to_the_same_values(tmp_path):
     rng = np.random.default_rng(4)
     v = rng.standard_normal((3000, 3))

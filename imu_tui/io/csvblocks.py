@@ -17,6 +17,7 @@ values (NaN, time order, rows with no value) is the reader's.
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 
@@ -25,6 +26,15 @@ from imu_tui.io.columns import Column
 from imu_tui.io.fastparse import Layout, parse_plain
 from imu_tui.io.guess import iso_seconds
 from imu_tui.io.textstream import split_cells
+
+#: an empty cell of a block (at a line's start or after a separator, before a
+#: separator or the line's end), per separator
+_EMPTY_CELL = {
+    d: re.compile(
+        rb"(?<![^" + re.escape(d.encode()) + rb"\n])(?=[" + re.escape(d.encode()) + rb"\r\n])"
+    )
+    for d in (",", ";", "\t")
+}
 
 
 def missing_ok(col: Column) -> bool:
@@ -143,25 +153,49 @@ class BlockParser:
                 return None
             usecols = self.usecols
         try:
-            values = np.loadtxt(
-                io.BytesIO(data),  # whole lines: the block ends with a newline
-                delimiter=self.delimiter,
-                usecols=usecols,
-                dtype=np.float64,
-                ndmin=2,
-                comments=None,
-                quotechar='"',
-                converters=self.converters,
-            )
+            values = self._loadtxt(data, usecols)
         except ValueError:
-            if self.mode == "lean":
-                self.mode = "counted"  # maybe text in the last column: retry
-                return self._fast(data, n_lines)
-            return None
+            values = self._with_missing(data, usecols)
+            if values is None:
+                if self.mode == "lean":
+                    self.mode = "counted"  # maybe text in the last column: retry
+                    return self._fast(data, n_lines)
+                return None
         if values.shape[0] != n_lines:  # blank lines: loadtxt skips them silently
             return None
         if usecols is not self.usecols:
             values = values[:, : len(self.usecols)]
+        return values
+
+    def _loadtxt(self, data: bytes, usecols: tuple[int, ...]) -> np.ndarray:
+        return np.loadtxt(
+            io.BytesIO(data),  # whole lines: the block ends with a newline
+            delimiter=self.delimiter,
+            usecols=usecols,
+            dtype=np.float64,
+            ndmin=2,
+            comments=None,
+            quotechar='"',
+            converters=self.converters,
+        )
+
+    def _with_missing(self, data: bytes, usecols: tuple[int, ...]) -> np.ndarray | None:
+        """loadtxt of a block whose empty cells are written ``nan`` (missing values:
+        an interleaved log's other records), or None: no empty cell, another fault,
+        or a NaN in a column every row needs (time: the line-by-line parse names it).
+        Only after loadtxt refused the block: the common case pays nothing."""
+        if self.delimiter not in _EMPTY_CELL:
+            return None
+        filled, count = _EMPTY_CELL[self.delimiter].subn(b"nan", data)
+        if not count:
+            return None
+        try:
+            values = self._loadtxt(filled, usecols)
+        except ValueError:
+            return None
+        required = [j for j, ok in enumerate(self.optional) if not ok]
+        if required and np.isnan(values[:, required]).any():
+            return None
         return values
 
     def parse_line(self, text: str, line_no: int) -> np.ndarray:

@@ -493,6 +493,13 @@ class TableReader(ChunkReader):
             self.bytes_read = stream.raw.tell()
             if not data:
                 self._note_empty()
+                if self._empty_rows and not self.rows:
+                    raise DataError.at(
+                        self._where,
+                        self._empty_first,
+                        f"no sample: none of the {self._empty_rows} rows has a value in the "
+                        f"used columns ({', '.join(c.name for c in self._cols if missing_ok(c))})",
+                    )
                 if parser.padding:
                     self.warnings.append(
                         f"{self._where}: {parser.padding} line(s) of NUL bytes only skipped "
