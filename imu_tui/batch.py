@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError, UsageError
+from imu_tui.io.prefetch import Prefetch as Prefetch
 from imu_tui.pipeline import AXES, EstimateChunk, Pipeline, PipelineConfig
 from imu_tui.report import Metrics, PlotData, build_summary, print_summary
 
@@ -397,6 +398,12 @@ def _run_file(
         if args.out
         else None
     )
+    from imu_tui.jit import numba_available
+
+    if writer is None and numba_available():
+        # compiled reader and filters (nogil): the next blocks are parsed on the other
+        # core meanwhile (with --out the writer's thread has that core already)
+        chunks = Prefetch(chunks)
     progress = _Progress(path) if show_progress else None
     if progress is not None:
         from imu_tui.jit import cold
@@ -439,6 +446,8 @@ def _run_file(
             writer.abort()
         raise
     finally:
+        if isinstance(chunks, Prefetch):
+            chunks.close()
         if progress is not None:
             progress.close()
 
