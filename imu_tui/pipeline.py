@@ -621,7 +621,17 @@ class Pipeline:
         self._t_first: float | None = None  # the stream's first time (ins), s
         self._nav_held: tuple | None = None  # ins: a first chunk of one sample
         self._gap_rows = 0  # ins: rows without f or ω, left out of the navigation
+        self._seen: dict[str, np.ndarray] = {}  # quantity -> axes that had a value so far
         self._turn = TurnMonitor()  # sensor-frame models: did the board turn?
+
+    def _never_seen(self, name: str, values: np.ndarray) -> np.ndarray:
+        """The axes of ``values`` (n, 3) that have had no value in this chunk nor in any
+        before (bool (3,)). An axis absent from a file is an error at its first chunk;
+        once an axis has been seen, a later stretch without it (cut lines, a board
+        that lost it for a while) only predicts there."""
+        seen = self._seen.setdefault(name, np.zeros(values.shape[1], dtype=bool))
+        seen |= ~np.isnan(values).all(axis=0)
+        return ~seen
 
     @property
     def vertical_axis(self) -> str | None:
@@ -704,7 +714,7 @@ class Pipeline:
                 return self._empty()
             self._t_first = float(t[0])
         for name, values in (("acceleration", a), ("gyro rate", w)):
-            gone = np.isnan(values).all(axis=0)
+            gone = self._never_seen(name, values)
             if name == "acceleration" and gone.all():
                 raise DataError(NO_ACCEL)
             if gone.any():
@@ -732,9 +742,9 @@ class Pipeline:
 
     def _calibrate(self, a: np.ndarray) -> np.ndarray:
         """The calibration applied to the complete rows (x, y, z); a row missing an
-        axis stays NaN (the matrix mixes the axes). An axis missing from the whole
-        chunk is an error."""
-        gone = np.isnan(a).all(axis=0)
+        axis stays NaN (the matrix mixes the axes). An axis never seen (``_never_seen``)
+        is an error."""
+        gone = self._never_seen("acceleration", a)
         if gone.any():
             missing = ",".join(AXES[i] for i in np.flatnonzero(gone))
             raise DataError(f"--calibration needs x, y and z acceleration; missing: {missing}")
@@ -773,12 +783,12 @@ class Pipeline:
         if n == 0:
             return self._empty()
         a = a_full[:, self._cols] - self._gravity[self._cols] + self.config.bias_mps2
-        if np.isnan(a_full).all():  # e.g. a gyro-only board's recording
+        gone = self._never_seen("acceleration", a_full)
+        if gone.all():  # e.g. a gyro-only board's recording
             raise DataError(NO_ACCEL)
-        if np.isnan(a).all(axis=0).any():
-            missing = [
-                ax for ax, bad in zip(self.config.axes, np.isnan(a).all(axis=0), strict=True) if bad
-            ]
+        gone = gone[self._cols]
+        if gone.any():
+            missing = [ax for ax, bad in zip(self.config.axes, gone, strict=True) if bad]
             raise DataError(f"no acceleration for axis {','.join(missing)} (see --axes)")
         first = self.integrator.at_start
         dt, v = self.integrator.step(t, a)

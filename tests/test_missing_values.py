@@ -432,3 +432,42 @@ def test_airbrakes_calibrate_without_prefiltering_gives_the_same_calibration(tmp
         doc.pop("created")
     assert docs[0] == docs[1]
     assert docs[0]["kind"] in ("six-position", "full")
+
+
+@pytest.mark.parametrize("model", ["velocity", "ins"])
+def test_an_axis_lost_for_longer_than_a_chunk_mid_file_only_predicts(tmp_path, model):
+    """A board that loses an axis for 140 000 rows (a whole reader chunk) in the middle
+    of a recording: the run goes on (those rows predict only, or are left out of the
+    navigation) instead of stopping at the first chunk without it (it did: "no
+    acceleration for axis x"); a file that never has the axis is still refused."""
+    import subprocess
+    import sys
+
+    from imu_tui.simulation import simulate
+
+    rec = simulate("walk" if model == "ins" else "bench", duration_s=2300.0, rate_hz=100.0,
+                   seed=5)  # fmt: skip
+    t, a, w = rec.t_s, rec.accel_mps2.copy(), rec.gyro_radps.copy()
+    lost = slice(60_000, 200_000)  # chunk 2 (rows 65 536-131 071) has none
+    (a if model == "velocity" else w)[lost, 0] = np.nan
+    path = tmp_path / "lost.csv"
+    np.savetxt(path, np.c_[t, a, w], delimiter=",", fmt="%.9g",
+               header="t_s,ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps",
+               comments="")  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", "--batch", str(path),
+                           "--model", model, "--json"], capture_output=True, text=True,
+                          timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert s["samples"] == len(t)
+    text = " ".join(s["warnings"])
+    assert ("missing an axis" in text) if model == "velocity" else ("left out" in text)
+    never = tmp_path / "never.csv"
+    (a if model == "velocity" else w)[:, 0] = np.nan
+    np.savetxt(never, np.c_[t, a, w][:5000], delimiter=",", fmt="%.9g",
+               header="t_s,ax_mps2,ay_mps2,az_mps2,gx_radps,gy_radps,gz_radps",
+               comments="")  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "imu_tui", "--batch", str(never),
+                           "--model", model], capture_output=True, text=True,
+                          timeout=600)  # fmt: skip
+    assert proc.returncode == 1 and "x" in proc.stderr.splitlines()[-1], proc.stderr
