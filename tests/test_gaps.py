@@ -240,3 +240,33 @@ def test_an_implausible_rate_from_the_time_column_is_warned(tmp_path, unit, warn
     assert proc.returncode == 0, proc.stderr
     hit = [w for w in json.loads(proc.stdout)["warnings"] if "a wrong time unit?" in w]
     assert bool(hit) == warned, hit
+
+
+def test_clock_times_that_pass_midnight_go_on(tmp_path):
+    """HH:MM:SS.fff stamps from 23:59:30 to 00:00:29.99 (an overnight logger): read as
+    60 s at 100 Hz with one warning at the line after midnight (it was 'time goes
+    backwards'); a real step back in time is still refused."""
+    import subprocess
+    import sys
+
+    def clock(s):
+        s %= 86_400
+        return f"{int(s // 3600):02d}:{int(s % 3600 // 60):02d}:{s % 60:06.3f}"
+
+    t0 = 23 * 3600 + 59 * 60 + 30.0
+    rows = [f"{clock(t0 + k / 100)},0.01,0.02,9.8" for k in range(6000)]
+    path = tmp_path / "midnight.csv"
+    path.write_text("time,ax_mps2,ay_mps2,az_mps2\n" + "\n".join(rows) + "\n")
+    cmd = [sys.executable, "-m", "imu_tui", "--batch"]
+    proc = subprocess.run([*cmd, str(path), "--json"], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert s["samples"] == 6000 and abs(s["duration_s"] - 60.0) < 1e-6
+    assert abs(s["rate_hz"] - 100.0) < 1e-6
+    assert [w for w in s["warnings"] if "pass midnight" in w and "midnight.csv:3002:" in w]
+    back = tmp_path / "back.csv"
+    rows[4000] = f"{clock(t0 + 10)},0.01,0.02,9.8"  # 10 s into the file, at 40 s: a step back
+    back.write_text("time,ax_mps2,ay_mps2,az_mps2\n" + "\n".join(rows) + "\n")
+    proc = subprocess.run([*cmd, str(back)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1 and "back.csv:4002: time goes backwards" in proc.stderr

@@ -498,6 +498,9 @@ class TableReader(ChunkReader):
         line_no = self._skip_header(stream)
         block_bytes = self.chunk_rows * max(self._first_len, 8)
         self._t_last: float | None = None
+        self._days = 0  # clock times (HH:MM:SS): midnights passed so far
+        self._days_warned = False
+        self._clock_last: float | None = None  # the last clock reading, s since midnight
         parser = BlockParser(
             self._where, self.delimiter, len(self.header), self._cols, self.warnings
         )
@@ -609,6 +612,8 @@ class TableReader(ChunkReader):
         tcol = next((j for j, c in enumerate(self._cols) if c.kind == "time"), None)
         if tcol is not None and first > 0:
             col = self._cols[tcol]
+            if col.iso:
+                self._past_midnight(values[:first, tcol], lines)
             t = values[:first, tcol] * col.scale
             prev = np.concatenate([[-np.inf if self._t_last is None else self._t_last], t[:-1]])
             back = np.flatnonzero(t < prev)
@@ -622,6 +627,29 @@ class TableReader(ChunkReader):
                     f"time goes backwards: {name}={t[i]:.9g} after {prev[i]:.9g} (must increase)",
                 )
         return first, error
+
+    def _past_midnight(self, t: np.ndarray, lines: np.ndarray) -> None:
+        """Clock times of day (``HH:MM:SS``: s since midnight, all below 86 400) go on
+        past midnight, in place: each stamp takes the day that puts it nearest the
+        stamp before it, n_k = n_(k-1) + round((c_(k-1) - c_k) / 86 400) for clock
+        readings c, so 23:59:59.99 -> 00:00:00 is 0.01 s on, and a real step back stays
+        one (then refused). One warning at the first midnight. ISO date-times (s since
+        1970) are left as they are."""
+        if not t.size or not float(np.max(t)) < 86_400.0:
+            return
+        prev = t[0] if self._clock_last is None else self._clock_last
+        steps = np.rint(-np.diff(np.concatenate([[prev], t])) / 86_400.0)
+        days = self._days + np.cumsum(steps)
+        self._clock_last = float(t[-1])
+        if days.any() and not self._days_warned:
+            i = int(np.flatnonzero(days)[0])
+            self._days_warned = True
+            self.warnings.append(
+                f"{self._where}:{int(lines[i])}: the clock times pass midnight here; "
+                "the time goes on from 24:00"
+            )
+        self._days = int(days[-1])
+        t += 86_400.0 * days
 
     def _make_chunk(self, values: np.ndarray, lines: np.ndarray) -> TableChunk:
         """Rows already checked by ``_validate`` -> a TableChunk in SI units."""
