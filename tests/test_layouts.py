@@ -161,3 +161,26 @@ def test_gaitmap_example_reads_as_is():
     got = json.loads(proc.stdout)
     assert got["samples"] == 7928 and got["rate_hz"] == pytest.approx(204.8)
     assert not any("skipped" in w for w in got["warnings"])
+
+
+def test_rows_with_a_trailing_separator_read_with_one_warning(tmp_path):
+    """`Serial.print(x); Serial.print(",")` sketches end every row with a comma the
+    header has not: the empty last cell is ignored (one warning), the values are the
+    same as without it; a non-empty extra cell is still a ragged row."""
+    import subprocess
+    import sys
+
+    lines = ["t_s,ax_mps2,ay_mps2,az_mps2"] + [f"{k * 0.01:.2f},0.01,-0.02,9.8" for k in range(500)]
+    plain, trail = tmp_path / "plain.csv", tmp_path / "trail.csv"
+    plain.write_text("\n".join(lines) + "\n")
+    trail.write_text("\n".join([lines[0]] + [x + "," for x in lines[1:]]) + "\n")
+    out = {}
+    for p in (plain, trail):
+        proc = subprocess.run([sys.executable, "-m", "imu_tui", "--batch", str(p), "--json"],
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        out[p.name] = json.loads(proc.stdout)
+    assert out["trail.csv"]["results"] == out["plain.csv"]["results"]
+    warn = [w for w in out["trail.csv"]["warnings"] if "ends with a separator" in w or
+            "end with a separator" in w]  # fmt: skip
+    assert len(warn) == 1 and "trail.csv:2:" in warn[0]

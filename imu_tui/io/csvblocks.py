@@ -66,6 +66,7 @@ class BlockParser:
         self.usecols = tuple(c.index for c in cols)
         self.optional = tuple(missing_ok(c) for c in cols)  # an empty cell reads as NaN
         self.mode = "lean"  # "counted" once a block's last column is not numeric
+        self.trailing = 0  # the first line with a trailing separator (warned once)
         self.padding = 0  # lines of NUL bytes only, skipped
         # the last column makes loadtxt refuse a short line (when it is not used anyway)
         last = () if ncells - 1 in self.usecols else (ncells - 1,)
@@ -201,6 +202,14 @@ class BlockParser:
     def parse_line(self, text: str, line_no: int) -> np.ndarray:
         """The used cells of one line (no newline) as (used,) floats; DataError if bad."""
         cells = split_cells(text, self.delimiter)  # quoted cells by the csv module's rules
+        if len(cells) == self.ncells + 1 and not cells[-1].strip():
+            cells.pop()  # a trailing separator (sketches often print one): no cell
+            if not self.trailing:
+                self.trailing = line_no
+                self.warnings.append(
+                    f"{self.where}:{line_no}: rows end with a separator the header has not; "
+                    "the empty last cell is ignored"
+                )
         if len(cells) != self.ncells:
             raise DataError.at(
                 self.where,
