@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from imu_tui.errors import DataError, UsageError
-from imu_tui.io.prefetch import Prefetch as Prefetch
+from imu_tui.io.prefetch import Prefetch
 from imu_tui.pipeline import AXES, EstimateChunk, Pipeline, PipelineConfig
 from imu_tui.report import Metrics, PlotData, build_summary, print_summary
 

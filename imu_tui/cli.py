@@ -691,12 +691,11 @@ def _check_options_fit_mode(args: argparse.Namespace, mode: str) -> None:
             f"--replay {args.replay}: a replay seeks in a file; save the stream first "
             "(e.g. cat > run.csv), then --replay run.csv"
         )
-    if args.replay is None:
-        if mode == "tui":
-            for dest in sorted(READER_OPTIONS):
-                if getattr(args, dest, None) is not None:
-                    flag = "--" + dest.replace("_", "-")
-                    raise UsageError(f"{flag} applies to a file (--replay), not a live device")
+    if args.replay is None and mode == "tui":
+        for dest in sorted(READER_OPTIONS):
+            if getattr(args, dest, None) is not None:
+                flag = "--" + dest.replace("_", "-")
+                raise UsageError(f"{flag} applies to a file (--replay), not a live device")
 
 
 #: ranges of numeric options, checked before any mode runs: dest -> (low, high, unit,

@@ -84,7 +84,6 @@ class Navigator:
         self._gap_s = 0.0  # their total length, s
         self._gap_first: float | None = None  # the time the first one ended, s
         self._f_seen: list[np.ndarray] = []  # |f| and |ω| of the first samples (hints)
-        self._n_seen = 0
 
     def _bridge(self, t: np.ndarray, dt: np.ndarray) -> np.ndarray:
         """The intervals the navigation steps by: dt (n,) s with each gap replaced by
@@ -93,7 +92,9 @@ class Navigator:
             pos = dt[dt > 0]
             self._dt_nominal = float(np.median(pos)) if pos.size else 0.0
         nominal = self._dt_nominal
-        gap = dt > max(GAP_FACTOR * nominal, GAP_MIN_S) if nominal > 0 else np.zeros(0, bool)
+        if not nominal > 0:
+            return dt
+        gap = dt > max(GAP_FACTOR * nominal, GAP_MIN_S)
         if not gap.any():
             return dt
         if self._gap_first is None:
@@ -143,10 +144,9 @@ class Navigator:
         dt[1:] = np.diff(t)
         self._t_prev = float(t[-1])
         self._check_saturation(t, w)
-        if self._n_seen < HINT_SAMPLES:  # for a unit hint when no rest is found
-            k = min(HINT_SAMPLES - self._n_seen, n)
+        k = HINT_SAMPLES - sum(len(s) for s in self._f_seen)
+        if k > 0:  # for a unit hint when no rest is found
             self._f_seen.append(np.c_[np.linalg.norm(f[:k], axis=1), np.linalg.norm(w[:k], axis=1)])
-            self._n_seen += k
         step = self._bridge(t, dt)
         still = self._detect(t, f, w, step)
         self._track(still, step)

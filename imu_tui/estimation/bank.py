@@ -202,6 +202,8 @@ class FilterBank:
         dt, y, u, hm = self._check(dt, y, u, has_meas)
         N = dt.shape[0]
         self.skipped += int(np.count_nonzero(np.isnan(y).any(axis=1)))  # rows missing an axis
+        if self._path == "velocity" and N:
+            return self._run_velocity(dt, y, hm)  # every filter in one call
         out: dict[str, FilterOutput] = {}
         tables = None
         if self._path == "model" and N:
@@ -214,14 +216,10 @@ class FilterBank:
                 e = np.empty((0, self.model.n_axes))
                 b = e.copy() if self.model.name == "zupt" else None
                 out[f.label] = FilterOutput(x=e, lam=e.copy(), gain=e.copy(), nis=e.copy(), bias=b)
-            elif self._path == "velocity":
-                continue  # all filters at once, below
             elif tables is not None:
                 out[f.label] = self._run_model(f, tables, y, u, hm, N)
             else:
                 out[f.label] = self._run_generic(f, dt, y, u, hm, N)
-        if self._path == "velocity" and N:
-            out = self._run_velocity(dt, y, hm)
         return out
 
     def _new_lanes(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

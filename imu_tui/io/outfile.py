@@ -213,13 +213,14 @@ def existing_recording(target: Path) -> str | None:
 def _imu_header(line: bytes) -> bool:
     """Whether a file's first line names three accelerometer or gyro axes."""
     from imu_tui.io.columns import recognise
+    from imu_tui.io.textstream import split_header
 
     try:
         text = line.decode("utf-8")
     except UnicodeDecodeError:
         return False
     axes: dict[str, set[int]] = {}
-    for cell in text.replace(";", ",").replace("\t", ",").split(","):
+    for cell in split_header(text.rstrip("\r"))[1]:
         r = recognise(cell)
         if r is not None and r.what in ("accel", "gyro"):
             axes.setdefault(r.what, set()).add(r.axis)

@@ -148,9 +148,15 @@ _CSV_LAYOUT = {
 }
 
 
+def value_cells(text: str) -> list[str]:
+    """The cells of a plain-number line, split at commas, semicolons or blanks
+    (``"1, 2 3"`` -> ``["1", "2", "3"]``)."""
+    return _RE_SPLIT.split(text.strip())
+
+
 def count_values(text: str) -> int:
     """How many values a plain-number line holds (``"1, 2 3"`` -> 3)."""
-    return len(_RE_SPLIT.split(text.strip()))
+    return len(value_cells(text))
 
 
 def _split_numbers(text: str) -> list[float] | None:
@@ -159,7 +165,7 @@ def _split_numbers(text: str) -> list[float] | None:
     of the pololu-sensors log). Other counts are not a csv line."""
     if _RE_NUMS.fullmatch(text.strip()) is None:
         return None
-    return [float(p) for p in _RE_SPLIT.split(text.strip())]
+    return [float(p) for p in value_cells(text)]
 
 
 def _parse_csv(text: str) -> ParsedLine | None:

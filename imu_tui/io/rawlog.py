@@ -63,7 +63,14 @@ from imu_tui.errors import DataError, UsageError
 from imu_tui.io.chunk import ChunkReader, TableChunk
 from imu_tui.io.columns import UNIT_SCALES, column_options
 from imu_tui.io.framing import LineFramer
-from imu_tui.io.parsers import DEFAULT_PROFILE, LineParser, ParsedLine, count_values, parse_line
+from imu_tui.io.parsers import (
+    DEFAULT_PROFILE,
+    LineParser,
+    ParsedLine,
+    count_values,
+    parse_line,
+    value_cells,
+)
 from imu_tui.io.profiles import SensorProfile, get_profile, sensor_option
 from imu_tui.io.sniff import metadata_rate
 from imu_tui.io.textstream import HEADER_MAX, LineStream
@@ -72,7 +79,6 @@ from imu_tui.io.timeline import DeviceClock, TimeRules
 VOTE_LINES = 50  # data lines whose most common format is the stream's
 COUNTS_MPS2 = 100.0  # median |a| above this (> 10 g) in an "si" log: raw counts
 _INT_TEXT = re.compile(r"\s*[+-]?\d+(?=\s*[,;\s])")
-_RE_CELLS = re.compile(r"\s*[,;]\s*|\s+")  # between the numbers of a plain-number line
 
 #: the formats read a block at a time (``regular_lines``): the second label's letter
 _BLOCK_FORMATS = {"lsm6": ord("G"), "lsm303": ord("M")}
@@ -626,7 +632,7 @@ POLOLU_TIME = 9  # 0-based column of t_accgyr_ms in the pololu-sensors layout
 
 def _nth(text: str, i: int) -> float:
     """The ``i``-th (0-based) number of a plain-number line."""
-    return float(_RE_CELLS.split(text.strip())[i])
+    return float(value_cells(text)[i])
 
 
 def pololu_stamps(lines: list[ParsedLine]) -> bool:

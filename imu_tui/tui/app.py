@@ -953,13 +953,11 @@ def _check_replay(args: argparse.Namespace) -> None:
     from imu_tui.batch import table_options
     from imu_tui.io.table import open_table
 
-    reader = open_table(args.replay, **table_options(args))
+    chunks = iter(open_table(args.replay, **table_options(args)))
     try:
-        next(iter(reader), None)
+        next(chunks, None)
     finally:
-        close = getattr(reader, "close", None)
-        if close is not None:
-            close()
+        chunks.close()  # (the reader's generator closes its file)
 
 
 def run(args: argparse.Namespace) -> int:

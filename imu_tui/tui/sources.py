@@ -345,11 +345,11 @@ def make_source(args: argparse.Namespace, url: str | None = None) -> Source | No
     if getattr(args, "replay", None):
         from imu_tui.batch import table_options
 
-        table = {k: v for k, v in table_options(args).items() if k in ("columns", "units",
-                                                                        "time_unit")}  # fmt: skip
+        table = table_options(args)  # the --batch reader's options
         return ReplaySource(
-            args.replay, speed=args.speed, rate_hz=args.rate, sensor=args.sensor, table=table
-        )
+            args.replay, speed=args.speed, rate_hz=table.pop("rate_hz"),
+            sensor=table.pop("sensor"), table=table,
+        )  # fmt: skip
     if getattr(args, "demo", False) and url is None:
         return DemoSource(seed=args.seed, rate_hz=args.rate or 100.0, scenario="bench")
     url = url or getattr(args, "port", None)
